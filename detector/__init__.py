@@ -1,0 +1,1 @@
+"""The exact interference detector (pair algorithms, broad phase, containment)."""

@@ -1,0 +1,89 @@
+"""The entity model of cadlink: exact surfaces, trimmed regions, entities, solids.
+
+Everything here is pure numpy geometry: arrays of parameters in, arrays of
+points out. See the README for the model and its conventions.
+"""
+
+from .analytic import Catenoid, Cone, Cylinder, Plane, Sphere, Torus
+from .bicubic import Bicubic
+from .entity import Entity, Sign
+from .errors import CadlinkError, GeometryError, SceneError, UnsupportedError, entity_context
+from .primitives import (
+    box_solid,
+    capsule_solid,
+    circle_loop,
+    cone_solid,
+    cylinder_solid,
+    plate_with_holes,
+    rectangle_loop,
+    sphere_solid,
+    torus_solid,
+)
+from .regions import (
+    Loop,
+    Region,
+    boundary_distance,
+    combined_indicator,
+    from_sine,
+    in_sector,
+    sine_substitution,
+    to_sine,
+    winding_number,
+)
+from .registry import SURFACES, make_entity, make_surface, surface_attributes
+from .solid import Solid
+from .splines import Revolution, Ruled
+from .surface import Surface, SurfaceEval
+from .tessellate import EntityMesh, tessellate_entity, tessellate_solid
+from .tolerance import TOL, Tolerance
+from .transform import Transform
+
+__all__ = [
+    "SURFACES",
+    "TOL",
+    "Bicubic",
+    "CadlinkError",
+    "Catenoid",
+    "Cone",
+    "Cylinder",
+    "Entity",
+    "EntityMesh",
+    "GeometryError",
+    "Loop",
+    "Plane",
+    "Region",
+    "Revolution",
+    "Ruled",
+    "SceneError",
+    "Sign",
+    "Solid",
+    "Sphere",
+    "Surface",
+    "SurfaceEval",
+    "Tolerance",
+    "Torus",
+    "Transform",
+    "UnsupportedError",
+    "boundary_distance",
+    "box_solid",
+    "capsule_solid",
+    "circle_loop",
+    "combined_indicator",
+    "cone_solid",
+    "cylinder_solid",
+    "entity_context",
+    "from_sine",
+    "in_sector",
+    "make_entity",
+    "make_surface",
+    "plate_with_holes",
+    "rectangle_loop",
+    "sine_substitution",
+    "sphere_solid",
+    "surface_attributes",
+    "tessellate_entity",
+    "tessellate_solid",
+    "to_sine",
+    "torus_solid",
+    "winding_number",
+]

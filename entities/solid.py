@@ -1,0 +1,87 @@
+"""Solids: named sets of entities that envelop a rigid body, with a pose."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from .entity import Entity
+from .errors import GeometryError
+from .transform import Transform
+
+__all__ = ["Solid"]
+
+
+class Solid:
+    """A rigid body enveloped by positive entities and their negative ones.
+
+    Parameters
+    ----------
+    name : str
+        Prim path or label.
+    entities : iterable of Entity
+        Every negative entity's host must be among them.
+    pose : Transform, optional
+        World pose (solid frame -> world); identity when omitted.
+    closed : bool
+        Whether the entities close up into a shell (the contract's
+        ``cadlink:closed``); only closed solids enclose a volume.
+    """
+
+    def __init__(self, name: str, entities: Iterable[Entity], pose: Transform | None = None,
+                 closed: bool = True):
+        self.name = name
+        self.entities: tuple[Entity, ...] = tuple(entities)
+        self.pose = Transform() if pose is None else pose
+        self.closed = bool(closed)
+        if not self.entities:
+            raise GeometryError(f"solid {name!r} has no entities", "entities")
+        ids = {id(e) for e in self.entities}
+        holes: dict[int, list[Entity]] = {}
+        for e in self.entities:
+            if e.is_negative:
+                if id(e.host) not in ids:
+                    raise GeometryError(
+                        f"host {e.host.name!r} is not an entity of solid {name!r}", "host",
+                        e.name)
+                holes.setdefault(id(e.host), []).append(e)
+        self._holes = {k: tuple(v) for k, v in holes.items()}
+
+    @property
+    def positives(self) -> tuple[Entity, ...]:
+        """The positive entities (the skin)."""
+        return tuple(e for e in self.entities if not e.is_negative)
+
+    @property
+    def negatives(self) -> tuple[Entity, ...]:
+        """The negative entities (holes and windows)."""
+        return tuple(e for e in self.entities if e.is_negative)
+
+    def holes(self, entity: Entity) -> tuple[Entity, ...]:
+        """The negative entities cut in ``entity``."""
+        return self._holes.get(id(entity), ())
+
+    def posed(self, pose: Transform) -> Solid:
+        """The same solid at another world pose (entities are shared)."""
+        other = object.__new__(Solid)
+        other.__dict__.update(self.__dict__)
+        other.pose = pose
+        return other
+
+    def bounds(self, pose: Transform | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """World axis-aligned box ``(lo, hi)`` of the positive entities."""
+        pose = self.pose if pose is None else pose
+        boxes = [e.bounds(pose) for e in self.positives]
+        return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+
+    def tessellate(self, tolerance: float, pose: Transform | None = None):
+        """A trimesh of the solid at chordal ``tolerance`` in world coordinates
+        (see :func:`entities.tessellate.tessellate_solid`)."""
+        from .tessellate import tessellate_solid
+
+        return tessellate_solid(self, tolerance, pose)
+
+    def __repr__(self) -> str:
+        return (f"Solid({self.name!r}, {len(self.positives)} positive, "
+                f"{len(self.negatives)} negative entities)")
