@@ -74,7 +74,7 @@ def box_solid(name: str, size: Sequence[float] = (1.0, 1.0, 1.0),
             hint = np.zeros(3)
             hint[(k + 1) % 3] = 1.0
             # With x_hint along the next axis the face's (u, v) span (a, b).
-            faces.append(_face(f"{name}/{'+' if sgn > 0 else '-'}{'xyz'[k]}", n * half, n,
+            faces.append(_face(f"{name}/{'xyz'[k]}{'Plus' if sgn > 0 else 'Minus'}", n * half, n,
                                rectangle_loop(-a, a, -b, b), hint))
     return Solid(name, faces, pose)
 
@@ -142,11 +142,11 @@ def plate_with_holes(name: str, size: Sequence[float] = (2.0, 1.0), thickness: f
     t = positive(thickness, "thickness") / 2
     box = box_solid(name, (2 * sx, 2 * sy, 2 * t))
     ents = list(box.entities)
-    for top in [e for e in ents if e.name in (f"{name}/+z", f"{name}/-z")]:
+    for top in [e for e in ents if e.name in (f"{name}/zPlus", f"{name}/zMinus")]:
         for i, (x, y, r) in enumerate(holes):
             c = top.frame.inverse().apply([x, y, top.frame.translation[2]])
             ents.append(Entity(region=Region(loops=[circle_loop(r, c[:2])]),
-                               sign=Sign.NEGATIVE, host=top, name=f"{top.name}/hole{i}"))
+                               sign=Sign.NEGATIVE, host=top, name=f"{top.name}Hole{i}"))
     for i, (x, y, r) in enumerate(holes):
         ents.append(Entity(Cylinder(r), Region(v_range=(-t, t)), name=f"{name}/wall{i}",
                            frame=Transform.from_translation([x, y, 0.0])))

@@ -217,7 +217,7 @@ def test_paper_four_entity_example():
 def test_boundaries_are_material():
     """A point on a hole's rim is material; a point on the outer edge too."""
     plate = plate_with_holes("P", (2.0, 1.0), 0.2, ((0.0, 0.0, 0.25),))
-    top = next(e for e in plate.positives if e.name == "P/+z")
+    top = next(e for e in plate.positives if e.name == "P/zPlus")
     holes = plate.holes(top)
     uv = np.array([[0.25, 0.0], [0.2, 0.0], [0.3, 0.0], [1.0, 0.1], [1.0 + 1e-6, 0.1]])
     np.testing.assert_array_equal(top.material(uv, holes), [1, 0, 1, 1, 0])

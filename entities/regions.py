@@ -1,0 +1,1146 @@
+"""Regions of the (u, v) parameter plane: ranges, loops and the indicator.
+
+An entity is a surface restricted to a :class:`Region` of its parameter
+plane (paper Sec. 2). A region is given by box constraints
+``u_min <= u <= u_max``, ``v_min <= v <= v_max`` (Eq. 6, Type I), by closed
+boundary loops (:class:`Loop`) of straight and circular-arc edges (Type II),
+or by both, in which case it is their intersection. Across loops the rule is
+even-odd: a point is in the region when it is inside an odd number of loops,
+i.e. when the *total* winding number of all loops about it is odd — so the
+orientation of each loop does not matter, a loop inside a loop is a hole and
+a third loop inside the hole is an island.
+
+Loops (bulge form)
+------------------
+A loop is ``k`` vertices ``p_0 .. p_{k-1}`` and ``k`` bulges; edge ``i``
+runs from ``p_i`` to ``p_{(i+1) % k}``. ``bulge[i] = tan(theta / 4)`` with
+``theta`` the included angle of the arc, positive counter-clockwise; 0 is a
+straight edge. For the edge ``A -> B`` with bulge ``b``, chord ``d = B - A``
+of length ``c`` and right unit normal ``n = (d_y, -d_x) / c``::
+
+    theta  = 4 atan(b)                          (signed sweep, CCW > 0)
+    radius = c (1 + b^2) / (4 |b|)
+    mid    = (A + B) / 2 + (b c / 2) n          (the arc's midpoint)
+    center = (A + B) / 2 + (c (b^2 - 1) / (4 b)) n
+
+so a positive bulge bows the arc to the right of ``A -> B`` (e.g.
+``A = (1, 0)``, ``B = (-1, 0)``, ``b = 1`` is the upper unit semicircle
+through ``(0, 1)``). Bulges of magnitude ``<= TOL.zero`` are straight edges
+(their sagitta ``|b| c / 2`` is far below any boundary band).
+
+Point-in-boundary indicator (paper Sec. 3.1.1)
+----------------------------------------------
+:func:`winding_number` computes the winding number ζ of Eq. 9–10 exactly for
+arc edges, either by the paper's angle sum (Eq. 15, ``method="angle"``) or,
+without trigonometry, by signed crossings of a horizontal ray
+(``method="crossing"``, the default). An arc contributes its chord's share
+plus ``sign(b)`` when the point lies in the circular segment between chord
+and arc. :func:`in_sector` is the sector test of Eq. 16–17,
+:func:`combined_indicator` the product Π of Eq. 11–14 and
+:func:`sine_substitution` the change of variable of Eq. 7.
+
+Boundary convention
+-------------------
+The winding number of a point *on* a boundary is undefined, so every
+classification tests a boundary band first. A point within ``tol``
+(default ``TOL.param``) of a constraint's boundary — any loop edge, or a
+side of the range rectangle — is *on* that boundary:
+
+* ``Region.contains(uv, boundary="closed")`` counts boundary points as
+  inside: use it for **positive** entities (material includes its edges);
+* ``Region.contains(uv, boundary="open")`` counts them as outside: use it for
+  **negative** entities (holes), so that in Π = ∏ ζ_k ∏ (1 − ζ_l) every
+  boundary is material and a peg exactly filling a hole touches its edge.
+
+Precisely, the closed region is the set of points that lie in, or within
+``tol`` of, every constraint (the ranges and the loops' even-odd set); the
+open region is the set of points inside every constraint by more than
+``tol``. Away from the bands, loops decide by winding parity and ranges by
+``lo <= u <= hi``. Every loop edge counts as boundary, even one that the
+even-odd rule makes interior (two loops sharing an edge).
+
+Loop validation errors name the scene-contract parameters ``"loops:points"``,
+``"loops:counts"``, ``"loops:bulges"``, ``"uRange"`` and ``"vRange"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import GeometryError
+from .tolerance import TOL
+
+__all__ = [
+    "Edges",
+    "Loop",
+    "Region",
+    "boundary_distance",
+    "combined_indicator",
+    "from_sine",
+    "in_sector",
+    "sine_substitution",
+    "to_sine",
+    "winding_number",
+]
+
+TWO_PI = 2.0 * np.pi
+
+#: Upper bound on the elements of one (points x edges) temporary. Far below
+#: the 2e6 memory budget: blocks this size stay in cache and run ~2x faster.
+CHUNK_ELEMENTS = 1 << 18
+_MIN_CHUNK_POINTS = 256
+
+
+# ---------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+def _as_points(points, parameter: str) -> tuple[np.ndarray, tuple[int, ...]]:
+    """``points`` of shape ``S + (2,)`` as a finite ``(n, 2)`` array and ``S``."""
+    try:
+        p = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        raise GeometryError("must be an array of numbers", parameter) from None
+    if p.ndim == 0 or p.shape[-1] != 2:
+        raise GeometryError(f"must have shape (n, 2) (got {p.shape})", parameter)
+    shape = p.shape[:-1]
+    p = p.reshape(-1, 2)
+    if not np.all(np.isfinite(p)):
+        raise GeometryError("must be finite (NaN or infinity found)", parameter)
+    return p, shape
+
+
+def _as_point(value, parameter: str) -> np.ndarray:
+    """One finite point ``(2,)``."""
+    try:
+        p = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GeometryError("must be a pair of numbers", parameter) from None
+    if p.shape != (2,) or not np.all(np.isfinite(p)):
+        raise GeometryError(f"must be 2 finite numbers (got {value!r})", parameter)
+    return p
+
+
+def _as_range(value, parameter: str) -> tuple[float, float] | None:
+    """A range ``(lo, hi)`` of finite numbers with ``lo < hi``, or None."""
+    if value is None:
+        return None
+    try:
+        r = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GeometryError(f"must be 2 numbers (got {value!r})", parameter) from None
+    if r.shape != (2,):
+        raise GeometryError(f"must be 2 numbers lo, hi (got shape {r.shape})", parameter)
+    lo, hi = float(r[0]), float(r[1])
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise GeometryError(f"must be finite (got [{lo!r}, {hi!r}])", parameter)
+    if not lo < hi:
+        what = "empty" if lo == hi else "inverted"
+        raise GeometryError(f"is {what}: needs lo < hi (got [{lo!r}, {hi!r}])", parameter)
+    return lo, hi
+
+
+def _one_minus(u: np.ndarray, c: np.ndarray, w2: np.ndarray) -> np.ndarray:
+    """``1 - u / c`` without cancellation, given ``c^2 = u^2 + w2``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(u > 0, w2 / (c * (c + u)), (c - u) / c)
+
+
+def _arc_boxes(a: np.ndarray, b: np.ndarray, bulge: np.ndarray) -> np.ndarray:
+    """Exact boxes ``(m, 4)`` ``[u0, u1, v0, v1]`` of arcs ``a -> b`` (bulge != 0).
+
+    Each box holds the endpoints and the circle's axis-extreme points that
+    lie on the arc. For the direction ``e`` let ``t = n . e`` (``n`` the right
+    unit normal of the chord) and ``t' = sign(b) t``: the circle's extreme
+    coordinate ``e . center + r`` is ``e . mid + (c/4) [beta (1 + t') +
+    (1 - t') / beta]`` (``beta = |b|``) and lies on the arc iff
+    ``beta^2 (1 + t') > 1 - t'``. Written this way there is no cancellation
+    for flat arcs, whose centers are far away.
+    """
+    d = b - a
+    c = np.hypot(d[:, 0], d[:, 1])
+    mid = 0.5 * (a + b)
+    sb = np.sign(bulge)
+    beta = np.abs(bulge)
+    out = np.empty((len(a), 4))
+    for j, (axis, e_sign) in enumerate(((0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0))):
+        # u = c t' with n = (d_y, -d_x) / c, and c^2 = u^2 + other^2
+        comp = d[:, 1] if axis == 0 else -d[:, 0]
+        other = d[:, 0] if axis == 0 else d[:, 1]
+        u = sb * e_sign * comp
+        w2 = other * other
+        omt = _one_minus(u, c, w2)        # 1 - t'
+        opt = _one_minus(-u, c, w2)       # 1 + t'
+        on = beta * beta * opt > omt
+        reach = 0.25 * c * (beta * opt + omt / beta)
+        # the largest e . x over the arc: endpoints, and the extreme point if on it
+        best = np.maximum(e_sign * a[:, axis], e_sign * b[:, axis])
+        best = np.where(on, np.maximum(best, e_sign * mid[:, axis] + reach), best)
+        out[:, j] = e_sign * best
+    return out
+
+
+def _segment_area(chord: np.ndarray, bulge: np.ndarray) -> np.ndarray:
+    """Unsigned area between an arc and its chord, ``r^2 (theta - sin theta) / 2``."""
+    out = np.zeros(len(bulge))
+    arc = bulge != 0
+    beta = np.abs(bulge[arc])
+    theta = 4.0 * np.arctan(beta)
+    r = 0.25 * chord[arc] * (beta + 1.0 / beta)
+    t2 = theta * theta
+    # small angle: theta - sin(theta) by its series (no cancellation)
+    series = theta * t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0)))
+    tms = np.where(theta < 1e-2, series, theta - np.sin(theta))
+    out[arc] = 0.5 * r * r * tms
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Loop
+# ---------------------------------------------------------------------------
+class Edges(NamedTuple):
+    """The edges of a loop as arrays (``m`` edges).
+
+    Attributes
+    ----------
+    a, b : (m, 2) ndarray
+        Start and end vertex of each edge.
+    bulge : (m,) ndarray
+        Bulge ``tan(theta / 4)``; 0 for a straight edge.
+    center : (m, 2) ndarray
+        Center of each arc's circle; NaN for straight edges.
+    radius : (m,) ndarray
+        Radius of each arc's circle; 0 for straight edges (so that
+        ``radius.max()`` is the largest arc radius; use :attr:`is_arc`).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    bulge: np.ndarray
+    center: np.ndarray
+    radius: np.ndarray
+
+    @property
+    def is_arc(self) -> np.ndarray:
+        """``(m,)`` bool, True for circular-arc edges."""
+        return self.bulge != 0
+
+    @property
+    def midpoint(self) -> np.ndarray:
+        """``(m, 2)`` midpoint of each edge's curve: ``(a + b)/2 + (bulge c/2) n``.
+
+        ``n = (d_y, -d_x) / c`` is the right unit normal of the chord ``d``;
+        for a straight edge this is the chord's midpoint.
+        """
+        d = self.b - self.a
+        right = np.stack([d[:, 1], -d[:, 0]], axis=1)        # c * n
+        return 0.5 * (self.a + self.b) + 0.5 * self.bulge[:, None] * right
+
+
+class Loop:
+    """A closed loop of straight and circular-arc edges (bulge form).
+
+    Parameters
+    ----------
+    points : (k, 2) array_like
+        Vertices ``p_0 .. p_{k-1}`` in the (u, v) plane; the loop closes
+        from the last vertex back to the first (do not repeat it).
+    bulges : (k,) array_like, optional
+        ``bulges[i] = tan(theta / 4)`` for the edge ``p_i -> p_{i+1}``,
+        ``theta`` its included angle, positive counter-clockwise; 0 (or
+        omitted) is a straight edge. See the module docstring for the arc
+        geometry.
+
+    Raises
+    ------
+    GeometryError
+        Naming ``"loops:points"`` for non-finite or mis-shaped vertices, one
+        vertex, two vertices without an arc edge, a zero-length edge
+        (repeated consecutive vertex) or zero area; ``"loops:bulges"`` for
+        non-finite bulges or a count different from the vertices'.
+    """
+
+    __slots__ = ("_area", "_bbox", "_bulges", "_edges", "_points")
+
+    def __init__(self, points, bulges=None):
+        try:
+            p = np.array(points, dtype=float)
+        except (TypeError, ValueError):
+            raise GeometryError("must be an array of numbers", "loops:points") from None
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise GeometryError(f"must have shape (k, 2) (got {p.shape})", "loops:points")
+        if not np.all(np.isfinite(p)):
+            raise GeometryError("must be finite (NaN or infinity found)", "loops:points")
+        k = len(p)
+        if bulges is None:
+            bu = np.zeros(k)
+        else:
+            try:
+                bu = np.array(bulges, dtype=float)
+            except (TypeError, ValueError):
+                raise GeometryError("must be an array of numbers", "loops:bulges") from None
+            if bu.ndim != 1:
+                raise GeometryError(f"must have shape (k,) (got {bu.shape})", "loops:bulges")
+            if len(bu) != k:
+                raise GeometryError(
+                    f"needs one bulge per vertex ({k} vertices, {len(bu)} bulges)",
+                    "loops:bulges")
+            if not np.all(np.isfinite(bu)):
+                raise GeometryError("must be finite (NaN or infinity found)", "loops:bulges")
+        # a bulge this small is a straight edge: its sagitta is below any band
+        bu[np.abs(bu) <= TOL.zero] = 0.0
+        if k < 2:
+            raise GeometryError(f"a loop needs at least 2 vertices (got {k})", "loops:points")
+        if k == 2 and not np.any(bu != 0):
+            raise GeometryError(
+                "a loop of straight edges needs at least 3 vertices (got 2)", "loops:points")
+        d = np.roll(p, -1, axis=0) - p
+        chord = np.hypot(d[:, 0], d[:, 1])
+        size = float(np.max(np.ptp(p, axis=0)))
+        bad = np.flatnonzero(chord <= TOL.zero * size)
+        if len(bad):
+            i = int(bad[0])
+            raise GeometryError(
+                f"zero-length edge: vertex {i} and vertex {(i + 1) % k} coincide "
+                f"({p[i].tolist()})", "loops:points")
+        self._points = _readonly(p)
+        self._bulges = _readonly(bu)
+        self._edges: Edges | None = None
+        self._bbox: tuple[float, float, float, float] | None = None
+        self._area: float | None = None
+        u0, u1, v0, v1 = self.bbox
+        size = max(u1 - u0, v1 - v0)
+        if abs(self.area) <= TOL.zero * size * size:
+            raise GeometryError(
+                f"loop has zero area (area {self.area!r}, size {size!r})", "loops:points")
+
+    # basic properties ----------------------------------------------------
+    @property
+    def points(self) -> np.ndarray:
+        """``(k, 2)`` vertices (read-only)."""
+        return self._points
+
+    @property
+    def bulges(self) -> np.ndarray:
+        """``(k,)`` bulges (read-only); 0 for straight edges."""
+        return self._bulges
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def __repr__(self) -> str:
+        arcs = int(np.count_nonzero(self._bulges))
+        return f"Loop({len(self)} vertices, {arcs} arcs, area={self.area:.6g})"
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Loop):
+            return NotImplemented
+        return (np.array_equal(self._points, other._points)
+                and np.array_equal(self._bulges, other._bulges))
+
+    def __hash__(self) -> int:
+        return hash((len(self), float(self._points.sum()), float(self._bulges.sum())))
+
+    @property
+    def has_arcs(self) -> bool:
+        """True when some edge is a circular arc."""
+        return bool(np.any(self._bulges != 0))
+
+    # geometry ------------------------------------------------------------
+    def edge_arrays(self) -> Edges:
+        """Edge arrays ``a, b, bulge, center, radius`` (computed once, cached)."""
+        if self._edges is None:
+            a = self._points
+            b = np.roll(a, -1, axis=0)
+            bu = self._bulges
+            d = b - a
+            c = np.hypot(d[:, 0], d[:, 1])
+            arc = bu != 0
+            normal = np.stack([d[:, 1], -d[:, 0]], axis=1) / c[:, None]
+            center = np.full_like(a, np.nan)
+            radius = np.zeros(len(a))
+            ba, ca = bu[arc], c[arc]
+            h = 0.25 * ca * (ba - 1.0 / ba)
+            center[arc] = 0.5 * (a[arc] + b[arc]) + h[:, None] * normal[arc]
+            radius[arc] = 0.25 * ca * (np.abs(ba) + 1.0 / np.abs(ba))
+            self._edges = Edges(_readonly(a), _readonly(b), _readonly(bu),
+                                _readonly(center), _readonly(radius))
+        return self._edges
+
+    @property
+    def area(self) -> float:
+        """Signed area, exact: shoelace on the vertices plus each arc's segment.
+
+        Positive for a counter-clockwise loop.
+        """
+        if self._area is None:
+            a = self._points
+            b = np.roll(a, -1, axis=0)
+            shoelace = 0.5 * float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+            chord = np.hypot(*(b - a).T)
+            segments = float(np.sum(np.sign(self._bulges) * _segment_area(chord, self._bulges)))
+            self._area = shoelace + segments
+        return self._area
+
+    @property
+    def bbox(self) -> tuple[float, float, float, float]:
+        """Exact bounding box ``(umin, umax, vmin, vmax)`` including arc bulges.
+
+        An arc adds each axis-extreme point of its circle that lies on it.
+        """
+        if self._bbox is None:
+            p = self._points
+            arc = self._bulges != 0
+            boxes = _arc_boxes(p[arc], np.roll(p, -1, axis=0)[arc], self._bulges[arc])
+            self._bbox = (float(min(p[:, 0].min(), boxes[:, 0].min(initial=np.inf))),
+                          float(max(p[:, 0].max(), boxes[:, 1].max(initial=-np.inf))),
+                          float(min(p[:, 1].min(), boxes[:, 2].min(initial=np.inf))),
+                          float(max(p[:, 1].max(), boxes[:, 3].max(initial=-np.inf))))
+        return self._bbox
+
+    # derived loops -------------------------------------------------------
+    def reversed(self) -> Loop:
+        """The same point set traversed in the opposite orientation."""
+        # new edge j is old edge k-2-j reversed: p[k-1-j] -> p[k-2-j], bulge -b
+        return Loop(self._points[::-1], -np.roll(self._bulges[::-1], -1))
+
+    def rolled(self, k: int) -> Loop:
+        """The same loop starting at vertex ``k``."""
+        k = int(k) % len(self)
+        return Loop(np.roll(self._points, -k, axis=0), np.roll(self._bulges, -k))
+
+    def polyline(self, max_angle: float, max_length: float | None = None) -> np.ndarray:
+        """A closed polyline through every vertex, arcs sampled.
+
+        Parameters
+        ----------
+        max_angle : float
+            No piece of an arc subtends more than this angle (radians, > 0).
+        max_length : float, optional
+            No piece (straight or arc) is longer than this.
+
+        Returns
+        -------
+        (m, 2) ndarray
+            The polyline's vertices, closing back to the first (which is not
+            repeated). The loop's vertices appear exactly, in order.
+        """
+        max_angle = float(max_angle)
+        if not (np.isfinite(max_angle) and max_angle > 0):
+            raise GeometryError(f"must be a finite angle > 0 (got {max_angle!r})", "max_angle")
+        a = self._points
+        b = np.roll(a, -1, axis=0)
+        bu = self._bulges
+        theta = 4.0 * np.arctan(bu)
+        d = b - a
+        c = np.hypot(d[:, 0], d[:, 1])
+        beta = np.abs(bu)
+        radius = np.zeros(len(a))             # 0 marks a straight edge here
+        is_arc = beta > 0
+        radius[is_arc] = 0.25 * c[is_arc] * (beta[is_arc] + 1.0 / beta[is_arc])
+        length = np.where(is_arc, np.abs(theta) * radius, c)
+        n = np.maximum(1, np.ceil(np.abs(theta) / max_angle - 1e-12)).astype(np.int64)
+        if max_length is not None:
+            max_length = float(max_length)
+            if not (np.isfinite(max_length) and max_length > 0):
+                raise GeometryError(
+                    f"must be a finite length > 0 (got {max_length!r})", "max_length")
+            n = np.maximum(n, np.ceil(length / max_length - 1e-12).astype(np.int64))
+        edge = np.repeat(np.arange(len(a)), n)
+        j = np.arange(len(edge)) - np.repeat(np.cumsum(n) - n, n)
+        frac = j / n[edge]
+        phi = theta[edge] * frac
+        # straight: A + frac d; arc: the chord from A to the point at sweep phi
+        # has length 2 r sin(|phi|/2) and direction rot(d/c, (phi - theta)/2)
+        arc = beta[edge] > 0
+        half = 0.5 * (phi - theta[edge])
+        cos_h, sin_h = np.cos(half), np.sin(half)
+        ux, uy = (d[edge] / c[edge, None]).T
+        sub = np.where(arc, 2.0 * radius[edge] * np.sin(0.5 * np.abs(phi)), frac * c[edge])
+        dirx = np.where(arc, ux * cos_h - uy * sin_h, ux)
+        diry = np.where(arc, ux * sin_h + uy * cos_h, uy)
+        out = a[edge] + sub[:, None] * np.stack([dirx, diry], axis=1)
+        out[j == 0] = a[edge[j == 0]]
+        return out
+
+    def winding(self, points, method: str = "crossing") -> np.ndarray:
+        """Winding number of this loop about ``points`` (see :func:`winding_number`)."""
+        return winding_number(points, self, method)
+
+
+# ---------------------------------------------------------------------------
+# gathered edges of several loops
+# ---------------------------------------------------------------------------
+class _EdgeSet:
+    """Edges of several loops, split into the arrays the kernels use.
+
+    All edges (as chords): ``ax, ay, bx, by, dxs, dys, ylo, yhi``; arcs only:
+    ``a_*``; straight edges only: ``l_*``.
+    """
+
+    def __init__(self, loops: Sequence[Loop]):
+        if loops:
+            es = [lp.edge_arrays() for lp in loops]
+            a = np.concatenate([e.a for e in es])
+            b = np.concatenate([e.b for e in es])
+            bu = np.concatenate([e.bulge for e in es])
+            center = np.concatenate([e.center for e in es])
+            radius = np.concatenate([e.radius for e in es])
+            boxes = np.array([lp.bbox for lp in loops])
+            self.bbox = (float(boxes[:, 0].min()), float(boxes[:, 1].max()),
+                         float(boxes[:, 2].min()), float(boxes[:, 3].max()))
+        else:
+            a = b = center = np.zeros((0, 2))
+            bu = radius = np.zeros(0)
+            self.bbox = (np.inf, -np.inf, np.inf, -np.inf)
+        self.m = len(a)
+        self.ax, self.ay = a[:, 0].copy(), a[:, 1].copy()
+        self.bx, self.by = b[:, 0].copy(), b[:, 1].copy()
+        dx, dy = self.bx - self.ax, self.by - self.ay
+        # crossing form: K' = se * cross(d, s - A), se = +1 for upward (and
+        # horizontal) edges, -1 for downward ones: an exact negation of K
+        se = np.where(dy >= 0, 1.0, -1.0)
+        self.dxs, self.dys = dx * se, dy * se
+        self.ylo, self.yhi = np.minimum(self.ay, self.by), np.maximum(self.ay, self.by)
+        arc = bu != 0
+        self.is_arc = arc
+        # -- arcs
+        ab = bu[arc]
+        self.a_ax, self.a_ay = self.ax[arc], self.ay[arc]
+        self.a_bx, self.a_by = self.bx[arc], self.by[arc]
+        self.a_dx, self.a_dy = dx[arc], dy[arc]
+        self.a_ccw = ab > 0
+        self.a_sgn = np.where(ab > 0, 1, -1).astype(np.int8)
+        # power of s with respect to the arc's circle: (s-A).(s-B) + K q
+        self.a_q = 0.5 * (ab - 1.0 / ab)
+        self.q = np.zeros(self.m)
+        self.q[arc] = self.a_q
+        self.ccw = bu > 0
+        # K == 0 (s on the chord's line): the crossing count treats s as moved
+        # by (+eps, +eps^2), where K has the sign of -d_y (or of d_x)
+        psign = np.where(self.a_dy != 0, -np.sign(self.a_dy), np.sign(self.a_dx))
+        self.a_tie = ab * psign < 0
+        chord = np.hypot(self.a_dx, self.a_dy)
+        self.a_cx, self.a_cy = center[arc, 0].copy(), center[arc, 1].copy()
+        self.a_r = radius[arc]
+        beta = np.abs(ab)
+        # radial projection on the arc iff f1 K - f2 power / (r + |s - c|) < 0
+        self.a_f1 = np.sign(ab) * (beta + 1.0 / beta)
+        self.a_f2 = chord * (beta - 1.0 / beta)
+        boxes = _arc_boxes(a[arc], b[arc], ab)
+        self.a_ylo, self.a_yhi = boxes[:, 2].copy(), boxes[:, 3].copy()
+        # -- straight edges
+        line = ~arc
+        self.l_ax, self.l_ay = self.ax[line], self.ay[line]
+        self.l_dx, self.l_dy = dx[line], dy[line]
+        self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
+        self.l_ylo, self.l_yhi = self.ylo[line], self.yhi[line]
+
+
+def _as_loops(loops) -> list[Loop]:
+    if isinstance(loops, Loop):
+        return [loops]
+    if isinstance(loops, Region):
+        return list(loops.loops)
+    try:
+        out = list(loops)
+    except TypeError:
+        raise GeometryError(
+            f"must be a Loop or a sequence of Loops (got {type(loops).__name__})",
+            "loops") from None
+    for lp in out:
+        if not isinstance(lp, Loop):
+            raise GeometryError(
+                f"must be a Loop or a sequence of Loops (got an item {type(lp).__name__})",
+                "loops")
+    return out
+
+
+def _in_box(p: np.ndarray, box, pad: float = 0.0) -> np.ndarray:
+    u0, u1, v0, v1 = box
+    return ((p[:, 0] >= u0 - pad) & (p[:, 0] <= u1 + pad)
+            & (p[:, 1] >= v0 - pad) & (p[:, 1] <= v1 + pad))
+
+
+# ---------------------------------------------------------------------------
+# blocking: every kernel sees (chunk of points) x (block of edges)
+# ---------------------------------------------------------------------------
+def _blocks(n: int, m: int) -> Iterator[tuple[slice, slice]]:
+    """Point chunks x edge blocks of at most about ``CHUNK_ELEMENTS`` elements."""
+    if n == 0 or m == 0:
+        return
+    per = min(n, max(_MIN_CHUNK_POINTS, CHUNK_ELEMENTS // m))
+    eb = max(1, CHUNK_ELEMENTS // per)
+    for i in range(0, n, per):
+        for j in range(0, m, eb):
+            yield slice(i, i + per), slice(j, j + eb)
+
+
+def _y_blocks(ys: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              pad: float = 0.0) -> Iterator[tuple[slice, np.ndarray]]:
+    """Like :func:`_blocks` for points sorted by v, keeping only the edges whose
+    v-extent ``[lo, hi]`` (padded) meets the chunk's v-extent."""
+    n, m = len(ys), len(lo)
+    if n == 0 or m == 0:
+        return
+    span = float(ys[-1] - ys[0])
+    # about how many edges a horizontal line meets, to size the chunks
+    est = float(np.minimum(1.0, (hi - lo + 2 * pad) / span).sum()) if span > 0 else m
+    per = min(n, max(_MIN_CHUNK_POINTS, int(CHUNK_ELEMENTS // (2.0 * est + 1.0))))
+    for i in range(0, n, per):
+        y0, y1 = ys[i], ys[min(i + per, n) - 1]
+        act = np.flatnonzero((lo - pad <= y1) & (hi + pad >= y0))
+        if len(act) == 0:
+            continue
+        eb = max(1, CHUNK_ELEMENTS // per)
+        for j in range(0, len(act), eb):
+            yield slice(i, i + per), act[j:j + eb]
+
+
+# ---------------------------------------------------------------------------
+# kernels: points (k, 1) columns px, py against an edge selection e
+# ---------------------------------------------------------------------------
+def _k_chords(px, py, es: _EdgeSet, e) -> np.ndarray:
+    """Signed crossings of the ray s + t (1, 0), t > 0, with chords ``e``."""
+    ay = es.ay[e]
+    k = es.dxs[e] * (py - ay)
+    k -= es.dys[e] * (px - es.ax[e])
+    # +1 upward crossing, -1 downward, 0 none (half-open in v, so a vertex is
+    # counted once); it counts where the edge passes right of s (K' > 0)
+    step = (ay <= py).view(np.int8) - (es.by[e] <= py).view(np.int8)
+    step *= k > 0
+    return step.sum(axis=1, dtype=np.int64)
+
+
+def _k_segments(px, py, es: _EdgeSet, e) -> np.ndarray:
+    """``sum sign(b) [s strictly inside the circular segment]`` over arcs ``e``."""
+    rx = px - es.a_ax[e]
+    ry = py - es.a_ay[e]
+    # the same K as the chord pass (up to an exact sign): consistent sides
+    k = es.a_dx[e] * ry - es.a_dy[e] * rx
+    side = np.where(k == 0, es.a_tie[e], (k < 0) == es.a_ccw[e])
+    power = rx * (px - es.a_bx[e]) + ry * (py - es.a_by[e]) + k * es.a_q[e]
+    inside = side & (power < 0)
+    return (inside.view(np.int8) * es.a_sgn[e]).sum(axis=1, dtype=np.int64)
+
+
+def _k_angle(px, py, es: _EdgeSet, e) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 15 over edges ``e``: the sum of chord angles, and the full turns arcs add."""
+    ax, ay = es.ax[e] - px, es.ay[e] - py
+    bx, by = es.bx[e] - px, es.by[e] - py
+    cr = ax * by - ay * bx
+    dt = ax * bx + ay * by
+    ang = np.arctan2(cr, dt)
+    total = ang.sum(axis=1)
+    turns = np.zeros(len(px), dtype=np.int64)
+    cols = np.flatnonzero(es.is_arc[e])
+    if len(cols):
+        # seen from inside its circle an arc sweeps D mod 2 pi (CCW), or
+        # -((-D) mod 2 pi) (CW): its chord's principal angle plus a turn when
+        # the signs disagree; dt + cr q is the power of s for the circle
+        ga, gc, gd = ang[:, cols], cr[:, cols], dt[:, cols]
+        inside = gd + gc * es.q[e][cols] < 0
+        up = es.ccw[e][cols]
+        plus = inside & up & (ga < 0)
+        minus = inside & ~up & (ga > 0)
+        turns += plus.sum(axis=1, dtype=np.int64) - minus.sum(axis=1, dtype=np.int64)
+    return total, turns
+
+
+def _k_line_dist2(px, py, es: _EdgeSet, e) -> np.ndarray:
+    """Squared distance to the nearest straight edge of ``e``."""
+    dx, dy = es.l_dx[e], es.l_dy[e]
+    rx = px - es.l_ax[e]
+    ry = py - es.l_ay[e]
+    t = (rx * dx + ry * dy) * es.l_inv[e]
+    np.clip(t, 0.0, 1.0, out=t)
+    ex = rx - t * dx
+    ey = ry - t * dy
+    return (ex * ex + ey * ey).min(axis=1)
+
+
+def _k_arc_dist(px, py, es: _EdgeSet, e) -> np.ndarray:
+    """Distance to the nearest arc of ``e``."""
+    rx = px - es.a_ax[e]
+    ry = py - es.a_ay[e]
+    sx = px - es.a_bx[e]
+    sy = py - es.a_by[e]
+    k = es.a_dx[e] * ry - es.a_dy[e] * rx
+    power = rx * sx + ry * sy + k * es.a_q[e]
+    denom = np.hypot(px - es.a_cx[e], py - es.a_cy[e])
+    denom += es.a_r[e]
+    power /= denom                      # = |s - c| - r, without cancellation
+    # the radial projection of s lies on the arc side of the chord
+    on_arc = es.a_f1[e] * k - es.a_f2[e] * power < 0
+    ends = np.sqrt(np.minimum(rx * rx + ry * ry, sx * sx + sy * sy))
+    return np.where(on_arc, np.abs(power), ends).min(axis=1)
+
+
+# ---------------------------------------------------------------------------
+# drivers
+# ---------------------------------------------------------------------------
+def _winding_crossing(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
+    order = np.argsort(p[:, 1])
+    ps = p[order]
+    ys = ps[:, 1]
+    w = np.zeros(len(p), dtype=np.int64)
+    for sl, e in _y_blocks(ys, es.ylo, es.yhi):
+        w[sl] += _k_chords(ps[sl, 0:1], ps[sl, 1:2], es, e)
+    # an arc adds sign(b) inside its circular segment, within its own box
+    for sl, e in _y_blocks(ys, es.a_ylo, es.a_yhi):
+        w[sl] += _k_segments(ps[sl, 0:1], ps[sl, 1:2], es, e)
+    out = np.empty_like(w)
+    out[order] = w
+    return out
+
+
+def _winding_angle(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
+    total = np.zeros(len(p))
+    turns = np.zeros(len(p), dtype=np.int64)
+    for sl, e in _blocks(len(p), es.m):
+        t, k = _k_angle(p[sl, 0:1], p[sl, 1:2], es, e)
+        total[sl] += t
+        turns[sl] += k
+    return np.rint(total / TWO_PI).astype(np.int64) + turns
+
+
+def _distance(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
+    """Exact distance to the nearest edge (all edges)."""
+    d2 = np.full(len(p), np.inf)
+    for sl, e in _blocks(len(p), len(es.l_ax)):
+        d2[sl] = np.minimum(d2[sl], _k_line_dist2(p[sl, 0:1], p[sl, 1:2], es, e))
+    d = np.sqrt(d2)
+    for sl, e in _blocks(len(p), len(es.a_ax)):
+        d[sl] = np.minimum(d[sl], _k_arc_dist(p[sl, 0:1], p[sl, 1:2], es, e))
+    return d
+
+
+def _near(p: np.ndarray, es: _EdgeSet, tol: float) -> np.ndarray:
+    """``distance to the nearest edge <= tol``, testing only edges near in v."""
+    order = np.argsort(p[:, 1])
+    ps = p[order]
+    ys = ps[:, 1]
+    d = np.full(len(p), np.inf)
+    for sl, e in _y_blocks(ys, es.l_ylo, es.l_yhi, tol):
+        d[sl] = np.minimum(d[sl], np.sqrt(_k_line_dist2(ps[sl, 0:1], ps[sl, 1:2], es, e)))
+    for sl, e in _y_blocks(ys, es.a_ylo, es.a_yhi, tol):
+        d[sl] = np.minimum(d[sl], _k_arc_dist(ps[sl, 0:1], ps[sl, 1:2], es, e))
+    out = np.empty(len(p), dtype=bool)
+    out[order] = d <= tol
+    return out
+
+
+def winding_number(points, loops, method: str = "crossing") -> np.ndarray:
+    """Total winding number of ``loops`` about each point, exact for arcs.
+
+    Parameters
+    ----------
+    points : (n, 2) array_like
+        Query points ``s`` (any leading shape ``S + (2,)``).
+    loops : Loop or sequence of Loop
+        The winding numbers of several loops add up.
+    method : {"crossing", "angle"}
+        ``"angle"`` is the paper's Eq. 15: the sum over edges of the angle
+        ``atan2((p_i - s) x (p_{i+1} - s), (p_i - s) . (p_{i+1} - s))``
+        divided by 2π and rounded, where an arc contributes its exact swept
+        angle (from inside its circle ``D mod 2π`` for a CCW arc,
+        ``-((-D) mod 2π)`` for a CW one, ``D`` the chord's angle; else the
+        chord's principal value). ``"crossing"`` (default, faster, no
+        trigonometry) counts signed crossings of a horizontal ray with the
+        edges and chords (half-open in v, so vertices count once), plus
+        ``sign(b)`` for each arc whose circular segment strictly contains
+        ``s``. Both give the same integer off the boundary.
+
+    Returns
+    -------
+    (n,) ndarray of int64
+        Winding numbers (shape ``S``). A point exactly *on* a boundary has no
+        winding number: the value returned there is one of the neighbouring
+        values, not a classification. Use :meth:`Region.contains`, which
+        tests the boundary band first.
+
+    Notes
+    -----
+    Work is done in blocks of at most ``CHUNK_ELEMENTS`` (points x edges)
+    elements. The crossing method sorts the points by v and, per chunk, only
+    looks at edges whose v-extent meets the chunk's.
+    """
+    p, shape = _as_points(points, "points")
+    es = _EdgeSet(_as_loops(loops))
+    if method not in ("crossing", "angle"):
+        raise GeometryError(f"must be 'crossing' or 'angle' (got {method!r})", "method")
+    out = np.zeros(len(p), dtype=np.int64)
+    if es.m:
+        # outside the exact bounding box every winding number is 0
+        sel = np.flatnonzero(_in_box(p, es.bbox))
+        kernel = _winding_crossing if method == "crossing" else _winding_angle
+        out[sel] = kernel(p[sel], es)
+    return out.reshape(shape)
+
+
+def boundary_distance(points, loops) -> np.ndarray:
+    """Distance in the parameter plane from each point to the nearest loop edge.
+
+    Parameters
+    ----------
+    points : (n, 2) array_like
+        Query points (any leading shape ``S + (2,)``).
+    loops : Loop or sequence of Loop
+
+    Returns
+    -------
+    (n,) ndarray
+        Distance to the nearest edge (shape ``S``): the segment distance for
+        straight edges; for arcs ``| |s - c| - r |`` when the radial
+        projection of ``s`` onto the circle lies on the arc (tested by the
+        side of the chord it falls on), else the distance to the nearer
+        endpoint. ``inf`` without edges.
+    """
+    p, shape = _as_points(points, "points")
+    es = _EdgeSet(_as_loops(loops))
+    return _distance(p, es).reshape(shape)
+
+
+# ---------------------------------------------------------------------------
+# sector, combination, substitution
+# ---------------------------------------------------------------------------
+def in_sector(points, center, p1, p5) -> np.ndarray:
+    """The paper's sector test (Eq. 16–17).
+
+    The sector has center ``c``, starts at ``p1`` and sweeps
+    counter-clockwise to the direction of ``p5``; its radius is
+    ``|p1 - c|``.
+
+    Parameters
+    ----------
+    points : (n, 2) array_like
+        Query points ``s`` (any leading shape ``S + (2,)``).
+    center, p1, p5 : (2,) array_like
+
+    Returns
+    -------
+    (n,) ndarray of bool
+        ``0 < beta1 < beta2`` and ``|s - c| < |p1 - c|``, with ``beta1`` the
+        counter-clockwise angle in ``[0, 2 pi)`` from ``p1 - c`` to ``s - c``
+        and ``beta2`` that from ``p1 - c`` to ``p5 - c``.
+    """
+    s, shape = _as_points(points, "points")
+    c = _as_point(center, "center")
+    v1 = _as_point(p1, "p1") - c
+    v5 = _as_point(p5, "p5") - c
+    r1 = float(np.hypot(*v1))
+    if r1 <= TOL.zero:
+        raise GeometryError("p1 coincides with the center (zero radius)", "p1")
+    if float(np.hypot(*v5)) <= TOL.zero:
+        raise GeometryError("p5 coincides with the center (no direction)", "p5")
+
+    def ccw_angle(v: np.ndarray) -> np.ndarray:
+        return np.mod(np.arctan2(v1[0] * v[..., 1] - v1[1] * v[..., 0],
+                                 v1[0] * v[..., 0] + v1[1] * v[..., 1]), TWO_PI)
+
+    vs = s - c
+    beta1 = ccw_angle(vs)
+    beta2 = ccw_angle(v5)
+    inside = (beta1 > 0) & (beta1 < beta2) & (np.hypot(vs[:, 0], vs[:, 1]) < r1)
+    return inside.reshape(shape)
+
+
+def _indicators(values, parameter: str) -> list[np.ndarray]:
+    if isinstance(values, np.ndarray):
+        values = np.atleast_2d(values)
+    out = []
+    for z in values:
+        a = np.asarray(z)
+        if a.dtype != bool:
+            if not np.issubdtype(a.dtype, np.number) or not np.all((a == 0) | (a == 1)):
+                raise GeometryError("indicator values must be 0 or 1 (or bool)", parameter)
+        out.append(a.astype(bool))
+    return out
+
+
+def combined_indicator(positive, negative=()) -> np.ndarray:
+    """Product indicator Π = ∏_k ζ_k ∏_l (1 − ζ_l) (Eq. 11–14).
+
+    Parameters
+    ----------
+    positive : sequence of (n,) array_like
+        Indicators ζ_k (bool or 0/1) of the positive entities; a 2-D array is
+        read as one indicator per row.
+    negative : sequence of (n,) array_like
+        Indicators ζ_l of the negative entities (holes).
+
+    Returns
+    -------
+    (n,) ndarray of int
+        1 where the point is in every positive entity and in no negative
+        one — interference — else 0.
+    """
+    pos = _indicators(positive, "positive")
+    neg = _indicators(negative, "negative")
+    if not pos and not neg:
+        raise GeometryError("needs at least one indicator", "positive")
+    try:
+        shape = np.broadcast_shapes(*(z.shape for z in pos + neg))
+    except ValueError:
+        raise GeometryError("indicator arrays have different shapes", "positive") from None
+    out = np.ones(shape, dtype=bool)
+    for z in pos:
+        out &= z
+    for z in neg:
+        out &= ~z
+    return out.astype(np.int64)
+
+
+def sine_substitution(lo, hi) -> tuple[np.ndarray | float, np.ndarray | float]:
+    """Coefficients of ``u = a + b sin(lambda)`` for ``lo <= u <= hi`` (Eq. 7).
+
+    Parameters
+    ----------
+    lo, hi : float or array_like
+        Bounds (broadcast), finite, ``lo < hi``.
+
+    Returns
+    -------
+    a, b : float or ndarray
+        ``a = (hi + lo) / 2``, ``b = (hi - lo) / 2``.
+    """
+    lo_a = np.asarray(lo, dtype=float)
+    hi_a = np.asarray(hi, dtype=float)
+    if not (np.all(np.isfinite(lo_a)) and np.all(np.isfinite(hi_a))):
+        raise GeometryError("range bounds must be finite", "range")
+    if not np.all(lo_a < hi_a):
+        raise GeometryError("range needs lo < hi", "range")
+    a = 0.5 * (hi_a + lo_a)
+    b = 0.5 * (hi_a - lo_a)
+    if a.ndim == 0:
+        return float(a), float(b)
+    return a, b
+
+
+def to_sine(u, lo, hi) -> np.ndarray:
+    """``lambda = arcsin((u - a) / b)`` in ``[-pi/2, pi/2]``, ``u`` clipped to the range."""
+    a, b = sine_substitution(lo, hi)
+    return np.arcsin(np.clip((np.asarray(u, dtype=float) - a) / b, -1.0, 1.0))
+
+
+def from_sine(lam, lo, hi) -> np.ndarray:
+    """``u = a + b sin(lambda)``."""
+    a, b = sine_substitution(lo, hi)
+    return a + b * np.sin(np.asarray(lam, dtype=float))
+
+
+# ---------------------------------------------------------------------------
+# Region
+# ---------------------------------------------------------------------------
+class Region:
+    """A region of the (u, v) plane: box constraints and/or loops.
+
+    Parameters
+    ----------
+    u_range, v_range : (2,) array_like, optional
+        ``(lo, hi)`` with finite ``lo < hi``; None leaves the direction
+        unbounded (by the ranges).
+    loops : sequence of Loop
+        Boundary loops, combined by the even-odd rule. Where both ranges and
+        loops are given the region is their intersection.
+
+    Raises
+    ------
+    GeometryError
+        Naming ``"uRange"`` / ``"vRange"`` for a bad range, ``"loops"`` for
+        something that is not a Loop.
+    """
+
+    __slots__ = ("_edges", "_loops", "_u", "_v")
+
+    def __init__(self, u_range=None, v_range=None, loops: Iterable[Loop] = ()):
+        self._u = _as_range(u_range, "uRange")
+        self._v = _as_range(v_range, "vRange")
+        self._loops = tuple(_as_loops(loops))
+        self._edges: _EdgeSet | None = None
+
+    @classmethod
+    def from_arrays(cls, points, counts, bulges=None, u_range=None, v_range=None) -> Region:
+        """Build from the scene contract's flat loop arrays.
+
+        Parameters
+        ----------
+        points : (N, 2) array_like
+            ``loops:points``, every loop's vertices in turn.
+        counts : (L,) array_like of int
+            ``loops:counts``, positive vertex counts summing to ``N``.
+        bulges : (N,) array_like, optional
+            ``loops:bulges``, one per vertex.
+        u_range, v_range : (2,) array_like, optional
+        """
+        try:
+            p = np.array(points, dtype=float)
+        except (TypeError, ValueError):
+            raise GeometryError("must be an array of numbers", "loops:points") from None
+        if p.size == 0:
+            p = p.reshape(0, 2)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise GeometryError(f"must have shape (N, 2) (got {p.shape})", "loops:points")
+        if not np.all(np.isfinite(p)):
+            raise GeometryError("must be finite (NaN or infinity found)", "loops:points")
+        c = np.asarray(counts)
+        if c.ndim != 1:
+            raise GeometryError(f"must have shape (L,) (got {c.shape})", "loops:counts")
+        if c.size and (c.dtype == bool or not np.issubdtype(c.dtype, np.number)):
+            raise GeometryError("must be integers", "loops:counts")
+        cf = c.astype(float)
+        if not np.all(np.isfinite(cf)) or not np.all(cf == np.round(cf)):
+            raise GeometryError(f"must be integers (got {c.tolist()})", "loops:counts")
+        c = cf.astype(np.int64)
+        if np.any(c <= 0):
+            raise GeometryError(f"must be positive (got {c.tolist()})", "loops:counts")
+        if int(c.sum()) != len(p):
+            raise GeometryError(
+                f"must sum to the number of points ({int(c.sum())} != {len(p)})",
+                "loops:counts")
+        if bulges is not None:
+            try:
+                b = np.array(bulges, dtype=float)
+            except (TypeError, ValueError):
+                raise GeometryError("must be an array of numbers", "loops:bulges") from None
+            if b.ndim != 1 or len(b) != len(p):
+                raise GeometryError(
+                    f"needs one bulge per point ({len(p)} points, shape {b.shape})",
+                    "loops:bulges")
+        else:
+            b = np.zeros(len(p))
+        starts = np.cumsum(c) - c
+        loops = []
+        for i, (s0, k) in enumerate(zip(starts.tolist(), c.tolist(), strict=True)):
+            try:
+                loops.append(Loop(p[s0:s0 + k], b[s0:s0 + k]))
+            except GeometryError as exc:
+                raise GeometryError(f"loop {i}: {exc.message}", exc.parameter) from None
+        return cls(u_range, v_range, loops)
+
+    # properties ------------------------------------------------------------
+    @property
+    def u_range(self) -> tuple[float, float] | None:
+        """``(lo, hi)`` or None."""
+        return self._u
+
+    @property
+    def v_range(self) -> tuple[float, float] | None:
+        """``(lo, hi)`` or None."""
+        return self._v
+
+    @property
+    def loops(self) -> tuple[Loop, ...]:
+        """The boundary loops."""
+        return self._loops
+
+    @property
+    def has_loops(self) -> bool:
+        """True for the paper's Type II (boundary loops)."""
+        return bool(self._loops)
+
+    def __repr__(self) -> str:
+        return (f"Region(u_range={self._u}, v_range={self._v}, "
+                f"loops={len(self._loops)})")
+
+    def _edge_set(self) -> _EdgeSet:
+        if self._edges is None:
+            self._edges = _EdgeSet(self._loops)
+        return self._edges
+
+    def bbox(self) -> tuple[float, float, float, float]:
+        """Tightest known rectangle ``(u0, u1, v0, v1)`` containing the region.
+
+        The ranges intersected with the loops' exact bounding box; ``±inf``
+        on an unbounded side. ``u0 > u1`` (or ``v0 > v1``) when the ranges and
+        the loops do not overlap, i.e. the region is empty.
+        """
+        u0, u1 = self._u if self._u is not None else (-np.inf, np.inf)
+        v0, v1 = self._v if self._v is not None else (-np.inf, np.inf)
+        if self._loops:
+            lu0, lu1, lv0, lv1 = self._edge_set().bbox
+            u0, u1, v0, v1 = max(u0, lu0), min(u1, lu1), max(v0, lv0), min(v1, lv1)
+        return float(u0), float(u1), float(v0), float(v1)
+
+    # queries ---------------------------------------------------------------
+    def _rect_signed_distance(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance to the range rectangle (< 0 inside); -inf without ranges."""
+        n = len(p)
+        if self._u is None and self._v is None:
+            return np.full(n, -np.inf)
+        out_sq = np.zeros(n)
+        inner = np.full(n, np.inf)
+        for rng, x in ((self._u, p[:, 0]), (self._v, p[:, 1])):
+            if rng is None:
+                continue
+            lo, hi = rng
+            below, above = lo - x, x - hi
+            gap = np.maximum(np.maximum(below, above), 0.0)
+            out_sq += gap * gap
+            inner = np.minimum(inner, np.minimum(-below, -above))
+        return np.where(out_sq > 0, np.sqrt(out_sq), -np.maximum(inner, 0.0))
+
+    def winding(self, uv, method: str = "crossing") -> np.ndarray:
+        """Total winding number of the region's loops about ``uv`` ``(n, 2)`` -> ``(n,)``."""
+        return winding_number(uv, self._loops, method)
+
+    def boundary_distance(self, uv) -> np.ndarray:
+        """Distance from ``uv`` ``(n, 2)`` to the nearest constraint boundary ``(n,)``.
+
+        The nearer of any loop edge and the range rectangle's sides (the
+        rectangle's perimeter; the two lines ``u = lo``, ``u = hi`` when only
+        ``u_range`` is given). This is the distance to the region's boundary
+        wherever the constraints do not cut each other off, and never more
+        than it. ``inf`` for the unbounded plane.
+        """
+        p, shape = _as_points(uv, "uv")
+        d = np.abs(self._rect_signed_distance(p))
+        if self._loops:
+            d = np.minimum(d, _distance(p, self._edge_set()))
+        return d.reshape(shape)
+
+    def contains(self, uv, boundary: str = "closed", tol: float = TOL.param) -> np.ndarray:
+        """Classify points as in the region, boundary band first.
+
+        Parameters
+        ----------
+        uv : (n, 2) array_like
+            Points of the parameter plane (any leading shape ``S + (2,)``).
+        boundary : {"closed", "open"}
+            Whether points within ``tol`` of the boundary are inside
+            (``"closed"``, positive entities) or outside (``"open"``, negative
+            entities). See the module docstring.
+        tol : float
+            Width of the boundary band.
+
+        Returns
+        -------
+        (n,) ndarray of bool
+            Shape ``S``.
+        """
+        if boundary not in ("closed", "open"):
+            raise GeometryError(f"must be 'closed' or 'open' (got {boundary!r})", "boundary")
+        tol = float(tol)
+        if not (np.isfinite(tol) and tol >= 0):
+            raise GeometryError(f"must be a finite number >= 0 (got {tol!r})", "tol")
+        closed = boundary == "closed"
+        p, shape = _as_points(uv, "uv")
+        sd = self._rect_signed_distance(p)
+        ok = sd <= tol if closed else sd < -tol
+        if self._loops:
+            es = self._edge_set()
+            # beyond the loops' box padded by tol: outside every loop, off the band
+            sel = np.flatnonzero(ok & _in_box(p, es.bbox, tol))
+            ps = p[sel]
+            on = _near(ps, es, tol)
+            odd = (_winding_crossing(ps, es) & 1).astype(bool)
+            ok[:] = False
+            ok[sel] = np.where(on, closed, odd)
+        return ok.reshape(shape)
