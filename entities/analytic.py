@@ -14,12 +14,10 @@ from abc import abstractmethod
 import numpy as np
 
 from .errors import GeometryError
-from .surface import TWO_PI, Surface, positive, trig_range
+from .surface import DOMAIN_SLACK, TWO_PI, Surface, positive, trig_range
 
 __all__ = ["Catenoid", "Cone", "Cylinder", "Plane", "Sphere", "Torus"]
 
-# Slack allowed when a region touches a domain limit (sphere poles, cone apex).
-_DOMAIN_SLACK = 1e-9
 
 
 def _stack(*cols) -> np.ndarray:
@@ -163,7 +161,7 @@ class Cone(_Axisymmetric):
         super().check_rect(rect)
         v0, v1 = float(rect[2]), float(rect[3])
         rmin = min(self.radius_at(v0), self.radius_at(v1))
-        if rmin < -_DOMAIN_SLACK * max(1.0, self.radius):
+        if rmin < -DOMAIN_SLACK * max(1.0, self.radius):
             raise GeometryError(
                 f"cone radius r0 + v tan(halfAngle) becomes negative ({rmin:.6g}) inside "
                 f"v in [{v0:.6g}, {v1:.6g}]; the apex is at v = {-self.radius / self.slope:.6g}",
@@ -205,13 +203,8 @@ class Sphere(_Axisymmetric):
         R = self.radius
         return trig_range(R * c, R * dz, s0, s1)
 
-    def check_rect(self, rect):
-        super().check_rect(rect)
-        v0, v1 = float(rect[2]), float(rect[3])
-        if v0 < -np.pi / 2 - _DOMAIN_SLACK or v1 > np.pi / 2 + _DOMAIN_SLACK:
-            raise GeometryError(
-                f"sphere latitude v must stay within [-pi/2, pi/2] (got [{v0:.6g}, {v1:.6g}])",
-                "vRange")
+    def domain(self):
+        return (None, (-np.pi / 2, np.pi / 2))
 
     def _key(self):
         return (self.radius,)

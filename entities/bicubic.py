@@ -35,7 +35,6 @@ _BERNSTEIN_INV = np.array([[1.0, 0.0, 0.0, 0.0],
                            [1.0, 1.0, 1.0, 1.0]])
 BASES = ("hermite", "bezier")
 
-_DOMAIN_SLACK = 1e-9
 _ROUND = 64.0 * np.finfo(float).eps
 _I = np.arange(4)
 # Binomials C(i, a) at [a, i] and the mask a <= i of the reparametrization.
@@ -71,13 +70,13 @@ def _basis_token(basis) -> str:
 
 
 def _powers(x: np.ndarray, order: int) -> list[np.ndarray]:
-    """``[1 x x^2 x^3]`` and its derivatives up to ``order``, each ``(n, 4)``."""
+    """``[1 x x^2 x^3]`` and its derivatives up to ``order``, each ``(4, n)``."""
     one, zero = np.ones_like(x), np.zeros_like(x)
-    out = [np.column_stack([one, x, x * x, x * x * x])]
+    out = [np.stack([one, x, x * x, x * x * x])]
     if order >= 1:
-        out.append(np.column_stack([zero, one, 2.0 * x, 3.0 * x * x]))
+        out.append(np.stack([zero, one, 2.0 * x, 3.0 * x * x]))
     if order >= 2:
-        out.append(np.column_stack([zero, zero, 2.0 * one, 6.0 * x]))
+        out.append(np.stack([zero, zero, 2.0 * one, 6.0 * x]))
     return out
 
 
@@ -134,18 +133,23 @@ class Bicubic(Surface):
         return np.einsum("ai,ijc,bj->abc", b, self.coefficients, b)
 
     def _evaluate(self, u, v, order):
-        K = self.coefficients
+        # Contract u first with one (12, 4) @ (4, n) product per u-derivative,
+        # then v by four broadcast multiply-adds; (.., n) layouts keep both fast.
+        Kt = self.coefficients.reshape(4, 12).T
         U = _powers(u, order)
         V = _powers(v, order)
+        UK = [(Kt @ a).reshape(4, 3, -1) for a in U]
 
-        def ev(a, b):
-            return np.einsum("ni,ijc,nj->nc", a, K, b)
+        def ev(i, j):
+            a, b = UK[i], V[j]
+            return np.ascontiguousarray((a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+                                         + a[3] * b[3]).T)
 
-        out = [ev(U[0], V[0])]
+        out = [ev(0, 0)]
         if order >= 1:
-            out += [ev(U[1], V[0]), ev(U[0], V[1])]
+            out += [ev(1, 0), ev(0, 1)]
         if order >= 2:
-            out += [ev(U[2], V[0]), ev(U[1], V[1]), ev(U[0], V[2])]
+            out += [ev(2, 0), ev(1, 1), ev(0, 2)]
         return out
 
     def extent(self, directions, rects):
@@ -174,15 +178,8 @@ class Bicubic(Surface):
         slack = _ROUND * mag.reshape(n, 16, -1).max(axis=1)
         return net.min(axis=1) - slack, net.max(axis=1) + slack
 
-    def check_rect(self, rect):
-        super().check_rect(rect)
-        u0, u1, v0, v1 = (float(x) for x in rect)
-        s = _DOMAIN_SLACK
-        if not (-s <= u0 and u1 <= 1 + s and -s <= v0 and v1 <= 1 + s):
-            name = "uRange" if not (-s <= u0 and u1 <= 1 + s) else "vRange"
-            raise GeometryError(
-                f"a bicubic patch is defined on [0, 1]^2 (got u in [{u0:.6g}, {u1:.6g}], "
-                f"v in [{v0:.6g}, {v1:.6g}])", name)
+    def domain(self):
+        return ((0.0, 1.0), (0.0, 1.0))
 
     def _key(self):
         return (self.control_points, self.basis)

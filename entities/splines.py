@@ -19,8 +19,6 @@ from .surface import TWO_PI, Surface, as_rects, finite_array, trig_range
 
 __all__ = ["Revolution", "Ruled", "piecewise_cubic_range"]
 
-# Slack allowed when a region touches the end of the spline's samples.
-_DOMAIN_SLACK = 1e-9
 # Upper bound on (query, piece) pairs processed at once by piecewise_cubic_range.
 _CHUNK = 1 << 18
 # Rounding allowance of an extent, in units of eps times the magnitude of the
@@ -278,15 +276,8 @@ class Revolution(Surface):
                                        weight_errors=err.reshape(-1, 2))
         return mn.reshape(n, k, 2).min(-1), mx.reshape(n, k, 2).max(-1)
 
-    def check_rect(self, rect):
-        super().check_rect(rect)
-        v0, v1 = float(rect[2]), float(rect[3])
-        a, b = self.default_v_range
-        slack = _DOMAIN_SLACK * max(1.0, b - a)
-        if not (a - slack <= v0 and v1 <= b + slack):
-            raise GeometryError(
-                f"v range [{v0:.6g}, {v1:.6g}] leaves the profile samples' range "
-                f"[{a:.6g}, {b:.6g}]", "vRange")
+    def domain(self):
+        return (None, self.default_v_range)
 
     def _key(self):
         return (self.profile_params, self.profile)
@@ -352,15 +343,8 @@ class Ruled(Surface):
         mn, mx = piecewise_cubic_range(sp.c, sp.x, lo.ravel(), hi.ravel(), w.reshape(-1, 6))
         return mn.reshape(n, k, 2).min(-1), mx.reshape(n, k, 2).max(-1)
 
-    def check_rect(self, rect):
-        super().check_rect(rect)
-        u0, u1 = float(rect[0]), float(rect[1])
-        a, b = self.default_u_range
-        slack = _DOMAIN_SLACK * max(1.0, b - a)
-        if not (a - slack <= u0 and u1 <= b + slack):
-            raise GeometryError(
-                f"u range [{u0:.6g}, {u1:.6g}] leaves the ruled samples' range "
-                f"[{a:.6g}, {b:.6g}]", "uRange")
+    def domain(self):
+        return (self.default_u_range, None)
 
     def _key(self):
         return (self.ruled_params, self.directrix, self.director)

@@ -27,6 +27,8 @@ __all__ = [
 ]
 
 TWO_PI = 2.0 * np.pi
+#: Relative slack allowed when a region touches a domain limit.
+DOMAIN_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -185,20 +187,34 @@ class Surface(ABC):
         return lo + t, hi + t
 
     # parameter domain --------------------------------------------------------
+    def domain(self) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+        """Limits of u and of v where the parametrization is valid (None: any).
+
+        The sphere's latitude, a spline's sample range, a patch's unit square.
+        """
+        return (None, None)
+
     def check_rect(self, rect) -> None:
         """Raise :class:`GeometryError` if a region's bounding rectangle leaves
         the surface's valid domain.
 
-        The base check: along a periodic direction a region may not span more
-        than one period (it would cover part of the surface twice).
-        Subclasses extend it with their own domain limits.
+        Along a periodic direction a region may not span more than one period
+        (it would cover part of the surface twice); elsewhere it must stay
+        within :meth:`domain` (to a relative slack of 1e-9). Subclasses
+        extend it with limits of their own.
         """
         u0, u1, v0, v1 = (float(x) for x in rect)
-        for name, (lo, hi), period in (("uRange", (u0, u1), self.periods[0]),
-                                       ("vRange", (v0, v1), self.periods[1])):
+        for name, (lo, hi), period, dom in zip(("uRange", "vRange"), ((u0, u1), (v0, v1)),
+                                               self.periods, self.domain(), strict=True):
             if period is not None and hi - lo > period * (1 + 1e-12) + 1e-12:
                 raise GeometryError(
                     f"region spans {hi - lo:.12g}, more than one period ({period:.12g})", name)
+            if dom is not None:
+                slack = DOMAIN_SLACK * max(1.0, dom[1] - dom[0])
+                if lo < dom[0] - slack or hi > dom[1] + slack:
+                    raise GeometryError(
+                        f"[{lo:.6g}, {hi:.6g}] leaves the {self.kind}'s domain "
+                        f"[{dom[0]:.6g}, {dom[1]:.6g}]", name)
 
     # identity ----------------------------------------------------------------
     @abstractmethod
