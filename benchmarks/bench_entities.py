@@ -4,7 +4,8 @@
   derivatives, for every surface kind;
 - the point-in-region indicator on 10^6 points against a 100-edge loop
   (straight edges, and half of them arcs), by both winding-number methods;
-- exact boxes of 10^4 parameter sub-rectangles in a rotated pose.
+- exact boxes of 10^4 parameter sub-rectangles in a rotated pose;
+- tessellating the bundled sample solids at chordal tolerance 1e-3.
 
 Run: python benchmarks/bench_entities.py [--points N] [--repeat R]
 """
@@ -77,16 +78,16 @@ def main() -> None:
         print(f"{name:20s} {t1:12.3f} {t2:12.3f} {n / t2 / 1e6:12.2f}")
 
     pts = rng.uniform(-1.1, 1.1, (n, 2))
-    print(f"\n{'indicator, 100-edge loop':34s} {'time [s]':>10s} {'Mpts/s':>8s}")
+    print(f"\n{'indicator, 100-edge loop':40s} {'time [s]':>10s} {'Mpts/s':>8s}")
     for arcs in (False, True):
         loop = star_loop(100, arcs)
         region = Region(loops=[loop])
         label = "50 arcs" if arcs else "straight"
         for method in ("crossing", "angle"):
             t = best_of(lambda lp=loop, m=method: winding_number(pts, lp, method=m), rep)
-            print(f"winding number, {method:8s} {label:9s} {t:10.3f} {n / t / 1e6:8.2f}")
+            print(f"{'winding number, ' + method + ', ' + label:40s} {t:10.3f} {n / t / 1e6:8.2f}")
         t = best_of(lambda r=region: r.contains(pts), rep)
-        print(f"Region.contains (+ boundary)  {label:9s}{t:10.3f} {n / t / 1e6:8.2f}")
+        print(f"{'Region.contains (band + parity), ' + label:40s} {t:10.3f} {n / t / 1e6:8.2f}")
 
     pose = Transform.from_rotvec([0.3, -0.2, 0.9], [1, 2, 3])
     k = 10_000
@@ -97,6 +98,14 @@ def main() -> None:
     for name, s in surfaces().items():
         t = best_of(lambda s=s: s.box(rects, pose), rep)
         print(f"{name:28s} {1e3 * t:10.2f}")
+
+    from samples.shapes import sample_solids
+
+    print(f"\n{'tessellation at 1e-3':20s} {'faces':>8s} {'time [ms]':>10s}")
+    for solid, _ in sample_solids():
+        mesh = solid.tessellate(1e-3)
+        t = best_of(lambda s=solid: s.tessellate(1e-3), rep)
+        print(f"{solid.name.rsplit('/', 1)[-1]:20s} {len(mesh.faces):8d} {1e3 * t:10.1f}")
 
 
 if __name__ == "__main__":
