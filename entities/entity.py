@@ -93,7 +93,8 @@ class Entity:
             self.region = Region() if region is None else region
             self.rect = self._resolve_rect()
             surface.check_rect(self.rect)
-            self._test_region = self._containment_region()
+            #: The region actually tested (see :meth:`_containment_region`).
+            self.effective_region = self._containment_region()
 
     # construction helpers ------------------------------------------------------
     @staticmethod
@@ -203,17 +204,17 @@ class Entity:
         if boundary is None:
             boundary = "open" if self.is_negative else "closed"
         uv = self.wrap(uv)
-        inside = self._test_region.contains(uv, boundary=boundary, tol=tol)
+        inside = self.effective_region.contains(uv, boundary=boundary, tol=tol)
         # A point just below the lower seam wraps to just below the upper end:
         # test that image one period down as well.
         for axis in (0, 1):
             period = self.surface.periods[axis]
-            if period is not None and self._test_region.bbox()[2 * axis] > -np.inf:
+            if period is not None and self.effective_region.bbox()[2 * axis] > -np.inf:
                 shifted = uv.copy()
                 shifted[:, axis] -= period
                 near = shifted[:, axis] >= self.rect[2 * axis] - 2 * tol
                 if near.any():
-                    inside[near] |= self._test_region.contains(shifted[near], boundary, tol)
+                    inside[near] |= self.effective_region.contains(shifted[near], boundary, tol)
         return inside
 
     def indicator(self, uv, tol: float = TOL.param) -> np.ndarray:

@@ -14,6 +14,8 @@ a watertight mesh.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import triangle as tr
 import trimesh
@@ -111,7 +113,7 @@ def _boundary_pslg(entity: Entity, holes, scale, jac, tolerance):
     def loop_polylines(ent: Entity):
         for loop in ent.region.loops:
             # Arc sagitta in 3D ~ jac * rho * (1 - cos(phi / 2)) <= tolerance / 2.
-            rho = np.max(loop.edge_arrays()[4], initial=0.0) if loop.bulges.any() else 0.0
+            rho = np.max(loop.edge_arrays().radius, initial=0.0)
             j = max(jac.max(), 1e-300)
             if rho > 0:
                 c = 1.0 - tolerance / (2.0 * j * rho)
@@ -122,28 +124,25 @@ def _boundary_pslg(entity: Entity, holes, scale, jac, tolerance):
 
     for poly in loop_polylines(entity):
         add_polyline(poly, True)
+    # A hole may be authored a period away from its host's rect: add every
+    # periodic image that meets the rect.
+    images = [(0.0,) if p is None else (-p, 0.0, p) for p in entity.surface.periods]
     for hole in holes:
-        shifts = [0.0]
-        period = entity.surface.periods[0]
-        if period is not None:
-            shifts = [-period, 0.0, period]
         hu0, hu1, hv0, hv1 = hole.rect
-        for du in shifts:
-            if hu1 + du < u0 or hu0 + du > u1:
+        for du, dv in itertools.product(*images):
+            if hu1 + du < u0 or hu0 + du > u1 or hv1 + dv < v0 or hv0 + dv > v1:
                 continue
-            off = np.array([du, 0.0])
+            off = np.array([du, dv])
             for poly in loop_polylines(hole):
                 add_polyline(poly + off, True)
-            reg = hole._test_region
+            reg = hole.effective_region
             for axis, rng in ((0, reg.u_range), (1, reg.v_range)):
-                if rng is None:
-                    continue
-                for val in rng:
+                for val in () if rng is None else rng:
                     if axis == 0:
-                        seg = np.array([[val + du, max(v0, hv0)], [val + du, min(v1, hv1)]])
+                        seg = [[val + du, max(v0, hv0 + dv)], [val + du, min(v1, hv1 + dv)]]
                     else:
-                        seg = np.array([[max(u0, hu0 + du), val], [min(u1, hu1 + du), val]])
-                    add_polyline(seg, False)
+                        seg = [[max(u0, hu0 + du), val + dv], [min(u1, hu1 + du), val + dv]]
+                    add_polyline(np.array(seg), False)
     points, segments, start = [], [], 0
     for ring, closed in rings:
         n = len(ring)
@@ -182,7 +181,8 @@ def tessellate_entity(entity: Entity, tolerance: float, holes=(),
     entity : Entity
     tolerance : float
         Chordal tolerance (stage units): every triangle is within it of the
-        surface at its centroid and edge midpoints.
+        surface at ten barycentric points (centroid, edge midpoints and six
+        more), a check that bounds the true deviation closely.
     holes : sequence of Entity
         Negative entities cut in ``entity``.
     transform : Transform, optional
@@ -253,7 +253,7 @@ def _interior_grid(entity: Entity, holes, h: np.ndarray) -> np.ndarray:
     keep = entity.material(g, holes).astype(bool)
     margin = 0.25 * min((u1 - u0) / nu, (v1 - v0) / nv)
     for ent in (entity, *holes):
-        keep &= ent._test_region.boundary_distance(ent.wrap(g)) > margin
+        keep &= ent.effective_region.boundary_distance(ent.wrap(g)) > margin
     return g[keep]
 
 
@@ -325,6 +325,8 @@ def _stitch(vert_list, face_list, tolerance: float) -> tuple[np.ndarray, np.ndar
             continue
         d = b[k] - a[k]
         L2 = d @ d
+        if L2 <= (1e-12 * scale) ** 2:        # collapsed edge (pole, apex): welded below
+            continue
         t = ((V[c] - a[k]) @ d) / L2
         dist = np.linalg.norm(V[c] - (a[k] + t[:, None] * d), axis=1)
         ok = (dist <= snap) & (t > -1e-12) & (t < 1 + 1e-12)

@@ -8,12 +8,17 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from entities import (
+    Bicubic,
+    Catenoid,
+    Cone,
     Cylinder,
     Entity,
     GeometryError,
     Loop,
     Plane,
     Region,
+    Revolution,
+    Ruled,
     Solid,
     Sphere,
     Torus,
@@ -227,6 +232,8 @@ def test_boundaries_are_material():
 
 
 def _entity_cases():
+    t = np.linspace(0.0, 2.0, 7)
+    rng = np.random.default_rng(11)
     loops = [Loop([[0.2, -0.5], [1.5, -0.4], [1.2, 0.8], [0.5, 0.3]], [0.0, 0.4, -0.3, 0.0])]
     return {
         "plane loops": Entity(Plane(), Region(loops=[circle_loop(1.0, (0.5, 0.2))])),
@@ -234,13 +241,21 @@ def _entity_cases():
         "sphere cap": Entity(Sphere(1.0), Region(v_range=(0.3, np.pi / 2))),
         "torus patch": Entity(Torus(2.0, 0.6), Region(u_range=(-1, 2), v_range=(4.0, 6.0))),
         "plate": box_solid("B", (1, 2, 3)).positives[0],
+        "catenoid band": Entity(Catenoid(0.5), Region(v_range=(-1.0, 0.8))),
+        "cone window": Entity(Cone(1.0, 0.3), Region(loops=loops)),
+        "revolution": Entity(Revolution(t, np.column_stack([1.2 + 0.4 * np.sin(2 * t), t]))),
+        "ruled": Entity(Ruled(t, np.column_stack([np.cos(t), np.sin(t), 0.3 * t]),
+                              np.column_stack([0.2 * t, np.ones_like(t), 1 + 0 * t])),
+                        Region(v_range=(-0.5, 1.0))),
+        "bezier": Entity(Bicubic(rng.normal(size=(16, 3)), "bezier")),
+        "hermite": Entity(Bicubic(rng.normal(size=(16, 3)), "hermite")),
     }
 
 
 CASES = _entity_cases()
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(name=st.sampled_from(sorted(CASES)),
        rotvec=st.lists(st.floats(-3, 3), min_size=3, max_size=3),
        t=st.lists(st.floats(-10, 10), min_size=3, max_size=3),

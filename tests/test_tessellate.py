@@ -3,6 +3,8 @@ mesh volumes against closed-form volumes."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from entities import (
     Cylinder,
@@ -138,3 +140,47 @@ def test_bad_tolerance():
     with pytest.raises(GeometryError) as err:
         tessellate_entity(Entity(Sphere(1.0), name="s"), 0.0)
     assert err.value.parameter == "tolerance" and err.value.entity == "s"
+
+
+@st.composite
+def drilled_plates(draw):
+    """A plate with 1-5 separated holes, in a random pose, at a random tolerance."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    k = int(rng.integers(1, 6))
+    holes = []
+    while len(holes) < k:
+        x, y, r = rng.uniform(-0.8, 0.8), rng.uniform(-0.35, 0.35), rng.uniform(0.03, 0.12)
+        if abs(x) + r < 0.97 and abs(y) + r < 0.47 and all(
+                np.hypot(x - a, y - b) > r + c + 0.02 for a, b, c in holes):
+            holes.append((x, y, r))
+    t = rng.uniform(0.05, 0.3)
+    pose = Transform.from_rotvec(rng.normal(size=3), rng.normal(size=3))
+    tol = 10 ** rng.uniform(-3.5, -1.5)
+    return plate_with_holes("P", (2.0, 1.0), t, holes, pose=pose), holes, t, tol
+
+
+@settings(max_examples=12, deadline=None)
+@given(drilled_plates())
+def test_random_drilled_plates_are_watertight(case):
+    """Genus = number of holes, volume within area x tolerance, in any pose."""
+    solid, holes, t, tol = case
+    mesh = solid.tessellate(tol)
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    assert mesh.euler_number == 2 - 2 * len(holes)
+    volume = (2.0 - np.pi * sum(r * r for _, _, r in holes)) * t
+    area = 2 * (2.0 - np.pi * sum(r * r for _, _, r in holes)) + 6 * t \
+        + 2 * np.pi * t * sum(r for _, _, r in holes)
+    assert abs(mesh.volume - volume) <= area * tol
+
+
+@pytest.mark.parametrize("center_u", [0.0, 2 * np.pi, np.pi])
+def test_hole_across_the_seam_is_cut_once(center_u):
+    """A round window centred on the seam u = 0 of a cylinder (authored at
+    u = 0 or 2π) is cut exactly once: the area is the band's minus the disc's
+    (a unit cylinder is isometric to its parameter plane)."""
+    host = Entity(Cylinder(1.0), Region(v_range=(0.0, 2.0)))
+    hole = Entity(region=Region(loops=[circle_loop(0.3, (center_u, 1.0))]), sign="negative",
+                  host=host)
+    mesh = tessellate_entity(host, 1e-4, holes=[hole]).to_trimesh()
+    exact = 2 * np.pi * 2.0 - np.pi * 0.09
+    assert abs(mesh.area - exact) < 2e-3
