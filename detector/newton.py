@@ -1,0 +1,98 @@
+"""Newton iterations on the intersection and closest-point conditions.
+
+The paper's Eq. 21: with ``y = (u, v, s, t, λ1..λ4)``,
+
+    G(y) = [x_a(u, v) - x_b(s, t);  u - a_u - b_u sin λ1;  ...] = 0,
+
+seven equations in eight unknowns, solved by Newton with the Moore–Penrose
+pseudo-inverse, ``Δy = -Gyᵀ (Gy Gyᵀ)⁻¹ G``. The sine substitution (Eq. 7)
+keeps every iterate inside the entities' parameter rectangles. All
+functions here are batched: many seeds are iterated at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from entities import Surface, Transform
+
+__all__ = ["closest_points", "intersect"]
+
+
+def _eval(surface: Surface, world: Transform, u, v):
+    ev = surface.evaluate(u, v, 1)
+    return world.apply(ev.p), world.apply_vector(ev.du), world.apply_vector(ev.dv)
+
+
+def intersect(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, rect_b,
+              seeds: np.ndarray, tol: float, iterations: int = 16):
+    """Batched Moore–Penrose Newton on Eq. 21 from ``seeds (n, 4)`` = (u, v, s, t).
+
+    Returns
+    -------
+    y : (n, 4) ndarray
+        Final parameters (always inside the rectangles).
+    ok : (n,) bool
+        ``|x_a(u, v) - x_b(s, t)| < tol`` at the end.
+    """
+    box = np.concatenate([np.asarray(rect_a, float), np.asarray(rect_b, float)])
+    mid = 0.5 * (box[0::2] + box[1::2])          # a_i of Eq. 7, order u v s t
+    half = 0.5 * (box[1::2] - box[0::2])          # b_i
+    y = np.clip(np.asarray(seeds, float), box[0::2], box[1::2])
+    lam = np.arcsin(np.clip((y - mid) / half, -1.0, 1.0))
+    n = len(y)
+    J = np.zeros((n, 7, 8))
+    J[:, 3:, :4] = np.eye(4)
+    g = np.zeros((n, 7))
+    ok = np.zeros(n, dtype=bool)
+    for _ in range(iterations):
+        pa, au, av = _eval(sa, wa, y[:, 0], y[:, 1])
+        pb, bs, bt = _eval(sb, wb, y[:, 2], y[:, 3])
+        g[:, :3] = pa - pb
+        g[:, 3:] = y - mid - half * np.sin(lam)
+        res = np.linalg.norm(g[:, :3], axis=1)
+        ok = res < tol
+        if ok.all():
+            break
+        J[:, :3, 0], J[:, :3, 1], J[:, :3, 2], J[:, :3, 3] = au, av, -bs, -bt
+        J[:, 3:, 4:] = -(half * np.cos(lam))[:, :, None] * np.eye(4)
+        JJt = J @ J.transpose(0, 2, 1) + 1e-300 * np.eye(7)
+        try:
+            w = np.linalg.solve(JJt, g[..., None])
+        except np.linalg.LinAlgError:
+            w = np.linalg.lstsq(JJt.reshape(-1, 7), g.reshape(-1), rcond=None)[0]
+            w = w.reshape(n, 7, 1)
+        step = -(J.transpose(0, 2, 1) @ w)[..., 0]
+        step = np.where(np.isfinite(step), step, 0.0)
+        step[ok] = 0.0
+        y = y + step[:, :4]
+        lam = lam + step[:, 4:]
+        # the substitution pins the parameters inside the box: y = a + b sin λ
+        y = np.where(ok[:, None], y, mid + half * np.sin(lam))
+    return y, ok
+
+
+def closest_points(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, rect_b,
+                   seeds: np.ndarray, iterations: int = 30):
+    """Batched damped Gauss–Newton on ``min |x_a(u, v) - x_b(s, t)|`` inside the
+    rectangles (projected onto them). Returns ``y (n, 4)`` and distances ``(n,)``."""
+    lo = np.concatenate([np.asarray(rect_a, float)[0::2], np.asarray(rect_b, float)[0::2]])
+    hi = np.concatenate([np.asarray(rect_a, float)[1::2], np.asarray(rect_b, float)[1::2]])
+    y = np.clip(np.asarray(seeds, float), lo, hi)
+    mu = np.full(len(y), 1e-6)
+    best = np.full(len(y), np.inf)
+    for _ in range(iterations):
+        pa, au, av = _eval(sa, wa, y[:, 0], y[:, 1])
+        pb, bs, bt = _eval(sb, wb, y[:, 2], y[:, 3])
+        g = pa - pb
+        d = np.linalg.norm(g, axis=1)
+        best = np.minimum(best, d)
+        J = np.stack([au, av, -bs, -bt], axis=2)              # (n, 3, 4)
+        JtJ = J.transpose(0, 2, 1) @ J
+        scale = np.trace(JtJ, axis1=1, axis2=2)[:, None, None] + 1e-300
+        A = JtJ + (mu[:, None, None] * scale) * np.eye(4)
+        step = -np.linalg.solve(A, (J.transpose(0, 2, 1) @ g[..., None]))[..., 0]
+        y = np.clip(y + np.where(np.isfinite(step), step, 0.0), lo, hi)
+    pa = wa.apply(sa.points(y[:, 0], y[:, 1]))
+    pb = wb.apply(sb.points(y[:, 2], y[:, 3]))
+    return y, np.linalg.norm(pa - pb, axis=1)
