@@ -47,16 +47,21 @@ def median_ms(fn, repeat: int) -> float:
     return 1e3 * statistics.median(ts)
 
 
+#: The whole scene is tilted so that world boxes overlap and every verdict
+#: needs exact work (an axis-aligned near miss would be culled by boxes).
+TILT = Transform.from_rotvec([0.35, -0.25, 0.1])
+
+
 def cylinders(gap: float):
-    a = cylinder_solid("/A", 1.0, 6.0, axis="X", pose=Transform.from_euler("x", 0.123))
-    b = cylinder_solid("/B", 1.0, 6.0, axis="Y",
-                       pose=Transform.from_euler("y", 0.123, translation=[0, 0, 2.0 + gap]))
+    a = cylinder_solid("/A", 1.0, 6.0, axis="X", pose=TILT @ Transform.from_euler("x", 0.123))
+    b = cylinder_solid("/B", 1.0, 6.0, axis="Y", pose=TILT @ Transform.from_euler(
+        "y", 0.123, translation=[0, 0, 2.0 + gap]))
     return a, b
 
 
 def ball_and_plate(hole: float):
-    return (sphere_solid("/Ball", 1.0),
-            plate_with_holes("/Plate", (4.0, 4.0), 0.2, ((0.0, 0.0, hole),)))
+    return (sphere_solid("/Ball", 1.0, pose=TILT),
+            plate_with_holes("/Plate", (4.0, 4.0), 0.2, ((0.0, 0.0, hole),), pose=TILT))
 
 
 SOLID_CASES = {
@@ -87,7 +92,7 @@ def manifold_case(name: str):
     ball = m.Manifold.sphere(1.0, seg)
     plate = m.Manifold.cube([4.0, 4.0, 0.2], True) - m.Manifold.cylinder(0.4, hole, hole,
                                                                           seg, True)
-    return ball, plate
+    return posed(ball, TILT), posed(plate, TILT)
 
 
 def fcl_objects(a, b):

@@ -25,8 +25,11 @@ def _eval(surface: Surface, world: Transform, u, v):
 
 
 def intersect(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, rect_b,
-              seeds: np.ndarray, tol: float, iterations: int = 16):
+              seeds: np.ndarray, tol: float, iterations: int = 12):
     """Batched Moore–Penrose Newton on Eq. 21 from ``seeds (n, 4)`` = (u, v, s, t).
+
+    Rows that converge, or whose residual stops shrinking (Newton from a
+    seed far from any root), leave the active set early.
 
     Returns
     -------
@@ -40,35 +43,47 @@ def intersect(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, re
     half = 0.5 * (box[1::2] - box[0::2])          # b_i
     y = np.clip(np.asarray(seeds, float), box[0::2], box[1::2])
     lam = np.arcsin(np.clip((y - mid) / half, -1.0, 1.0))
+    y = mid + half * np.sin(lam)
     n = len(y)
-    J = np.zeros((n, 7, 8))
-    J[:, 3:, :4] = np.eye(4)
-    g = np.zeros((n, 7))
     ok = np.zeros(n, dtype=bool)
-    for _ in range(iterations):
-        pa, au, av = _eval(sa, wa, y[:, 0], y[:, 1])
-        pb, bs, bt = _eval(sb, wb, y[:, 2], y[:, 3])
-        g[:, :3] = pa - pb
-        g[:, 3:] = y - mid - half * np.sin(lam)
-        res = np.linalg.norm(g[:, :3], axis=1)
-        ok = res < tol
-        if ok.all():
+    active = np.arange(n)
+    prev = np.full(n, np.inf)
+    eye7 = np.eye(7)
+    for it in range(iterations + 1):
+        if not len(active):
             break
+        ya, la = y[active], lam[active]
+        pa, au, av = _eval(sa, wa, ya[:, 0], ya[:, 1])
+        pb, bs, bt = _eval(sb, wb, ya[:, 2], ya[:, 3])
+        g = np.empty((len(active), 7))
+        g[:, :3] = pa - pb
+        g[:, 3:] = ya - mid - half * np.sin(la)
+        res = np.linalg.norm(g[:, :3], axis=1)
+        done = res < tol
+        ok[active[done]] = True
+        # quadratic convergence halves the residual at least; a row that does
+        # not is heading nowhere from this seed
+        stalled = (res > 0.5 * prev[active]) & (it >= 3)
+        if it == iterations:
+            break
+        keep = ~done & ~stalled & np.isfinite(res)
+        prev[active] = res
+        active, ya, la, g = active[keep], ya[keep], la[keep], g[keep]
+        au, av, bs, bt = au[keep], av[keep], bs[keep], bt[keep]
+        if not len(active):
+            break
+        J = np.zeros((len(active), 7, 8))
         J[:, :3, 0], J[:, :3, 1], J[:, :3, 2], J[:, :3, 3] = au, av, -bs, -bt
-        J[:, 3:, 4:] = -(half * np.cos(lam))[:, :, None] * np.eye(4)
-        JJt = J @ J.transpose(0, 2, 1) + 1e-300 * np.eye(7)
-        try:
-            w = np.linalg.solve(JJt, g[..., None])
-        except np.linalg.LinAlgError:
-            w = np.linalg.lstsq(JJt.reshape(-1, 7), g.reshape(-1), rcond=None)[0]
-            w = w.reshape(n, 7, 1)
+        J[:, 3:, :4] = np.eye(4)
+        J[:, 3:, 4:] = -(half * np.cos(la))[:, :, None] * np.eye(4)
+        JJt = J @ J.transpose(0, 2, 1)
+        damp = 1e-14 * np.trace(JJt, axis1=1, axis2=2)[:, None, None] + 1e-300
+        w = np.linalg.solve(JJt + damp * eye7, g[..., None])
         step = -(J.transpose(0, 2, 1) @ w)[..., 0]
         step = np.where(np.isfinite(step), step, 0.0)
-        step[ok] = 0.0
-        y = y + step[:, :4]
-        lam = lam + step[:, 4:]
+        lam[active] = la + step[:, 4:]
         # the substitution pins the parameters inside the box: y = a + b sin λ
-        y = np.where(ok[:, None], y, mid + half * np.sin(lam))
+        y[active] = np.clip(ya + step[:, :4], box[0::2], box[1::2])
     return y, ok
 
 

@@ -1,4 +1,4 @@
-"""Type PI vs Type PI: the general surface–surface algorithm (paper Sec. 3.2).
+"""Type I vs Type I: the general surface–surface algorithm (paper Sec. 3.2).
 
 The paper seeds the Moore–Penrose Newton iteration of Eq. 21 and can miss an
 interference its seeds do not reach (its Table 3). Here the seeds come from
@@ -141,16 +141,27 @@ def _normals_sin(a: PosedEntity, b: PosedEntity, y: np.ndarray) -> np.ndarray:
 
 
 def patch_patch(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult:
-    """Interference of two posed entities of any surface kinds (Type PI or II)."""
+    """Interference of two posed entities of any surface kinds (Type I or II)."""
     pts, penetrating = [], False
+    verdict_only = not ctx.curves
+    if verdict_only:
+        # One search that stops at the first root in both materials (and is
+        # exhaustive when there is none), then the boundaries if needed.
+        roots, contacts = surface_roots(a, b, ctx, stop_early=True)
+        good = roots[(a.material(roots[:, :2]) * b.material(roots[:, 2:])).astype(bool)]
+        if len(good):
+            xyz = a.world.apply(a.entity.surface.points(good[:, 0], good[:, 1]))
+            touching = not np.any(_normals_sin(a, b, good) > TANGENT_SIN)
+            return EntityPairResult(True, touching, xyz, method="patch-patch")
     for p, q in ((a, b), (b, a)):
         hits, transversal = boundary_hits(p, q, ctx)
         if len(hits):
             pts.append(hits)
             penetrating |= transversal
-            if not ctx.curves:
+            if verdict_only:
                 return EntityPairResult(True, not penetrating, hits, method="patch-patch")
-    roots, contacts = surface_roots(a, b, ctx, stop_early=not ctx.curves and not pts)
+    if not verdict_only:
+        roots, contacts = surface_roots(a, b, ctx)
     size = np.concatenate([a.entity.rect[1::2] - a.entity.rect[0::2],
                            b.entity.rect[1::2] - b.entity.rect[0::2]])
     roots = _dedupe(roots, size)

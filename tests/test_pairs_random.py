@@ -1,0 +1,94 @@
+"""Random entity pairs of every surface kind against brute-force dense
+sampling (hypothesis), and symmetry of the verdict."""
+
+import numpy as np
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from detector import PAIR_ALGORITHMS, Context, PosedEntity, entity_pair
+from detector.reference import brute_force_pair
+from entities import (
+    Bicubic,
+    Catenoid,
+    Cone,
+    Cylinder,
+    Entity,
+    Loop,
+    Plane,
+    Region,
+    Revolution,
+    Ruled,
+    Sphere,
+    Torus,
+    Transform,
+    circle_loop,
+)
+
+T = np.linspace(0.0, 1.0, 5)
+
+
+def make(kind: str, rng: np.random.Generator) -> Entity:
+    """A unit-size entity of ``kind`` with a random (but valid) region."""
+    if kind == "plane":
+        pts = np.array([[-0.6, -0.5], [0.7, -0.4], [0.5, 0.6], [-0.4, 0.5]])
+        loops = [Loop(pts, [0.0, 0.3, 0.0, -0.2])]
+        if rng.random() < 0.5:
+            loops.append(circle_loop(0.2, (0.05, 0.0)))
+        return Entity(Plane(), Region(loops=loops))
+    if kind == "cylinder":
+        return Entity(Cylinder(0.5), Region(u_range=(0, rng.uniform(3, 2 * np.pi)),
+                                            v_range=(-0.6, 0.6)))
+    if kind == "cone":
+        return Entity(Cone(0.5, 0.3), Region(v_range=(-0.5, 0.5)))
+    if kind == "sphere":
+        return Entity(Sphere(0.6), Region(v_range=(-1.2, rng.uniform(0.3, np.pi / 2))))
+    if kind == "torus":
+        return Entity(Torus(0.6, 0.2), Region(v_range=(0, rng.uniform(3, 2 * np.pi))))
+    if kind == "catenoid":
+        return Entity(Catenoid(0.3), Region(v_range=(-1.2, 1.2)))
+    if kind == "revolution":
+        prof = np.column_stack([0.4 + 0.15 * np.sin(4 * T), T - 0.5])
+        return Entity(Revolution(T, prof))
+    if kind == "ruled":
+        a = np.column_stack([np.cos(2 * T) * 0.5, np.sin(2 * T) * 0.5, 0 * T])
+        w = np.column_stack([0 * T, 0.3 * T, 1 + 0 * T])
+        return Entity(Ruled(T, a, w), Region(v_range=(-0.5, 0.5)))
+    if kind == "bicubic":
+        g = np.linspace(-0.6, 0.6, 4)
+        x, y = np.meshgrid(g, g, indexing="ij")
+        z = rng.uniform(-0.3, 0.3, (4, 4))
+        return Entity(Bicubic(np.stack([x, y, z], -1).reshape(16, 3), "bezier"))
+    raise AssertionError(kind)
+
+
+KINDS = ["plane", "cylinder", "cone", "sphere", "torus", "catenoid", "revolution", "ruled",
+         "bicubic"]
+
+
+@settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(ka=st.sampled_from(KINDS), kb=st.sampled_from(KINDS),
+       seed=st.integers(0, 2**31 - 1))
+def test_random_pairs_match_brute_force(ka, kb, seed):
+    rng = np.random.default_rng(seed)
+    ea, eb = make(ka, rng), make(kb, rng)
+    pa = PosedEntity(ea, Transform.from_rotvec(rng.normal(size=3), rng.normal(0, 0.45, 3)))
+    pb = PosedEntity(eb, Transform.from_rotvec(rng.normal(size=3), rng.normal(0, 0.45, 3)))
+    truth, _ = brute_force_pair(pa, pb, 0.03)
+    assume(truth != "unsure")
+    ctx = Context.for_scale(2.0, curves=False)
+    ab = entity_pair(pa, pb, ctx).colliding
+    ba = entity_pair(pb, pa, ctx).colliding
+    assert ab == ba, "verdict is not symmetric"
+    assert ab == (truth == "colliding"), f"{ka} vs {kb}: exact {ab}, brute force {truth}"
+
+
+def test_every_kind_pair_has_an_algorithm():
+    """No pair is silently free: the table plus the general fallback cover all."""
+    rng = np.random.default_rng(0)
+    for ka in KINDS:
+        for kb in KINDS:
+            ea, eb = make(ka, rng), make(kb, rng)
+            r = entity_pair(PosedEntity(ea, Transform()), PosedEntity(eb, Transform()),
+                            Context(curves=False))
+            assert r.method, (ka, kb)
+    assert ("plane", "plane") in PAIR_ALGORITHMS
