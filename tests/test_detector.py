@@ -23,7 +23,6 @@ from entities import (
     torus_solid,
 )
 
-
 #: A tilt of the whole scene, so that world boxes overlap and near misses
 #: need exact work instead of being culled by axis-aligned boxes.
 TILT = Transform.from_rotvec([0.35, -0.25, 0.1])
