@@ -19,6 +19,7 @@ import numpy as np
 from entities import TOL, Entity, Solid, Tolerance, Transform
 
 from .core import Context, PosedEntity
+from .gjk import gjk_verdict
 from .pairs import entity_pair
 
 __all__ = ["SolidPairResult", "check_poses", "check_scene", "check_solids",
@@ -155,6 +156,16 @@ def check_solids(a: Solid, b: Solid, ctx: Context | None = None,
     lb, hb = b.bounds(pose_b)
     if np.any(ha < lb - pad) or np.any(hb < la - pad):
         return SolidPairResult(a.name, b.name, False, culled=True)
+    if a.convex is not None and b.convex is not None:
+        # Solid-level closed form: GJK on the exact convex solids.
+        v = gjk_verdict(a, pose_a, b, pose_b, pad)
+        if v is not None and not v[0]:
+            return SolidPairResult(a.name, b.name, False)
+        nested = (np.all(la >= lb - pad) and np.all(ha <= hb + pad)) or \
+            (np.all(lb >= la - pad) and np.all(hb <= ha + pad))
+        if v is not None and first_only and not nested:
+            # they meet and neither box holds the other: the surfaces cross
+            return SolidPairResult(a.name, b.name, True, "surface", v[1], points=v[2][None])
     res = SolidPairResult(a.name, b.name, False)
     ents_a, ents_b = _posed(a, pose_a), _posed(b, pose_b)
     touching = True

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .analytic import Cone, Cylinder, Plane, Sphere, Torus
+from .convex import BoxSupport, CapsuleSupport, ConeSupport, CylinderSupport, SphereSupport
 from .entity import Entity, Sign
 from .errors import GeometryError
 from .regions import Loop, Region
@@ -76,7 +77,7 @@ def box_solid(name: str, size: Sequence[float] = (1.0, 1.0, 1.0),
             # With x_hint along the next axis the face's (u, v) span (a, b).
             faces.append(_face(f"{name}/{'xyz'[k]}{'Plus' if sgn > 0 else 'Minus'}", n * half, n,
                                rectangle_loop(-a, a, -b, b), hint))
-    return Solid(name, faces, pose)
+    return Solid(name, faces, pose, convex=BoxSupport([sx, sy, sz]))
 
 
 def _disc(name: str, z: float, up: bool, radius: float, frame: Transform) -> Entity:
@@ -92,7 +93,8 @@ def cylinder_solid(name: str, radius: float = 1.0, height: float = 2.0, axis: st
     f = _axis_frame(axis)
     side = Entity(Cylinder(r), Region(v_range=(-h / 2, h / 2)), name=f"{name}/side", frame=f)
     return Solid(name, [side, _disc(f"{name}/top", h / 2, True, r, f),
-                        _disc(f"{name}/bottom", -h / 2, False, r, f)], pose)
+                        _disc(f"{name}/bottom", -h / 2, False, r, f)], pose,
+                 convex=CylinderSupport(r, h / 2, f.matrix3[:, 2]))
 
 
 def cone_solid(name: str, radius: float = 1.0, height: float = 2.0, axis: str = "Z",
@@ -102,12 +104,14 @@ def cone_solid(name: str, radius: float = 1.0, height: float = 2.0, axis: str = 
     f = _axis_frame(axis)
     side = Entity(Cone(r, -np.arctan2(r, h)), Region(v_range=(0.0, h)), name=f"{name}/side",
                   frame=f @ Transform.from_translation([0, 0, -h / 2]))
-    return Solid(name, [side, _disc(f"{name}/base", -h / 2, False, r, f)], pose)
+    return Solid(name, [side, _disc(f"{name}/base", -h / 2, False, r, f)], pose,
+                 convex=ConeSupport(r, h / 2, f.matrix3[:, 2]))
 
 
 def sphere_solid(name: str, radius: float = 1.0, pose: Transform | None = None) -> Solid:
     """A sphere: one entity over the whole (u, v) domain."""
-    return Solid(name, [Entity(Sphere(radius), name=f"{name}/surface")], pose)
+    return Solid(name, [Entity(Sphere(radius), name=f"{name}/surface")], pose,
+                 convex=SphereSupport(positive(radius, "radius")))
 
 
 def capsule_solid(name: str, radius: float = 0.5, height: float = 1.0, axis: str = "Z",
@@ -120,7 +124,7 @@ def capsule_solid(name: str, radius: float = 0.5, height: float = 1.0, axis: str
                    frame=f @ Transform.from_translation([0, 0, z]))
             for tag, rng, z in (("top", (0.0, np.pi / 2), h / 2),
                                 ("bottom", (-np.pi / 2, 0.0), -h / 2))]
-    return Solid(name, [side, *caps], pose)
+    return Solid(name, [side, *caps], pose, convex=CapsuleSupport(r, h / 2, f.matrix3[:, 2]))
 
 
 def torus_solid(name: str, major_radius: float = 1.0, minor_radius: float = 0.25,

@@ -6,6 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from .convex import ConvexSupport
 from .entity import Entity
 from .errors import GeometryError
 from .transform import Transform
@@ -27,11 +28,15 @@ class Solid:
     closed : bool
         Whether the entities close up into a shell (the contract's
         ``cadlink:closed``); only closed solids enclose a volume.
+    convex : ConvexSupport, optional
+        The support mapping of the solid (solid frame) when it is known to
+        be convex; the detector then decides it by GJK first.
     """
 
     def __init__(self, name: str, entities: Iterable[Entity], pose: Transform | None = None,
-                 closed: bool = True):
+                 closed: bool = True, convex: ConvexSupport | None = None):
         self.name = name
+        self.convex = convex
         self.entities: tuple[Entity, ...] = tuple(entities)
         self.pose = Transform() if pose is None else pose
         self.closed = bool(closed)
@@ -72,6 +77,12 @@ class Solid:
     def bounds(self, pose: Transform | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World axis-aligned box ``(lo, hi)`` of the positive entities."""
         pose = self.pose if pose is None else pose
+        if self.convex is not None:
+            # exact and cheaper: the support points along the world axes
+            R, t = pose.matrix3, pose.translation
+            hi = np.array([R[k] @ self.convex.support(R[k]) for k in range(3)]) + t
+            lo = np.array([R[k] @ self.convex.support(-R[k]) for k in range(3)]) + t
+            return lo, hi
         boxes = [e.bounds(pose) for e in self.positives]
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 

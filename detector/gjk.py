@@ -1,0 +1,163 @@
+"""GJK on the exact support mappings of convex solids.
+
+For two convex solids (``Solid.convex``) the Gilbert–Johnson–Keerthi
+iteration on their Minkowski difference gives certified bounds on their
+distance: the current simplex's closest point ``v`` gives the upper bound
+``|v|``, and the support point ``w`` in direction ``-v`` the lower bound
+``v . w / |v|`` (every point of A - B lies beyond that plane). The detector
+uses it as a solid-level closed form: a lower bound above the tolerance
+proves the pair free, an upper bound within it proves contact — with no
+entity-level work. Near the tolerance it defers to the exact algorithms.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+from entities import Solid, Transform
+
+__all__ = ["gjk_bounds", "gjk_verdict"]
+
+def _subset_tables(k: int):
+    """Every non-empty subset of k simplex vertices as padded index rows, masks
+    and the constant parts of their KKT systems."""
+    subsets = [c for m in range(1, k + 1) for c in combinations(range(k), m)]
+    sel = np.zeros((len(subsets), 4), dtype=int)
+    mask = np.zeros((len(subsets), 4), dtype=bool)
+    for i, c in enumerate(subsets):
+        sel[i, :len(c)] = c
+        mask[i, :len(c)] = True
+    both = mask[:, :, None] & mask[:, None, :]
+    base = np.zeros((len(subsets), 5, 5))
+    base[:, :4, :4] = np.eye(4) * ~mask[:, :, None]      # unused slots: identity
+    base[:, :4, 4] = mask
+    base[:, 4, :4] = mask
+    return sel, mask, both, base, mask.sum(1) == 1
+
+
+_TABLES = {k: _subset_tables(k) for k in range(1, 5)}
+_RHS = np.zeros((1, 5, 1))
+_RHS[0, 4, 0] = 1.0
+
+
+def _closest(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point to the origin of the simplex ``W (k, 3)``: the barycentric
+    weights (zero outside the supporting face) and the point.
+
+    Every sub-simplex's affine closest point is solved at once (a batch of
+    padded KKT systems ``[G 1; 1 0] [λ; μ] = [0; 1]``); the nearest one with
+    positive weights is the answer.
+    """
+    if len(W) == 1:
+        return np.ones(1), W[0]
+    if len(W) == 2:                                    # segment: direct formula
+        e = W[1] - W[0]
+        t = min(max(-(W[0] @ e) / max(e @ e, 1e-300), 0.0), 1.0)
+        if t <= 0.0:
+            return np.array([1.0, 0.0]), W[0]
+        if t >= 1.0:
+            return np.array([0.0, 1.0]), W[1]
+        return np.array([1.0 - t, t]), W[0] + t * e
+    sel, mask, both, base, single = _TABLES[len(W)]
+    G = W @ W.T
+    A = base.copy()
+    A[:, :4, :4] += G[sel[:, :, None], sel[:, None, :]] * both
+    lam = np.linalg.solve(A, np.broadcast_to(_RHS, (len(A), 5, 1)))[:, :4, 0] * mask
+    valid = single | np.all((lam > 0) | ~mask, axis=1)
+    pts = np.einsum("nk,nkd->nd", lam, W[sel])
+    d = np.where(valid, np.einsum("nd,nd->n", pts, pts), np.inf)
+    i = int(np.argmin(d))
+    weights = np.zeros(len(W))
+    np.add.at(weights, sel[i][mask[i]], lam[i][mask[i]])
+    return weights, pts[i]
+
+
+def _world_support(solid: Solid, pose: Transform, shrink: float = 0.0):
+    R, t = pose.matrix3, pose.translation
+    cvx = solid.convex
+    c = cvx.centre
+
+    def support(d: np.ndarray) -> np.ndarray:
+        x = cvx.support(R.T @ d)
+        if shrink:
+            x = c + (1.0 - shrink) * (x - c)
+        return R @ x + t
+
+    return support
+
+
+def _depth_in_tetrahedron(W: np.ndarray) -> float:
+    """Distance from the origin to the nearest face of the tetrahedron ``W``
+    (0 unless the origin is inside): a lower bound on penetration depth,
+    since the tetrahedron lies in the Minkowski difference."""
+    if len(W) != 4:
+        return 0.0
+    depth = np.inf
+    for i in range(4):
+        f = np.delete(W, i, axis=0)
+        n = np.cross(f[1] - f[0], f[2] - f[0])
+        nn = np.linalg.norm(n)
+        if nn == 0:
+            return 0.0
+        n /= nn
+        side = n @ (W[i] - f[0])
+        depth = min(depth, -(n @ f[0]) * np.sign(side))
+    return max(float(depth), 0.0)
+
+
+def gjk_bounds(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: float,
+               shrink: float = 0.0, iterations: int = 64):
+    """Certified bounds ``(lower, upper)`` on the distance of two convex solids,
+    a witness point (closest point on a, or a common point when they meet)
+    and the final simplex of the Minkowski difference.
+
+    The iteration stops as soon as the bounds decide the verdict at ``tol``
+    (``lower > tol`` or ``upper <= tol``) or meet.
+    """
+    sa, sb = _world_support(a, pose_a, shrink), _world_support(b, pose_b, shrink)
+    d = pose_a.apply(a.convex.centre) - pose_b.apply(b.convex.centre)
+    if not np.any(d):
+        d = np.array([1.0, 0.0, 0.0])
+    pa, pb = sa(-d), sb(d)
+    W, PA = [pa - pb], [pa]
+    lower, upper = 0.0, np.inf
+    for _ in range(iterations):
+        lam, v = _closest(np.array(W))
+        keep = lam > 0
+        W = [w for w, k in zip(W, keep, strict=True) if k]
+        PA = [p for p, k in zip(PA, keep, strict=True) if k]
+        lam = lam[keep]
+        upper = float(np.linalg.norm(v))
+        witness = lam @ np.array(PA)
+        if upper <= tol or len(W) == 4:
+            return lower, upper, witness, np.array(W)
+        pa, pb = sa(-v), sb(v)
+        w = pa - pb
+        lower = max(lower, float(v @ w) / upper)
+        if lower > tol or upper - lower <= 1e-12 * max(upper, 1.0):
+            return lower, upper, witness, np.array(W)
+        if any(np.allclose(w, x, rtol=0, atol=1e-15 * max(upper, 1.0)) for x in W):
+            return lower, upper, witness, np.array(W)   # no progress: converged
+        W.append(w)
+        PA.append(pa)
+    return lower, upper, witness, np.array(W)
+
+
+def gjk_verdict(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: float):
+    """``(colliding, touching, witness)`` for two convex solids, or None when
+    the distance is too close to the tolerance for GJK to decide."""
+    lower, upper, witness, simplex = gjk_bounds(a, pose_a, b, pose_b, tol)
+    if lower > tol:
+        return False, False, witness
+    if upper > tol:
+        return None
+    if _depth_in_tetrahedron(simplex) > 4.0 * tol:
+        return True, False, witness                # deep inside: penetrating
+    # In contact: penetrating when the solids, each shrunk about its centre so
+    # that its boundary moves inwards by at least the tolerance, still meet.
+    size = max(np.ptp(np.vstack(a.bounds(pose_a)), axis=0).max(),
+               np.ptp(np.vstack(b.bounds(pose_b)), axis=0).max())
+    up2 = gjk_bounds(a, pose_a, b, pose_b, tol, shrink=4.0 * tol / size)[1]
+    return True, not up2 <= tol, witness

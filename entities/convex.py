@@ -1,0 +1,91 @@
+"""Support mappings of convex primitive solids.
+
+A convex solid is fully described, for distance and intersection queries,
+by its support mapping ``s(d) = argmax_{x in solid} d . x``. The primitives
+of :mod:`entities.primitives` that are convex (box, cylinder, cone, sphere,
+capsule) carry one, in the solid's frame, so the detector can decide them
+by GJK on the exact solids before any entity-level work.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BoxSupport", "CapsuleSupport", "ConeSupport", "ConvexSupport", "CylinderSupport",
+           "SphereSupport"]
+
+
+class ConvexSupport:
+    """Base: ``support(d)`` for a direction ``(3,)`` in the solid frame, and a
+    ``centre`` inside the solid."""
+
+    centre = np.zeros(3)
+
+    def support(self, d: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def _radial(d: np.ndarray, axis: np.ndarray, radius: float) -> np.ndarray:
+    perp = d - axis * (d @ axis)
+    n = np.linalg.norm(perp)
+    return perp * (radius / n) if n > 1e-300 else np.zeros(3)
+
+
+class BoxSupport(ConvexSupport):
+    """Box of half-extents ``half`` centred at the origin."""
+
+    def __init__(self, half):
+        self.half = np.asarray(half, dtype=float)
+
+    def support(self, d):
+        return np.where(d >= 0, self.half, -self.half)
+
+
+class CylinderSupport(ConvexSupport):
+    """Capped cylinder of ``radius``, half-height ``half``, along unit ``axis``."""
+
+    def __init__(self, radius: float, half: float, axis):
+        self.radius, self.half = float(radius), float(half)
+        self.axis = np.asarray(axis, dtype=float)
+
+    def support(self, d):
+        return _radial(d, self.axis, self.radius) + self.axis * (
+            self.half if d @ self.axis >= 0 else -self.half)
+
+
+class ConeSupport(ConvexSupport):
+    """Cone with base disc of ``radius`` at ``-half`` and apex at ``+half``."""
+
+    def __init__(self, radius: float, half: float, axis):
+        self.radius, self.half = float(radius), float(half)
+        self.axis = np.asarray(axis, dtype=float)
+        self.centre = -0.5 * self.half * self.axis
+
+    def support(self, d):
+        apex = self.axis * self.half
+        rim = _radial(d, self.axis, self.radius) - self.axis * self.half
+        return apex if d @ apex >= d @ rim else rim
+
+
+class SphereSupport(ConvexSupport):
+    """Ball of ``radius`` centred at the origin."""
+
+    def __init__(self, radius: float):
+        self.radius = float(radius)
+
+    def support(self, d):
+        n = np.linalg.norm(d)
+        return d * (self.radius / n) if n > 1e-300 else np.zeros(3)
+
+
+class CapsuleSupport(ConvexSupport):
+    """Capsule: segment of half-length ``half`` along ``axis``, swept by ``radius``."""
+
+    def __init__(self, radius: float, half: float, axis):
+        self.radius, self.half = float(radius), float(half)
+        self.axis = np.asarray(axis, dtype=float)
+
+    def support(self, d):
+        n = np.linalg.norm(d)
+        ball = d * (self.radius / n) if n > 1e-300 else np.zeros(3)
+        return ball + self.axis * (self.half if d @ self.axis >= 0 else -self.half)

@@ -1,0 +1,65 @@
+"""GJK on exact convex solids agrees with the entity-level detector."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from detector import check_solids, context_for
+from detector.gjk import gjk_bounds
+from entities import (
+    Solid,
+    Transform,
+    box_solid,
+    capsule_solid,
+    cone_solid,
+    cylinder_solid,
+    sphere_solid,
+)
+
+MAKERS = {
+    "box": lambda n, p: box_solid(n, (1.0, 0.6, 0.8), pose=p),
+    "cylinder": lambda n, p: cylinder_solid(n, 0.4, 1.2, axis="Y", pose=p),
+    "cone": lambda n, p: cone_solid(n, 0.5, 1.0, axis="X", pose=p),
+    "sphere": lambda n, p: sphere_solid(n, 0.5, pose=p),
+    "capsule": lambda n, p: capsule_solid(n, 0.3, 0.8, pose=p),
+}
+
+
+def _plain(s: Solid) -> Solid:
+    """The same solid without its support mapping (entity-level path only)."""
+    return Solid(s.name, s.entities, s.pose, s.closed)
+
+
+@settings(max_examples=40, deadline=None)
+@given(ka=st.sampled_from(sorted(MAKERS)), kb=st.sampled_from(sorted(MAKERS)),
+       seed=st.integers(0, 2**31 - 1))
+def test_gjk_fast_path_matches_entity_path(ka, kb, seed):
+    rng = np.random.default_rng(seed)
+    a = MAKERS[ka]("/A", Transform.from_rotvec(rng.normal(size=3)))
+    b = MAKERS[kb]("/B", Transform.from_rotvec(rng.normal(size=3), rng.normal(0, 0.7, 3)))
+    ctx = context_for([a, b], curves=False)
+    fast = check_solids(a, b, ctx, first_only=True)
+    slow = check_solids(_plain(a), _plain(b), ctx, first_only=True)
+    assert fast.colliding == slow.colliding
+    if fast.colliding:
+        assert fast.kind == slow.kind
+
+
+def test_bounds_are_certified():
+    a = sphere_solid("/A", 1.0)
+    for gap in (1e-3, 1e-6, 0.5):
+        b = sphere_solid("/B", 1.0, pose=Transform.from_translation([2 + gap, 0, 0]))
+        lo, hi, _, _ = gjk_bounds(a, a.pose, b, b.pose, 0.0, iterations=200)
+        assert lo <= gap + 1e-12 and hi >= gap - 1e-12
+
+
+def test_touching_and_penetrating_boxes():
+    a = box_solid("/A", (1, 1, 1))
+    flush = box_solid("/B", (1, 1, 1), pose=Transform.from_rotvec([0.3, 0, 0], [1.0, 0, 0]))
+    deep = box_solid("/B", (1, 1, 1), pose=Transform.from_rotvec([0.3, 0, 0], [0.9, 0, 0]))
+    clear = box_solid("/B", (1, 1, 1), pose=Transform.from_rotvec([0.3, 0, 0], [1.001, 0, 0]))
+    r = check_solids(a, flush, first_only=True)
+    assert r.colliding and r.touching
+    r = check_solids(a, deep, first_only=True)
+    assert r.colliding and not r.touching
+    assert not check_solids(a, clear, first_only=True).colliding
