@@ -50,6 +50,7 @@ from scipy.sparse.csgraph import connected_components
 from entities import TOL, Entity, Plane, Surface
 
 from .core import Context, PosedEntity
+from .subdivision import paired_extent
 
 __all__ = [
     "BoundaryCurve",
@@ -91,8 +92,6 @@ CERTIFY_BELOW = 1024
 #: Largest contraction measure κ at which a pair counts as one-to-one
 #: (:func:`_certify`; the theory needs κ < 1).
 KAPPA_MAX = 0.5
-#: Directions per block of the paired (one direction per rectangle) extents.
-EXTENT_CHUNK = 48
 
 
 # ---------------------------------------------------------------------------
@@ -856,31 +855,8 @@ class EntityBoundary(SpaceCurve):
         if self._planar:
             lo, hi = self.curve.support2d(dl[:, :2], t0, t1)
         else:
-            lo, hi = _paired_extent(self.surface, dl, self.curve.param_box(t0, t1))
+            lo, hi = paired_extent(self.surface, dl, self.curve.param_box(t0, t1))
         return lo + off, hi + off
-
-
-def _paired_extent(surface: Surface, directions: np.ndarray, rects: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact bounds ``(n,)`` of ``d_i . x`` over rectangle i (paired rows).
-
-    :meth:`Surface.extent` bounds every direction over every rectangle; the
-    diagonal is taken in blocks so that the work stays linear in ``n``.
-    """
-    n = len(rects)
-    lo, hi = np.empty(n), np.empty(n)
-    if n == 0:
-        return lo, hi
-    # one shared direction (planes, or a constant normal): one call
-    if np.all(directions == directions[0]):
-        elo, ehi = surface.extent(directions[:1], rects)
-        return elo[:, 0], ehi[:, 0]
-    for s in range(0, n, EXTENT_CHUNK):
-        e = min(n, s + EXTENT_CHUNK)
-        elo, ehi = surface.extent(directions[s:e], rects[s:e])
-        k = np.arange(e - s)
-        lo[s:e], hi[s:e] = elo[k, k], ehi[k, k]
-    return lo, hi
 
 
 # ---------------------------------------------------------------------------
@@ -1092,7 +1068,7 @@ def _subdivide(curve: SpaceCurve, target: PosedEntity, ctx: Context
             nl = srf.normals(0.5 * (rc[:, 0] + rc[:, 1]), 0.5 * (rc[:, 2] + rc[:, 3]))
             good = np.all(np.isfinite(nl), axis=1)
             nl = np.where(good[:, None], nl, 0.0)
-            slo, shi = _paired_extent(srf, nl, rc)
+            slo, shi = paired_extent(srf, nl, rc)
             nw = nl @ R.T
             off = nw @ T
             slo, shi = slo + off, shi + off

@@ -49,17 +49,25 @@ def overlapping_pairs(lo_a, hi_a, lo_b, hi_b, pad: float, limit: int = 4_000_000
 
 def paired_extent(surface: Surface, directions: np.ndarray, rects: np.ndarray,
                   chunk: int = 48) -> tuple[np.ndarray, np.ndarray]:
-    """Exact bounds of ``d_i . x`` over rectangle i, for paired rows ``(n, 3)``
-    and ``(n, 4)`` (``Surface.extent`` crosses all directions with all
-    rectangles; the diagonal of small blocks gives the pairing)."""
+    """Exact bounds ``(n,)`` of ``d_i . x`` over rectangle i, for paired rows
+    ``directions (n, 3)`` and ``rects (n, 4)``.
+
+    :meth:`Surface.extent` bounds every direction over every rectangle; the
+    diagonal is taken in blocks so that the work stays linear in ``n``, and a
+    single shared direction (planes, a constant normal) takes one call.
+    """
     n = len(rects)
     lo, hi = np.empty(n), np.empty(n)
-    idx = np.arange(chunk)
+    if n == 0:
+        return lo, hi
+    if np.all(directions == directions[0]):
+        elo, ehi = surface.extent(directions[:1], rects)
+        return elo[:, 0], ehi[:, 0]
     for s in range(0, n, chunk):
-        d, r = directions[s:s + chunk], rects[s:s + chunk]
-        a, b = surface.extent(d, r)
-        k = len(r)
-        lo[s:s + k], hi[s:s + k] = a[idx[:k], idx[:k]], b[idx[:k], idx[:k]]
+        e = min(n, s + chunk)
+        elo, ehi = surface.extent(directions[s:e], rects[s:e])
+        k = np.arange(e - s)
+        lo[s:e], hi[s:e] = elo[k, k], ehi[k, k]
     return lo, hi
 
 

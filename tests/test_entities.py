@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scenes import paper_four_entities
 from scipy.spatial.transform import Rotation
 
 from entities import (
@@ -189,16 +190,9 @@ def test_paper_four_entity_example():
     (c3, c1, c4, c2, c4, c3, c2, c1); at s1 = mid(p1, p2) the combined
     indicator is 0, at s2 = mid(p2, p3) it is 1, and s2's segment is the only
     interfering one."""
-    f1 = Transform()                                             # Ω1: z = 0, (u, v) = (x, y)
-    f2 = Transform.from_frame([0, 0, 0], [1, 0, 0], [0, 1, 0])   # Ω2: x = 0, (u, v) = (y, z)
-    e1 = Entity(Plane(), Region(loops=[rectangle_loop(-1, 1, -2, 3)]), name="1", frame=f1)
-    e2 = Entity(region=Region(loops=[rectangle_loop(-0.5, 0.5, 0, 2.8)]), sign="negative",
-                host=e1, name="2")
-    e3 = Entity(Plane(), Region(loops=[rectangle_loop(-3, 2.5, -1, 1)]), name="3", frame=f2)
-    e4 = Entity(region=Region(loops=[rectangle_loop(-1, 1.5, -0.5, 0.5)]), sign="negative",
-                host=e3, name="4")
+    e1, e2, e3, e4 = paper_four_entities()
     crossings = {}
-    for ent, other in ((e1, f2), (e2, f2), (e3, f1), (e4, f1)):
+    for ent, other in ((e1, e3.frame), (e2, e3.frame), (e3, e1.frame), (e4, e1.frame)):
         for p in _plane_crossings(ent, other):
             crossings[round(float(p[1]), 12)] = ent.name
     ys = np.array(sorted(crossings))

@@ -5,6 +5,7 @@ common line."""
 
 import numpy as np
 import pytest
+from scenes import paper_four_entities
 from scipy.spatial.transform import Rotation
 
 from detector.core import Context, PosedEntity
@@ -48,22 +49,12 @@ def _check(a, b, colliding, touching=None):
 # ---------------------------------------------------------------- the paper's example
 
 
-def _paper_example():
-    f1 = Transform()                                             # Ω1: z = 0, (u, v) = (x, y)
-    f2 = Transform.from_frame([0, 0, 0], [1, 0, 0], [0, 1, 0])   # Ω2: x = 0, (u, v) = (y, z)
-    e1 = Entity(Plane(), Region(loops=[rectangle_loop(-1, 1, -2, 3)]), name="1", frame=f1)
-    e2 = Entity(region=Region(loops=[rectangle_loop(-0.5, 0.5, 0, 2.8)]), sign="negative",
-                host=e1, name="2")
-    e3 = Entity(Plane(), Region(loops=[rectangle_loop(-3, 2.5, -1, 1)]), name="3", frame=f2)
-    e4 = Entity(region=Region(loops=[rectangle_loop(-1, 1.5, -0.5, 0.5)]), sign="negative",
-                host=e3, name="4")
-    return e1, e2, e3, e4
 
 
 def test_paper_four_entity_example():
     """Fig. 4: crossings p1..p8 at y = -3, -2, -1, 0, 1.5, 2.5, 2.8, 3; only the
     segment p2–p3 (y in [-2, -1]) is in both materials."""
-    e1, e2, e3, e4 = _paper_example()
+    e1, e2, e3, e4 = paper_four_entities()
     a = PosedEntity(e1, Transform(), (e2,))
     b = PosedEntity(e3, Transform(), (e4,))
     r = _check(a, b, True, False)
@@ -78,7 +69,7 @@ def test_paper_four_entity_example():
 
 
 def test_paper_example_is_invariant_under_rigid_motion():
-    e1, e2, e3, e4 = _paper_example()
+    e1, e2, e3, e4 = paper_four_entities()
     rng = np.random.default_rng(7)
     for _ in range(5):
         T = Transform(Rotation.random(random_state=rng), rng.uniform(-5, 5, 3))

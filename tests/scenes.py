@@ -1,0 +1,20 @@
+"""Scenes shared by several test modules."""
+
+from entities import Entity, Plane, Region, Transform, rectangle_loop
+
+
+def paper_four_entities():
+    """The paper's Fig. 3–4 example: positive entity 1 with negative entity 2
+    on plane Ω1 (z = 0), positive entity 3 with negative entity 4 on Ω2
+    (x = 0). Along the common line (the y axis) the boundary crossings are
+    p1..p8 = -3 (c3), -2 (c1), -1 (c4), 0 (c2), 1.5 (c4), 2.5 (c3), 2.8 (c2),
+    3 (c1); only the segment p2–p3 interferes."""
+    f1 = Transform()                                             # Ω1: (u, v) = (x, y)
+    f2 = Transform.from_frame([0, 0, 0], [1, 0, 0], [0, 1, 0])   # Ω2: (u, v) = (y, z)
+    e1 = Entity(Plane(), Region(loops=[rectangle_loop(-1, 1, -2, 3)]), name="1", frame=f1)
+    e2 = Entity(region=Region(loops=[rectangle_loop(-0.5, 0.5, 0, 2.8)]), sign="negative",
+                host=e1, name="2")
+    e3 = Entity(Plane(), Region(loops=[rectangle_loop(-3, 2.5, -1, 1)]), name="3", frame=f2)
+    e4 = Entity(region=Region(loops=[rectangle_loop(-1, 1.5, -0.5, 0.5)]), sign="negative",
+                host=e3, name="4")
+    return e1, e2, e3, e4
