@@ -12,6 +12,7 @@ entity-level work. Near the tolerance it defers to the exact algorithms.
 
 from __future__ import annotations
 
+import math
 from itertools import combinations
 
 import numpy as np
@@ -42,6 +43,39 @@ _RHS = np.zeros((1, 5, 1))
 _RHS[0, 4, 0] = 1.0
 
 
+def _closest_triangle(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point of triangle ``W (3, 3)`` to the origin, by Voronoi regions
+    (Ericson, Real-Time Collision Detection, 5.1.5), with its weights."""
+    a, b, c = W
+    ab, ac = b - a, c - a
+    d1, d2 = -(ab @ a), -(ac @ a)
+    if d1 <= 0 and d2 <= 0:
+        return np.array([1.0, 0.0, 0.0]), a
+    d3, d4 = -(ab @ b), -(ac @ b)
+    if d3 >= 0 and d4 <= d3:
+        return np.array([0.0, 1.0, 0.0]), b
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0 and d1 >= 0 and d3 <= 0:
+        t = d1 / (d1 - d3)
+        return np.array([1.0 - t, t, 0.0]), a + t * ab
+    d5, d6 = -(ab @ c), -(ac @ c)
+    if d6 >= 0 and d5 <= d6:
+        return np.array([0.0, 0.0, 1.0]), c
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0 and d2 >= 0 and d6 <= 0:
+        t = d2 / (d2 - d6)
+        return np.array([1.0 - t, 0.0, t]), a + t * ac
+    va = d3 * d6 - d5 * d4
+    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return np.array([0.0, 1.0 - t, t]), b + t * (c - b)
+    den = va + vb + vc
+    if den == 0:                                   # degenerate triangle
+        return np.array([1.0, 0.0, 0.0]), a
+    v, w = vb / den, vc / den
+    return np.array([1.0 - v - w, v, w]), a + v * ab + w * ac
+
+
 def _closest(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closest point to the origin of the simplex ``W (k, 3)``: the barycentric
     weights (zero outside the supporting face) and the point.
@@ -60,6 +94,8 @@ def _closest(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if t >= 1.0:
             return np.array([0.0, 1.0]), W[1]
         return np.array([1.0 - t, t]), W[0] + t * e
+    if len(W) == 3:
+        return _closest_triangle(W)
     sel, mask, both, base, single = _TABLES[len(W)]
     G = W @ W.T
     A = base.copy()
@@ -129,7 +165,7 @@ def gjk_bounds(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: fl
         W = [w for w, k in zip(W, keep, strict=True) if k]
         PA = [p for p, k in zip(PA, keep, strict=True) if k]
         lam = lam[keep]
-        upper = float(np.linalg.norm(v))
+        upper = math.sqrt(float(v @ v))
         witness = lam @ np.array(PA)
         if upper <= tol or len(W) == 4:
             return lower, upper, witness, np.array(W)
@@ -138,7 +174,9 @@ def gjk_bounds(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: fl
         lower = max(lower, float(v @ w) / upper)
         if lower > tol or upper - lower <= 1e-12 * max(upper, 1.0):
             return lower, upper, witness, np.array(W)
-        if any(np.allclose(w, x, rtol=0, atol=1e-15 * max(upper, 1.0)) for x in W):
+        atol = 1e-15 * max(upper, 1.0)
+        if any(abs(w[0] - x[0]) <= atol and abs(w[1] - x[1]) <= atol
+               and abs(w[2] - x[2]) <= atol for x in W):
             return lower, upper, witness, np.array(W)   # no progress: converged
         W.append(w)
         PA.append(pa)

@@ -9,6 +9,8 @@ by GJK on the exact solids before any entity-level work.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["BoxSupport", "CapsuleSupport", "ConeSupport", "ConvexSupport", "CylinderSupport",
@@ -16,10 +18,12 @@ __all__ = ["BoxSupport", "CapsuleSupport", "ConeSupport", "ConvexSupport", "Cyli
 
 
 class ConvexSupport:
-    """Base: ``support(d)`` for a direction ``(3,)`` in the solid frame, and a
-    ``centre`` inside the solid."""
+    """Base: ``support(d)`` for a direction ``(3,)`` in the solid frame, a
+    ``centre`` inside the solid, and whether the solid is symmetric about it
+    (then ``support(-d) = 2 centre - support(d)``)."""
 
     centre = np.zeros(3)
+    symmetric = True
 
     def support(self, d: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -27,7 +31,7 @@ class ConvexSupport:
 
 def _radial(d: np.ndarray, axis: np.ndarray, radius: float) -> np.ndarray:
     perp = d - axis * (d @ axis)
-    n = np.linalg.norm(perp)
+    n = math.sqrt(perp @ perp)
     return perp * (radius / n) if n > 1e-300 else np.zeros(3)
 
 
@@ -60,6 +64,7 @@ class ConeSupport(ConvexSupport):
         self.radius, self.half = float(radius), float(half)
         self.axis = np.asarray(axis, dtype=float)
         self.centre = -0.5 * self.half * self.axis
+        self.symmetric = False
 
     def support(self, d):
         apex = self.axis * self.half
@@ -74,7 +79,7 @@ class SphereSupport(ConvexSupport):
         self.radius = float(radius)
 
     def support(self, d):
-        n = np.linalg.norm(d)
+        n = math.sqrt(d @ d)
         return d * (self.radius / n) if n > 1e-300 else np.zeros(3)
 
 
@@ -86,6 +91,6 @@ class CapsuleSupport(ConvexSupport):
         self.axis = np.asarray(axis, dtype=float)
 
     def support(self, d):
-        n = np.linalg.norm(d)
+        n = math.sqrt(d @ d)
         ball = d * (self.radius / n) if n > 1e-300 else np.zeros(3)
         return ball + self.axis * (self.half if d @ self.axis >= 0 else -self.half)

@@ -79,9 +79,11 @@ class Solid:
         pose = self.pose if pose is None else pose
         if self.convex is not None:
             # exact and cheaper: the support points along the world axes
-            R, t = pose.matrix3, pose.translation
-            hi = np.array([R[k] @ self.convex.support(R[k]) for k in range(3)]) + t
-            lo = np.array([R[k] @ self.convex.support(-R[k]) for k in range(3)]) + t
+            R, t, cvx = pose.matrix3, pose.translation, self.convex
+            hi = np.array([R[k] @ cvx.support(R[k]) for k in range(3)]) + t
+            if cvx.symmetric:
+                return 2.0 * pose.apply(cvx.centre) - hi, hi
+            lo = np.array([R[k] @ cvx.support(-R[k]) for k in range(3)]) + t
             return lo, hi
         boxes = [e.bounds(pose) for e in self.positives]
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))

@@ -63,3 +63,42 @@ def test_touching_and_penetrating_boxes():
     r = check_solids(a, deep, first_only=True)
     assert r.colliding and not r.touching
     assert not check_solids(a, clear, first_only=True).colliding
+
+
+def test_closest_point_of_simplices_against_sampling():
+    """The simplex sub-algorithm (segments, triangles by Voronoi regions,
+    tetrahedra by KKT batches) against dense barycentric sampling."""
+    from detector.gjk import _closest
+
+    rng = np.random.default_rng(0)
+    for k in (2, 3, 4):
+        for _ in range(150):
+            W = rng.normal(size=(k, 3)) + rng.normal(size=3) * rng.uniform(0, 2)
+            lam, p = _closest(W)
+            np.testing.assert_allclose(lam @ W, p, atol=1e-12)
+            assert np.all(lam >= -1e-12) and abs(lam.sum() - 1) < 1e-12
+            samples = rng.dirichlet(np.ones(k), 4000) @ W
+            assert np.linalg.norm(p) <= np.linalg.norm(samples, axis=1).min() + 1e-12
+
+
+def test_support_boxes_are_exact():
+    """A convex solid's box from its support mapping holds dense samples of its
+    entities, tightly, and lies within the entities' (conservative) boxes."""
+    rng = np.random.default_rng(5)
+    for make in MAKERS.values():
+        s = make("/S", Transform.from_rotvec(rng.normal(size=3), rng.normal(size=3)))
+        lo, hi = s.bounds()
+        pts = []
+        for e in s.positives:
+            u0, u1, v0, v1 = e.rect
+            uu, vv = np.meshgrid(np.linspace(u0, u1, 150), np.linspace(v0, v1, 150))
+            uv = np.column_stack([uu.ravel(), vv.ravel()])
+            uv = uv[e.contains(uv)]
+            pts.append(e.points(uv[:, 0], uv[:, 1], s.pose))
+        pts = np.vstack(pts)
+        assert np.all(pts >= lo - 1e-12) and np.all(pts <= hi + 1e-12)
+        np.testing.assert_allclose(pts.min(0), lo, atol=1e-3)
+        np.testing.assert_allclose(pts.max(0), hi, atol=1e-3)
+        boxes = [e.bounds(s.pose) for e in s.positives]
+        assert np.all(lo >= np.min([b[0] for b in boxes], axis=0) - 1e-12)
+        assert np.all(hi <= np.max([b[1] for b in boxes], axis=0) + 1e-12)
