@@ -73,6 +73,11 @@ def trace_curves(a: PosedEntity, b: PosedEntity, roots: np.ndarray, ctx: Context
     la, ha = a.entity.bounds(a.pose)
     lb, hb = b.entity.bounds(b.pose)
     h = min(np.linalg.norm(ha - la), np.linalg.norm(hb - lb)) / _STEPS_PER_SIZE
+    # a small curve (a shallow penetration's loop) needs steps of its own size
+    xyz = a.world.apply(a.entity.surface.points(roots[:, 0], roots[:, 1]))
+    spread = float(np.max(np.ptp(xyz, axis=0))) if len(xyz) > 1 else 0.0
+    if spread > 0:
+        h = min(h, spread / 16)
     tol = max(ctx.tol.geometric, 1e-12 * h)
     polylines: list[np.ndarray] = []
     covered = np.zeros((0, 3))

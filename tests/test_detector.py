@@ -176,3 +176,17 @@ def test_scene_broad_phase_and_filters():
     res = check_scene([a, b, far])
     assert [(r.a, r.b, r.colliding) for r in res] == [("/A", "/B", True)]
     assert check_scene([a, b, far], filtered=[("/B", "/A")]) == []
+
+
+def test_shallow_penetration_loop_is_traced():
+    """Two unit cylinders penetrating by 1e-6 meet along a small closed loop
+    about 2 sqrt(2e-6) across; it is traced, and lies on both cylinders."""
+    a, b = crossing_cylinders(-1e-6, motion=Transform())
+    r = check_solids(a, b)
+    assert r.colliding and r.polylines
+    pts = np.vstack(r.polylines)
+    span = np.ptp(pts, axis=0)
+    np.testing.assert_allclose(span[:2], 2 * np.sqrt(2e-6), rtol=0.05)
+    pa, pb = a.pose.inverse().apply(pts), b.pose.inverse().apply(pts)
+    np.testing.assert_allclose(np.hypot(pa[:, 1], pa[:, 2]), 1.0, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(pb[:, 0], pb[:, 2]), 1.0, atol=1e-9)
