@@ -8,10 +8,12 @@ parameter rectangle — a problem in two unknowns instead of four:
    when the exact extent of ``n . x`` over it excludes the plane, or its box
    misses the planar entity's box.
 2. *Hunting phase* (Eq. 23–25): in each surviving sub-patch, along its
-   parameter line ``v = v_j``, the roots of ``f(·, v_j)``: exactly, as the
-   roots of a cubic, for bicubic patches (Eq. 24–25, ``U M (a Bx + b By +
-   c Bz) Mᵀ Vᵀ + d = 0``); by the Newton iteration of Eq. 26–29 otherwise
-   (for a plane, Cramer's rule reduces to ``u <- u - f / f_u``).
+   middle parameter lines ``v = v_j`` and ``u = u_i``, the roots of ``f``:
+   exactly, as the roots of a cubic, for bicubic patches (Eq. 24–25,
+   ``U M (a Bx + b By + c Bz) Mᵀ Vᵀ + d = 0``), and by the Newton iteration
+   of Eq. 26–29 (for a plane, Cramer's rule reduces to ``u <- u - f / f_u``)
+   plus the minimum-norm step ``-f ∇f / |∇f|²`` from the centre, which
+   reaches a curve parallel to both lines.
 3. *Boundary test* (Eq. 30–31): each root is mapped into the plane's (u, v)
    and tested with the combined indicator of both entities; boundary
    crossings (:mod:`detector.boundary`) catch curves entering a region.
@@ -39,40 +41,62 @@ def _plane(p: PosedEntity) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _hunt_cubic(s: Bicubic, lin: np.ndarray, d: float, rects: np.ndarray) -> np.ndarray:
-    """Roots of Eq. 25 along each rect's middle parameter line: (u, v) pairs."""
+    """Roots of Eq. 25 along each rect's middle parameter lines, ``v = v_j``
+    (a cubic in u) and ``u = u_i`` (a cubic in v): (u, v) pairs."""
     K = s.coefficients @ lin                        # (4, 4): sum_ij u^i v^j K_ij
-    vj = 0.5 * (rects[:, 2] + rects[:, 3])
-    V = np.stack([np.ones_like(vj), vj, vj**2, vj**3], axis=1)
-    c = V @ K.T                                     # (n, 4) cubic coefficients in u
-    c[:, 0] += d
     out = []
-    for k in range(len(rects)):
-        roots = np.roots(c[k, ::-1]) if np.any(c[k, 1:]) else np.array([])
-        roots = roots[np.abs(roots.imag) < 1e-9].real
-        roots = roots[(roots >= rects[k, 0]) & (roots <= rects[k, 1])]
-        out.extend((r, vj[k]) for r in roots)
+    for axis in (0, 1):
+        lo, hi = rects[:, 2 * axis], rects[:, 2 * axis + 1]
+        fixed = 0.5 * (rects[:, 2 - 2 * axis] + rects[:, 3 - 2 * axis])
+        P = np.stack([np.ones_like(fixed), fixed, fixed**2, fixed**3], axis=1)
+        c = P @ (K.T if axis == 0 else K)           # (n, 4) cubic coefficients
+        c[:, 0] += d
+        for k in range(len(rects)):
+            roots = np.roots(c[k, ::-1]) if np.any(c[k, 1:]) else np.array([])
+            roots = roots[np.abs(roots.imag) < 1e-9].real
+            roots = roots[(roots >= lo[k]) & (roots <= hi[k])]
+            out.extend((r, fixed[k]) if axis == 0 else (fixed[k], r) for r in roots)
     return np.array(out, dtype=float).reshape(-1, 2)
 
 
+def _signed(q: PosedEntity, o, n, u, v, order: int = 1):
+    ev = q.entity.surface.evaluate(u, v, order)
+    w = q.world
+    f = (w.apply(ev.p) - o) @ n
+    return f, w.apply_vector(ev.du) @ n, w.apply_vector(ev.dv) @ n
+
+
 def _hunt_newton(q: PosedEntity, o, n, rects, tol) -> np.ndarray:
-    """Newton (Eq. 29 for a plane: u <- u - f/f_u) along each rect's middle
-    v-line, from its centre; converged roots inside the rect."""
-    s, w = q.entity.surface, q.world
-    u = 0.5 * (rects[:, 0] + rects[:, 1])
-    v = 0.5 * (rects[:, 2] + rects[:, 3])
-    ok = np.zeros(len(u), dtype=bool)
-    for _ in range(30):
-        ev = s.evaluate(u, v, 1)
-        f = (w.apply(ev.p) - o) @ n
-        fu = w.apply_vector(ev.du) @ n
-        ok = np.abs(f) < tol
-        if ok.all():
-            break
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.where(ok, u, u - f / fu)
-        u = np.where(np.isfinite(u), u, rects[:, 0])
-    ok &= (u >= rects[:, 0] - 1e-12) & (u <= rects[:, 1] + 1e-12)
-    return np.column_stack([u[ok], v[ok]])
+    """Roots of f in each rect: Newton along the middle v-line (Eq. 29 for a
+    plane: u <- u - f / f_u), along the middle u-line, and the minimum-norm
+    (Moore–Penrose) step for one equation in two unknowns from the centre,
+    ``Δ = -f ∇f / |∇f|²``. Converged roots inside their rect."""
+    cu = 0.5 * (rects[:, 0] + rects[:, 1])
+    cv = 0.5 * (rects[:, 2] + rects[:, 3])
+    found = []
+    for mode in ("u", "v", "uv"):
+        u, v = cu.copy(), cv.copy()
+        ok = np.zeros(len(u), dtype=bool)
+        for _ in range(25):
+            f, fu, fv = _signed(q, o, n, u, v)
+            ok = np.abs(f) < tol
+            if ok.all():
+                break
+            with np.errstate(divide="ignore", invalid="ignore"):
+                if mode == "u":
+                    u = np.where(ok, u, u - f / fu)
+                elif mode == "v":
+                    v = np.where(ok, v, v - f / fv)
+                else:
+                    g2 = fu * fu + fv * fv
+                    u = np.where(ok, u, u - f * fu / g2)
+                    v = np.where(ok, v, v - f * fv / g2)
+            u = np.where(np.isfinite(u), u, cu)
+            v = np.where(np.isfinite(v), v, cv)
+        ok &= ((u >= rects[:, 0] - 1e-12) & (u <= rects[:, 1] + 1e-12)
+               & (v >= rects[:, 2] - 1e-12) & (v <= rects[:, 3] + 1e-12))
+        found.append(np.column_stack([u[ok], v[ok]]))
+    return np.vstack(found)
 
 
 def plane_patch(p: PosedEntity, q: PosedEntity, ctx: Context) -> EntityPairResult | None:
@@ -106,17 +130,19 @@ def plane_patch(p: PosedEntity, q: PosedEntity, ctx: Context) -> EntityPairResul
         rects = rects[keep]
         if not len(rects):
             break
-        found = (_hunt_cubic(s, lin, off, rects) if cubic
-                 else _hunt_newton(q, o, n, rects, tol))
+        found = _hunt_newton(q, o, n, rects, tol)
+        if cubic:
+            found = np.vstack([_hunt_cubic(s, lin, off, rects), found])
         if len(found):
             roots.append(found)
         width = (rects[0, 1] - rects[0, 0]) / (rect[1] - rect[0])
         if width <= ctx.resolution:
-            # below the resolution: a near-tangency, decided by the residual
+            # Below the resolution the exact extent still straddles the plane,
+            # so f has a zero in each rect (intermediate values): a tangency
+            # the iterations cannot resolve. Its centre stands for it.
             c = np.column_stack([0.5 * (rects[:, 0] + rects[:, 1]),
                                  0.5 * (rects[:, 2] + rects[:, 3])])
-            f = (w.apply(s.points(c[:, 0], c[:, 1])) - o) @ n
-            roots.append(c[np.abs(f) <= tol])
+            roots.append(c)
             break
         if level >= _RESOLVE_LEVEL and len(found):
             # a sub-patch holding a root is resolved (no boundary crossing:

@@ -491,3 +491,27 @@ def test_reference_decides_clear_cases():
     pts, nrm = sample_material(pl, 60)
     assert np.all(np.hypot(pts[:, 0], pts[:, 1]) >= 1.3 - 1e-9)
     np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=SEEDS)
+def test_against_the_general_path(name, seed):
+    """Every closed form agrees with the general algorithm it short-cuts
+    (plane_patch for a planar entity, patch_patch otherwise)."""
+    from detector.patch_patch import patch_patch
+    from detector.plane_patch import plane_patch
+
+    make, fn = CASES[name]
+    rng = np.random.default_rng(seed)
+    a, b = make(rng)
+    fast = fn(a, b, CTX)
+    assert fast is not None
+    ctx = Context(curves=False)
+    if a.entity.surface.kind == "plane":
+        general = plane_patch(a, b, ctx)
+    elif b.entity.surface.kind == "plane":
+        general = plane_patch(b, a, ctx)
+    else:
+        general = patch_patch(a, b, ctx)
+    assert general.colliding == fast.colliding, (name, fast.method, general.method)
