@@ -190,3 +190,18 @@ def test_shallow_penetration_loop_is_traced():
     pa, pb = a.pose.inverse().apply(pts), b.pose.inverse().apply(pts)
     np.testing.assert_allclose(np.hypot(pa[:, 1], pa[:, 2]), 1.0, atol=1e-9)
     np.testing.assert_allclose(np.hypot(pb[:, 0], pb[:, 2]), 1.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("centre, kind", [([1.0, 0.0, 0.0], "containment"),
+                                          ([0.0, 0.0, 0.0], None),
+                                          ([1.0, 0.0, 0.24], "surface")])
+def test_ball_inside_a_torus_tube(centre, kind):
+    """Containment in a non-convex solid (ray parity through a torus): a small
+    ball in the tube is contained, in the hole it is free, at the wall it hits."""
+    ring = torus_solid("/Ring", 1.0, 0.3, pose=TILT)
+    ball = sphere_solid("/Ball", 0.1, pose=TILT @ Transform.from_translation(centre))
+    r = check_solids(ball, ring)
+    assert r.kind == kind
+    assert check_solids(ring, ball).kind == kind
+    if kind == "containment":
+        assert r.inside == "/Ball"
