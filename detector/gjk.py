@@ -124,25 +124,6 @@ def _world_support(solid: Solid, pose: Transform, shrink: float = 0.0):
     return support
 
 
-def _depth_in_tetrahedron(W: np.ndarray) -> float:
-    """Distance from the origin to the nearest face of the tetrahedron ``W``
-    (0 unless the origin is inside): a lower bound on penetration depth,
-    since the tetrahedron lies in the Minkowski difference."""
-    if len(W) != 4:
-        return 0.0
-    depth = np.inf
-    for i in range(4):
-        f = np.delete(W, i, axis=0)
-        n = np.cross(f[1] - f[0], f[2] - f[0])
-        nn = np.linalg.norm(n)
-        if nn == 0:
-            return 0.0
-        n /= nn
-        side = n @ (W[i] - f[0])
-        depth = min(depth, -(n @ f[0]) * np.sign(side))
-    return max(float(depth), 0.0)
-
-
 def gjk_bounds(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: float,
                shrink: float = 0.0, iterations: int = 64):
     """Certified bounds ``(lower, upper)`` on the distance of two convex solids,
@@ -183,19 +164,27 @@ def gjk_bounds(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: fl
     return lower, upper, witness, np.array(W)
 
 
-def gjk_verdict(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: float):
+def gjk_verdict(a: Solid, pose_a: Transform, b: Solid, pose_b: Transform, tol: float,
+                size: float):
     """``(colliding, touching, witness)`` for two convex solids, or None when
-    the distance is too close to the tolerance for GJK to decide."""
-    lower, upper, witness, simplex = gjk_bounds(a, pose_a, b, pose_b, tol)
+    the distance is too close to the tolerance for GJK to decide.
+
+    The solids are first shrunk about their centres by ``4 tol / size``
+    (``size``: the larger box edge of the pair), which moves each boundary
+    inwards by at most 4 tol: if the shrunk solids still meet, the originals
+    penetrate; if they are more than 9 tol apart, the originals are free.
+    Only in between is the unshrunk pair run, and a contact found there is a
+    touch (within the tolerance, no penetration).
+    """
+    shrink = 4.0 * tol / max(size, 1e-300)
+    lo_s, up_s, wit_s, _ = gjk_bounds(a, pose_a, b, pose_b, tol, shrink=shrink)
+    if up_s <= tol:
+        return True, False, wit_s
+    if lo_s > 9.0 * tol:
+        return False, False, wit_s
+    lower, upper, witness, _ = gjk_bounds(a, pose_a, b, pose_b, tol)
     if lower > tol:
         return False, False, witness
     if upper > tol:
         return None
-    if _depth_in_tetrahedron(simplex) > 4.0 * tol:
-        return True, False, witness                # deep inside: penetrating
-    # In contact: penetrating when the solids, each shrunk about its centre so
-    # that its boundary moves inwards by at least the tolerance, still meet.
-    size = max(np.ptp(np.vstack(a.bounds(pose_a)), axis=0).max(),
-               np.ptp(np.vstack(b.bounds(pose_b)), axis=0).max())
-    up2 = gjk_bounds(a, pose_a, b, pose_b, tol, shrink=4.0 * tol / size)[1]
-    return True, not up2 <= tol, witness
+    return True, True, witness

@@ -158,7 +158,8 @@ def check_solids(a: Solid, b: Solid, ctx: Context | None = None,
         return SolidPairResult(a.name, b.name, False, culled=True)
     if a.convex is not None and b.convex is not None:
         # Solid-level closed form: GJK on the exact convex solids.
-        v = gjk_verdict(a, pose_a, b, pose_b, pad)
+        size = float(max(np.max(ha - la), np.max(hb - lb)))
+        v = gjk_verdict(a, pose_a, b, pose_b, pad, size)
         if v is not None and not v[0]:
             return SolidPairResult(a.name, b.name, False)
         nested = (np.all(la >= lb - pad) and np.all(ha <= hb + pad)) or \
