@@ -1,0 +1,543 @@
+"""A USD scene as cadlink sees it: solids, their poses over time, filters.
+
+:func:`load_scene` reads a stage per the scene contract (``SCENE_SCHEMA.md``):
+``cadlink:role = "solid"`` prims with entity descendants, native UsdGeom
+gprims enveloped by exact entities, world poses from ``UsdGeom.XformCache``
+at any time code, collision filters from ``UsdPhysicsFilteredPairsAPI`` and
+joints, and ``cadlink:role = "mesh"`` meshes kept for comparisons. Bad data
+raises :class:`entities.SceneError` naming the file, the prim and the
+attribute.
+
+Units and axes are those of the stage: poses, entity parameters and meshes
+are in stage units (``Scene.meters_per_unit``) and stage axes
+(``Scene.up_axis``) exactly as USD gives them; nothing is converted.
+
+The stage is traversed with ``Usd.TraverseInstanceProxies()``, so instanced
+solids appear once per instance under their instance-proxy paths; references
+and payloads (all loaded) are composed by USD. Attributes outside the
+``cadlink:`` namespace are ignored on entity prims.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdPhysics, Vt
+
+from entities import (
+    SURFACES,
+    GeometryError,
+    SceneError,
+    Solid,
+    Transform,
+    box_solid,
+    capsule_solid,
+    cone_solid,
+    cylinder_solid,
+    make_entity,
+    sphere_solid,
+)
+
+__all__ = ["Scene", "SceneSolid", "load_scene"]
+
+_ROLES = ("solid", "mesh")
+_SIGNS = ("positive", "negative")
+_PREDICATE = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+_RIGID_TOL = 1e-9
+
+
+@dataclass
+class SceneSolid:
+    """One solid of a scene.
+
+    Attributes
+    ----------
+    path : str
+        Prim path of the solid (its name in reports).
+    solid : Solid
+        The solid, entities in the solid prim's frame; its ``pose`` is the
+        world pose at the scene's default time.
+    gprims : list of str
+        Prim paths of the solid's own geometry to colour in annotated layers
+        (the native gprim itself, or the solid's ``cadlink:role = "mesh"``
+        meshes and gprim descendants).
+    mesh : (vertices (n, 3), faces (m, 3)) or None
+        The ``cadlink:role = "mesh"`` mesh in the solid's frame, if any
+        (several such meshes are concatenated; polygons fan-triangulated).
+    """
+
+    path: str
+    solid: Solid
+    gprims: list[str] = field(default_factory=list)
+    mesh: tuple[np.ndarray, np.ndarray] | None = None
+
+
+@dataclass
+class Scene:
+    """Solids of a stage with their poses over time and the filtered pairs.
+
+    Attributes
+    ----------
+    file : str
+        The file the stage was opened from ("" for in-memory stages).
+    stage : pxr.Usd.Stage
+    solids : list of SceneSolid
+        Sorted by path.
+    filtered : set of frozenset of two paths
+        Pairs never checked (FilteredPairsAPI, and jointed pairs without
+        ``physics:collisionEnabled = true``).
+    meters_per_unit : float
+    up_axis : str
+        ``"Y"`` or ``"Z"``.
+
+    Poses are in stage units and stage axes, as USD gives them.
+    """
+
+    file: str
+    stage: object
+    solids: list[SceneSolid]
+    filtered: set[frozenset[str]] = field(default_factory=set)
+    meters_per_unit: float = 1.0
+    up_axis: str = "Z"
+    _caches: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def _cache(self, time: float | None) -> UsdGeom.XformCache:
+        key = None if time is None else float(time)
+        cache = self._caches.get(key)
+        if cache is None:
+            code = Usd.TimeCode.Default() if key is None else Usd.TimeCode(key)
+            cache = self._caches[key] = UsdGeom.XformCache(code)
+        return cache
+
+    def _prim(self, path: str) -> Usd.Prim:
+        return self.stage.GetPrimAtPath(path)
+
+    def poses(self, time: float | None = None) -> dict[str, Transform]:
+        """World pose of every solid at a time code (default: the stage's
+        default time), from ``UsdGeom.XformCache``.
+
+        Raises
+        ------
+        SceneError
+            When a solid's world transform is not rigid (scale or shear),
+            naming the prim whose ``xformOpOrder`` makes it so.
+        """
+        cache = self._cache(time)
+        return {s.path: _world_pose(self.file, self._prim(s.path), cache, time)
+                for s in self.solids}
+
+    def posed(self, time: float | None = None) -> list[Solid]:
+        """The solids posed at a time code, in path order."""
+        poses = self.poses(time)
+        return [s.solid.posed(poses[s.path]) for s in self.solids]
+
+    def time_samples(self) -> list[float]:
+        """Union of the authored time samples of every solid's transform and
+        its ancestors' (sorted; empty when nothing is animated)."""
+        times: set[float] = set()
+        seen: set[str] = set()
+        for s in self.solids:
+            prim = self._prim(s.path)
+            while prim and not prim.IsPseudoRoot():
+                key = str(prim.GetPath())
+                if key in seen:
+                    break
+                seen.add(key)
+                if prim.IsA(UsdGeom.Xformable):
+                    for op in UsdGeom.Xformable(prim).GetOrderedXformOps():
+                        times.update(float(t) for t in op.GetAttr().GetTimeSamples())
+                prim = prim.GetParent()
+        return sorted(times)
+
+
+# ---------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------
+def _py(value):
+    """A USD value as plain Python / numpy (Vt arrays -> ndarray, Gf vectors -> ndarray)."""
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    if isinstance(value, (Gf.Vec2d, Gf.Vec2f, Gf.Vec3d, Gf.Vec3f, Gf.Vec2i, Gf.Vec3i,
+                          Gf.Vec4d, Gf.Vec4f)):
+        return np.array(list(value), dtype=float)
+    if isinstance(value, Vt.TokenArray | Vt.StringArray):
+        return [str(x) for x in value]
+    if isinstance(value, Vt.BoolArray):
+        return [bool(x) for x in value]
+    if type(value).__module__.startswith("pxr.Vt"):
+        return np.array(value)
+    if isinstance(value, Sdf.AssetPath):
+        return value.path
+    return value
+
+
+def _get(attr: Usd.Attribute):
+    value = attr.Get()
+    if value is None and attr.GetNumTimeSamples():
+        value = attr.Get(Usd.TimeCode.EarliestTime())
+    return value
+
+
+def _matrix(m: Gf.Matrix4d) -> np.ndarray:
+    """A USD (row-vector) matrix as a column-vector 4x4 ndarray."""
+    return np.array(m, dtype=float).T
+
+
+def _is_rigid(M: np.ndarray) -> bool:
+    R = M[:3, :3]
+    return bool(np.all(np.isfinite(M))
+                and np.allclose(M[3], [0, 0, 0, 1], rtol=0, atol=_RIGID_TOL)
+                and np.allclose(R @ R.T, np.eye(3), rtol=0, atol=_RIGID_TOL)
+                and np.linalg.det(R) > 0)
+
+
+def _culprit(prim: Usd.Prim, stop: Usd.Prim | None, time) -> Usd.Prim:
+    """The first prim from ``prim`` up (to ``stop``, excluded) whose own
+    transform is not rigid; ``prim`` when none is alone."""
+    code = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+    p = prim
+    while p and not p.IsPseudoRoot() and (stop is None or p != stop):
+        if p.IsA(UsdGeom.Xformable):
+            local = UsdGeom.Xformable(p).GetLocalTransformation(code)
+            if not _is_rigid(_matrix(local)):
+                return p
+        p = p.GetParent()
+    return prim
+
+
+def _rigid(file: str, M: np.ndarray, prim: Usd.Prim, stop: Usd.Prim | None, time,
+           what: str) -> Transform:
+    if not _is_rigid(M):
+        bad = _culprit(prim, stop, time)
+        R = M[:3, :3]
+        scale = np.linalg.norm(R, axis=0) if np.all(np.isfinite(R)) else R[0]
+        raise SceneError(
+            f"{what} is not rigid (scale {np.round(scale, 12).tolist()} or shear); "
+            "cadlink solids are rigid bodies: remove scale from the xformOps",
+            file, str(bad.GetPath()), "xformOpOrder")
+    try:
+        return Transform.from_matrix(M)
+    except GeometryError as exc:  # pragma: no cover - _is_rigid is stricter
+        raise SceneError(exc.message, file, str(prim.GetPath()), "xformOpOrder") from None
+
+
+def _world_pose(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, time) -> Transform:
+    M = _matrix(cache.GetLocalToWorldTransform(prim))
+    return _rigid(file, M, prim, None, time, "the world transform")
+
+
+def _role(file: str, prim: Usd.Prim) -> str | None:
+    attr = prim.GetAttribute("cadlink:role")
+    if not attr or not attr.HasAuthoredValue():
+        return None
+    value = attr.Get()
+    if value not in _ROLES:
+        raise SceneError(f"unknown role {value!r}; expected one of {list(_ROLES)}",
+                         file, str(prim.GetPath()), "cadlink:role")
+    return str(value)
+
+
+def _has_role_above(prim: Usd.Prim) -> bool:
+    p = prim
+    while p and not p.IsPseudoRoot():
+        attr = p.GetAttribute("cadlink:role")
+        if attr and attr.HasAuthoredValue():
+            return True
+        p = p.GetParent()
+    return False
+
+
+def _cadlink_attributes(prim: Usd.Prim) -> dict:
+    out = {}
+    for attr in prim.GetAttributes():
+        name = attr.GetName()
+        if not name.startswith("cadlink:"):
+            continue
+        value = _get(attr)
+        if value is not None:
+            out[name[len("cadlink:"):]] = _py(value)
+    return out
+
+
+def _is_entity(prim: Usd.Prim) -> bool:
+    return bool(prim.GetAttribute("cadlink:surface").HasAuthoredValue()
+                or prim.GetRelationship("cadlink:host"))
+
+
+# ---------------------------------------------------------------------------
+# cadlink solids
+# ---------------------------------------------------------------------------
+def _subtree(solid_prim: Usd.Prim, file: str):
+    """Descendants of a solid prim, not entering nested solids."""
+    it = iter(Usd.PrimRange(solid_prim, _PREDICATE))
+    next(it)  # the solid itself
+    for prim in it:
+        if _role(file, prim) == "solid":
+            it.PruneChildren()
+            continue
+        yield prim
+
+
+def _geometry_error(file: str, prim: str, exc: GeometryError) -> SceneError:
+    param = exc.parameter
+    if param in ("rotation", "translation", "matrix"):
+        attr = "xformOpOrder"
+    else:
+        attr = None if param is None else f"cadlink:{param}"
+    return SceneError(exc.message, file, prim, attr)
+
+
+def _cadlink_solid(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache) -> SceneSolid:
+    path = str(prim.GetPath())
+    if not prim.IsA(UsdGeom.Xformable):
+        raise SceneError("a solid must be an Xformable prim", file, path, "cadlink:role")
+    closed_attr = prim.GetAttribute("cadlink:closed")
+    closed = True
+    if closed_attr and closed_attr.HasAuthoredValue():
+        closed = closed_attr.Get()
+        if not isinstance(closed, bool):
+            raise SceneError(f"must be a bool (got {closed!r})", file, path, "cadlink:closed")
+
+    entity_prims, meshes = [], []
+    gprims = [path] if prim.IsA(UsdGeom.Gprim) else []
+    for p in _subtree(prim, file):
+        role = _role(file, p)
+        if _is_entity(p):
+            entity_prims.append(p)
+        if p.IsA(UsdGeom.Gprim):
+            gprims.append(str(p.GetPath()))
+        if role == "mesh":
+            if not p.IsA(UsdGeom.Mesh):
+                raise SceneError("cadlink:role = \"mesh\" needs a UsdGeom.Mesh prim", file,
+                                 str(p.GetPath()), "cadlink:role")
+            meshes.append(p)
+    if not entity_prims:
+        raise SceneError("a solid needs entity prims (descendants with cadlink:surface)",
+                         file, path, "cadlink:surface")
+
+    attrs, signs = {}, {}
+    for p in entity_prims:
+        ep = str(p.GetPath())
+        a = _cadlink_attributes(p)
+        sign = a.get("sign", "positive")
+        if sign not in _SIGNS:
+            raise SceneError(f"unknown sign {sign!r}; expected one of {list(_SIGNS)}",
+                             file, ep, "cadlink:sign")
+        attrs[ep], signs[ep] = a, sign
+
+    built: dict[str, object] = {}
+    for p in entity_prims:  # hosts (positive entities) first
+        ep = str(p.GetPath())
+        if signs[ep] != "positive":
+            continue
+        rel = p.GetRelationship("cadlink:host")
+        if rel and rel.GetTargets():
+            raise SceneError("only negative entities have a host (cadlink:sign = "
+                             "\"negative\")", file, ep, "cadlink:host")
+        M = _matrix(cache.ComputeRelativeTransform(p, prim)[0])
+        frame = _rigid(file, M, p, prim, None, "the entity's transform in its solid")
+        built[ep] = _entity(file, ep, attrs[ep], None, frame)
+    for p in entity_prims:
+        ep = str(p.GetPath())
+        if signs[ep] != "negative":
+            continue
+        host = _host(file, p, built)
+        a = dict(attrs[ep])
+        kind = a.get("surface")
+        if kind is not None and host is not None:
+            if kind != host.surface.kind:
+                raise SceneError(f"a negative entity lies on its host's surface "
+                                 f"({host.surface.kind!r}); got {kind!r}", file, ep,
+                                 "cadlink:surface")
+            own = [name for name, _, _ in SURFACES[kind][1] if name in a]
+            if not own:  # only the token: the host's surface is meant
+                del a["surface"]
+        built[ep] = _entity(file, ep, a, host, None)
+
+    entities = [built[str(p.GetPath())] for p in entity_prims]
+    try:
+        solid = Solid(path, entities, _world_pose(file, prim, cache, None), closed=closed)
+    except GeometryError as exc:
+        raise _geometry_error(file, exc.entity or path, exc) from None
+    return SceneSolid(path, solid, gprims, _mesh(file, meshes, prim, cache))
+
+
+def _entity(file: str, path: str, attrs: dict, host, frame):
+    try:
+        return make_entity(path, attrs, host=host, frame=frame)
+    except GeometryError as exc:
+        raise _geometry_error(file, path, exc) from None
+    except (TypeError, ValueError) as exc:
+        raise SceneError(f"invalid entity data: {exc}", file, path, None) from None
+
+
+def _host(file: str, prim: Usd.Prim, built: dict):
+    rel = prim.GetRelationship("cadlink:host")
+    ep = str(prim.GetPath())
+    targets = rel.GetTargets() if rel else []
+    if not targets:
+        return None  # make_entity reports the missing host
+    if len(targets) != 1:
+        raise SceneError(f"needs exactly one target (got {len(targets)})", file, ep,
+                         "cadlink:host")
+    target = str(targets[0])
+    if target not in built:
+        raise SceneError(f"target {target!r} is not a positive entity of the same solid",
+                         file, ep, "cadlink:host")
+    return built[target]
+
+
+def _mesh(file: str, meshes, solid_prim: Usd.Prim, cache) -> tuple | None:
+    if not meshes:
+        return None
+    verts, faces, offset = [], [], 0
+    for p in meshes:
+        mp = str(p.GetPath())
+        m = UsdGeom.Mesh(p)
+        pts = _get(m.GetPointsAttr())
+        counts = _get(m.GetFaceVertexCountsAttr())
+        idx = _get(m.GetFaceVertexIndicesAttr())
+        pts = np.zeros((0, 3)) if pts is None else np.array(pts, dtype=float).reshape(-1, 3)
+        counts = np.zeros(0, int) if counts is None else np.array(counts, dtype=np.int64)
+        idx = np.zeros(0, int) if idx is None else np.array(idx, dtype=np.int64)
+        if np.any(counts < 3) or counts.sum() != len(idx):
+            raise SceneError("face vertex counts must be >= 3 and sum to the number of "
+                             "indices", file, mp, "faceVertexCounts")
+        if len(idx) and (idx.min() < 0 or idx.max() >= len(pts)):
+            raise SceneError("index out of range of points", file, mp, "faceVertexIndices")
+        M = _matrix(cache.ComputeRelativeTransform(p, solid_prim)[0])
+        pts = pts @ M[:3, :3].T + M[:3, 3]
+        tris = []
+        start = 0
+        for c in counts.tolist():
+            f = idx[start:start + c]
+            tris.extend([f[0], f[k], f[k + 1]] for k in range(1, c - 1))
+            start += c
+        verts.append(pts)
+        faces.append(np.array(tris, dtype=np.int64).reshape(-1, 3) + offset)
+        offset += len(pts)
+    return np.vstack(verts), np.vstack(faces)
+
+
+# ---------------------------------------------------------------------------
+# native gprims
+# ---------------------------------------------------------------------------
+_NATIVE = (UsdGeom.Cube, UsdGeom.Sphere, UsdGeom.Cylinder, UsdGeom.Cone, UsdGeom.Capsule)
+
+
+def _native_solid(file: str, prim: Usd.Prim, cache) -> SceneSolid:
+    path = str(prim.GetPath())
+    pose = _world_pose(file, prim, cache, None)
+
+    def val(name):
+        return prim.GetAttribute(name).Get()
+
+    try:
+        if prim.IsA(UsdGeom.Cube):
+            s = val("size")
+            solid = box_solid(path, (s, s, s), pose)
+        elif prim.IsA(UsdGeom.Sphere):
+            solid = sphere_solid(path, val("radius"), pose)
+        else:
+            build = {UsdGeom.Cylinder: cylinder_solid, UsdGeom.Cone: cone_solid,
+                     UsdGeom.Capsule: capsule_solid}
+            fn = next(f for t, f in build.items() if prim.IsA(t))
+            solid = fn(path, val("radius"), val("height"), str(val("axis")), pose)
+    except GeometryError as exc:
+        raise SceneError(exc.message, file, path, exc.parameter) from None
+    return SceneSolid(path, solid, [path])
+
+
+# ---------------------------------------------------------------------------
+# filters
+# ---------------------------------------------------------------------------
+def _solid_of(path: str, solid_paths: list[str]) -> set[str]:
+    """The innermost solid holding ``path``, else every solid below it."""
+    p = Sdf.Path(path)
+    holders = [s for s in solid_paths if p.HasPrefix(Sdf.Path(s))]
+    if holders:
+        return {max(holders, key=len)}
+    return {s for s in solid_paths if Sdf.Path(s).HasPrefix(p)}
+
+
+def _pairs(a: set[str], b: set[str]) -> set[frozenset[str]]:
+    return {frozenset((x, y)) for x in a for y in b if x != y}
+
+
+def _filters(prims, solid_paths: list[str]) -> set[frozenset[str]]:
+    """Filtered pairs. A relationship target (or the prim holding
+    ``physics:filteredPairs``) inside a solid stands for that solid; one
+    above solids (a rigid-body Xform) for every solid below it."""
+    out: set[frozenset[str]] = set()
+    for prim in prims:
+        path = str(prim.GetPath())
+        if prim.IsA(UsdPhysics.Joint):
+            joint = UsdPhysics.Joint(prim)
+            if joint.GetCollisionEnabledAttr().Get():
+                continue
+            b0 = [str(t) for t in joint.GetBody0Rel().GetTargets()]
+            b1 = [str(t) for t in joint.GetBody1Rel().GetTargets()]
+            s0 = set().union(*(_solid_of(t, solid_paths) for t in b0))
+            s1 = set().union(*(_solid_of(t, solid_paths) for t in b1))
+            out |= _pairs(s0, s1)
+        rel = prim.GetRelationship("physics:filteredPairs")
+        if rel:
+            mine = _solid_of(path, solid_paths)
+            for t in rel.GetTargets():
+                out |= _pairs(mine, _solid_of(str(t), solid_paths))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# load_scene
+# ---------------------------------------------------------------------------
+def load_scene(path: str) -> Scene:
+    """Open a USD file and read its solids per the scene contract.
+
+    Solids are the ``cadlink:role = "solid"`` Xformables (entities: their
+    descendant prims with ``cadlink:surface``, not entering nested solids)
+    and the native Cube, Sphere, Cylinder, Cone and Capsule gprims with no
+    ``cadlink:role`` on them or above them. Poses and geometry are in stage
+    units and axes, unconverted.
+
+    Raises
+    ------
+    SceneError
+        For a missing or unreadable file, or bad cadlink data — naming the
+        file, the prim path and the attribute.
+    """
+    file = os.fspath(path)
+    if not os.path.isfile(file):
+        raise SceneError("no such file", file)
+    try:
+        layer = Sdf.Layer.Find(file)
+        if layer is not None:  # already open: read the file as it is now
+            layer.Reload()
+        stage = Usd.Stage.Open(file, Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        text = " ".join(str(exc).split())
+        raise SceneError(f"not a readable USD file ({text})", file) from None
+    if stage is None:
+        raise SceneError("not a readable USD file", file)
+    return _read(stage, file)
+
+
+def _read(stage: Usd.Stage, file: str) -> Scene:
+    cache = UsdGeom.XformCache(Usd.TimeCode.Default())
+    prims = list(Usd.PrimRange(stage.GetPseudoRoot(), _PREDICATE))[1:]
+    solids: list[SceneSolid] = []
+    for prim in prims:
+        role = _role(file, prim)
+        if role == "solid":
+            solids.append(_cadlink_solid(file, prim, cache))
+        elif role is None and any(prim.IsA(t) for t in _NATIVE) and not _has_role_above(prim):
+            solids.append(_native_solid(file, prim, cache))
+    solids.sort(key=lambda s: s.path)
+    paths = [s.path for s in solids]
+    scene = Scene(file, stage, solids, _filters(prims, paths),
+                  float(UsdGeom.GetStageMetersPerUnit(stage)),
+                  str(UsdGeom.GetStageUpAxis(stage)))
+    scene._caches[None] = cache
+    return scene
