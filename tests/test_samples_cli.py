@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-from pxr import Usd
 
 from cadlink.cli import main
-from entities import make_entity
+from cadlink.scene import load_scene
 from samples import sample_names, sample_path
 from samples.make_shapes import build
 from samples.shapes import sample_solids
@@ -23,38 +22,24 @@ def test_committed_sample_is_current():
     assert sample_path("shapes.usda").read_text() == stage.GetRootLayer().ExportToString()
 
 
-def _read_entity(prim, hosts):
-    attrs = {}
-    for a in prim.GetAttributes():
-        name = a.GetName()
-        if name.startswith("cadlink:"):
-            v = a.Get()
-            attrs[name[len("cadlink:"):]] = np.array(v).tolist() if hasattr(v, "__len__") and \
-                not isinstance(v, str) else v
-    host = None
-    rel = prim.GetRelationship("cadlink:host")
-    if rel:
-        host = hosts[str(rel.GetTargets()[0])]
-    return make_entity(str(prim.GetPath()), attrs, host=host)
-
-
 def test_sample_stage_describes_the_same_entities():
-    """Entities read back from the USD text equal the Python-built ones."""
-    stage = Usd.Stage.Open(str(sample_path("shapes.usda")))
+    """Solids imported from the USD text equal the Python-built ones."""
+    scene = load_scene(str(sample_path("shapes.usda")))
+    imported = {s.path: s.solid for s in scene.solids}
+    poses = scene.poses()
     for solid, _ in sample_solids():
-        prim = stage.GetPrimAtPath(solid.name)
-        assert prim.GetAttribute("cadlink:role").Get() == "solid"
-        kids = [p for p in prim.GetChildren() if p.HasAttribute("cadlink:surface")]
-        assert len(kids) == len(solid.entities)
-        read = {}
-        for p in kids:                       # hosts come before their holes
-            read[str(p.GetPath())] = _read_entity(p, read)
+        got = imported[solid.name]
+        assert poses[solid.name].isclose(solid.pose)
+        assert len(got.entities) == len(solid.entities)
+        by_name = {e.name: e for e in got.entities}
         for e in solid.entities:
-            r = read[e.name]
+            r = by_name[e.name]
             assert r.surface == e.surface and r.sign == e.sign
             np.testing.assert_allclose(r.rect, e.rect)
             uv = np.random.default_rng(0).uniform(r.rect[::2], r.rect[1::2], (200, 2))
             np.testing.assert_array_equal(r.contains(uv), e.contains(uv))
+            np.testing.assert_allclose(r.points(uv[:, 0], uv[:, 1]),
+                                       e.points(uv[:, 0], uv[:, 1]), atol=1e-12)
 
 
 def test_describe_runs_on_the_bundled_solids(capsys):
