@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from entities import CadlinkError
+from entities import CadlinkError, SceneError
 
 from . import __version__
 
@@ -54,6 +54,141 @@ def _describe(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _frames(text: str) -> list[float]:
+    """argparse type: ``START:END:STEP`` -> START, START+STEP, ... up to END inclusive."""
+    parts = text.split(":")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        start, end, step = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected START:END:STEP, numbers (got {text!r})") from None
+    if not all(np.isfinite([start, end, step])) or step <= 0 or end < start:
+        raise argparse.ArgumentTypeError(
+            f"need START <= END and STEP > 0, all finite (got {text!r})")
+    n = int(np.floor((end - start) / step + 1e-9))
+    if n > 1_000_000:
+        raise argparse.ArgumentTypeError(f"too many frames ({n + 1})")
+    return [start + k * step for k in range(n + 1)]
+
+
+def _fmt_time(t: float | None) -> str:
+    return "default" if t is None else f"{t:g}"
+
+
+def _summary(run, scene_label: str, out) -> None:
+    """The readable summary of a check run."""
+    times = run.times
+    if len(times) == 1:
+        when = f"time {_fmt_time(times[0])}"
+    else:
+        when = f"{len(times)} frames, times {_fmt_time(times[0])} .. {_fmt_time(times[-1])}"
+    print(f"cadlink {__version__}: {scene_label}", file=out)
+    print(f"{len(run.scene.solids)} solids, {len(run.filtered)} filtered pairs; {when}; "
+          f"tolerance {run.tolerance:g} (x scene size {run.scale:g} = {run.geometric:.3g})",
+          file=out)
+    exact = run.pairs_checked - run.pairs_culled
+    print(f"pairs checked {run.pairs_checked} (over all frames), culled by bounds "
+          f"{run.pairs_culled}, decided exactly {exact}", file=out)
+    pairs = run.colliding_pairs()
+    if not pairs:
+        print("no collision", file=out)
+        return
+    rows = [(a, b, "/".join(sorted({r.kind for _, r in hits})) +
+             (" (touching)" if all(r.touching for _, r in hits) else ""),
+             _fmt_time(hits[0][0]), str(len(hits)))
+            for (a, b), hits in pairs.items()]
+    head = ("solid a", "solid b", "kind", "first time", "frames")
+    w = [max(len(r[i]) for r in [*rows, head]) for i in range(5)]
+    print(f"{len(pairs)} colliding pair{'s' if len(pairs) != 1 else ''}:", file=out)
+    for r in (head, *rows):
+        print("  " + "  ".join(x.ljust(w[i]) if i < 3 else x.rjust(w[i])
+                               for i, x in enumerate(r)), file=out)
+    print(f"first collision at time {_fmt_time(run.first_collision_time)}", file=out)
+
+
+def _check(args: argparse.Namespace) -> int:
+    """Check a scene for collisions; exit 0 free, 1 colliding, 2 bad input."""
+    from .check import check
+    from .layer import validate_out, write_layer
+    from .report import report_json
+    from .scene import load_scene
+
+    if args.scene is None:
+        from samples import sample_path
+
+        try:
+            path = str(sample_path("die_set.usda"))
+        except FileNotFoundError as exc:
+            raise SceneError(str(exc), file="die_set.usda") from None
+        label = f"no SCENE given: checking the bundled die set {path}"
+    else:
+        path = args.scene
+        label = f"checking {path}"
+    if args.out is not None:
+        validate_out(args.out, path, args.force)       # before any work
+    if args.json not in (None, "-"):
+        validate_out_json(args.json, path)
+    scene = load_scene(path)
+    if args.all_times:
+        times = list(scene.time_samples()) or [None]
+    elif args.frames is not None:
+        times = args.frames
+    elif args.time is not None:
+        times = [args.time]
+    else:
+        times = [None]
+    run = check(scene, times, args.tolerance, progress=not args.no_progress)
+    if args.out is not None:
+        write_layer(scene, run, args.out, args.force)
+    text = None
+    if args.json is not None:
+        text = report_json(run)
+    out = sys.stderr if args.json == "-" else sys.stdout
+    _summary(run, label, out)
+    if args.out is not None:
+        print(f"wrote {args.out}", file=out)
+    if text is not None:
+        if args.json == "-":
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        else:
+            _write_atomic(args.json, text)
+            print(f"wrote {args.json}", file=out)
+    return 1 if run.colliding else 0
+
+
+def validate_out_json(path: str, source: str) -> None:
+    """The JSON report may be written to ``path`` (its folder exists, it is
+    not the scene, not a folder)."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir():
+        raise SceneError("is a folder, not a report file", file=path)
+    if not p.parent.resolve().is_dir():
+        raise SceneError(f"no such folder: {p.parent}", file=path)
+    if p.exists() and p.resolve() == Path(source).resolve():
+        raise SceneError("is the source scene; the source is never written to", file=path)
+
+
+def _write_atomic(path: str, text: str) -> None:
+    import os
+    import tempfile
+
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise SceneError(f"could not write the report: {exc}", file=path) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``cadlink`` and its subcommands."""
     parser = argparse.ArgumentParser(
@@ -66,6 +201,30 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--tolerance", type=_positive, default=1e-3,
                    help="chordal tolerance of the meshes (stage units, default 1e-3)")
     d.set_defaults(func=_describe)
+    c = sub.add_parser(
+        "check", help="check a USD scene for collisions (exit 0 free, 1 colliding, 2 bad input)",
+        description="Check every unfiltered pair of solids of a USD scene (scene contract) "
+                    "for collisions at one or more time codes. Exit status 0: no collision; "
+                    "1: a collision was found; 2: bad input or usage.")
+    c.add_argument("scene", nargs="?", metavar="SCENE",
+                   help="the USD file (default: the bundled die set, samples/die_set.usda)")
+    when = c.add_mutually_exclusive_group()
+    when.add_argument("--time", type=float, metavar="T",
+                      help="check at time code T (default: the stage's default time)")
+    when.add_argument("--all-times", action="store_true",
+                      help="check at every authored time sample of the solids' transforms")
+    when.add_argument("--frames", type=_frames, metavar="START:END:STEP",
+                      help="check at START, START+STEP, ... END (inclusive)")
+    c.add_argument("--json", metavar="FILE",
+                   help="write the JSON report to FILE ('-': standard output; the summary "
+                        "then goes to standard error)")
+    c.add_argument("--out", metavar="LAYER.usda",
+                   help="write an annotated layer over the scene (the scene is never written)")
+    c.add_argument("--force", action="store_true", help="replace an existing --out layer")
+    c.add_argument("--tolerance", type=_positive, default=None, metavar="X",
+                   help="relative geometric tolerance (default 1e-9), scaled by the scene size")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(func=_check)
     return parser
 
 

@@ -1,0 +1,235 @@
+"""The annotated layer of ``cadlink check --out`` (scene contract, "Annotated layer").
+
+:func:`write_layer` writes a NEW layer over the source scene: the source is
+its only sublayer (by a path relative to the new layer's folder) and is
+never written to. The layer holds
+
+- ``customLayerData["cadlink"]``: tool version, tolerance, frames checked,
+  colliding pairs, first collision time;
+- per solid an ``over`` with ``bool cadlink:colliding`` (time-sampled when
+  more than one frame was checked, else a default value) and
+  ``rel cadlink:collidesWith`` (the solids it collides with at any checked
+  time); the gprims of a solid that collides get a constant
+  ``primvars:displayColor``: red at its colliding times and, at its other
+  checked times, the colour the source gives them (grey when it has none);
+- ``/CadlinkResults``: per colliding pair a ``Scope`` holding a linear
+  ``BasisCurves`` ``curves`` (the world intersection polylines) and a
+  ``Points`` ``points`` (the world witness points), time-sampled (empty at
+  the checked times where the pair is free), each with ``rel cadlink:solids``
+  (the two solids) and ``token cadlink:kind`` (``surface`` or
+  ``containment``).
+
+The layer is exported to a temporary file in the destination folder and
+moved over the destination with :func:`os.replace`, so OUT is written whole
+or not at all.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
+
+from entities import CadlinkError, SceneError
+
+from . import __version__
+from .check import CheckRun
+from .scene import Scene
+
+__all__ = ["USD_SUFFIXES", "validate_out", "write_layer"]
+
+USD_SUFFIXES = (".usda", ".usd", ".usdc")
+_RED = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 0.0)])
+_GREY = Vt.Vec3fArray([Gf.Vec3f(0.5, 0.5, 0.5)])
+
+
+def validate_out(out_path: str | os.PathLike, source: str | os.PathLike | None = None,
+                 force: bool = False) -> Path:
+    """Check that ``out_path`` may be written (before any work is done).
+
+    Raises
+    ------
+    SceneError
+        When OUT exists and ``force`` is not set, is the source itself, is a
+        folder, has no USD suffix, or its folder does not exist.
+    """
+    out = Path(out_path)
+    if out.suffix.lower() not in USD_SUFFIXES:
+        raise SceneError(f"the layer must be a USD file ({', '.join(USD_SUFFIXES)})",
+                         file=str(out))
+    if out.is_dir():
+        raise SceneError("is a folder, not a layer file", file=str(out))
+    if not out.parent.resolve().is_dir():
+        raise SceneError(f"no such folder: {out.parent}", file=str(out))
+    if source and out.resolve() == Path(source).resolve():
+        raise SceneError("is the source scene; the source is never written to",
+                         file=str(out))
+    if out.exists() and not force:
+        raise SceneError("exists (use --force to replace it)", file=str(out))
+    return out
+
+
+def _code(t: float | None):
+    return Usd.TimeCode.Default() if t is None else Usd.TimeCode(t)
+
+
+def _source_color(scene: Scene, gprim: str, t: float | None):
+    stage = scene.stage
+    try:
+        prim = stage.GetPrimAtPath(gprim)
+    except Exception:
+        return _GREY
+    if not prim:
+        return _GREY
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+    if pv and pv.HasAuthoredValue():
+        v = pv.Get(_code(t))
+        if v is not None and len(v) > 0:
+            return Vt.Vec3fArray([Gf.Vec3f(*map(float, c)) for c in v])
+    return _GREY
+
+
+def _pair_name(a: str, b: str, used: set[str]) -> str:
+    leaf = Tf.MakeValidIdentifier(f"{a.rsplit('/', 1)[-1]}_{b.rsplit('/', 1)[-1]}")
+    name, k = leaf, 1
+    while name in used:
+        name, k = f"{leaf}_{k}", k + 1
+    used.add(name)
+    return name
+
+
+def _build(run: CheckRun, sublayer: str) -> Sdf.Layer:
+    scene = run.scene
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    stage = Usd.Stage.Open(layer)
+    src = scene.stage
+    if src is not None:
+        UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(src))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(src))
+        if src.HasDefaultPrim():
+            layer.defaultPrim = src.GetDefaultPrim().GetName()
+    times = run.times
+    sampled = len(times) > 1
+    pairs = run.colliding_pairs()
+    partners = run.collides_with()
+    first = run.first_collision_time
+    layer.customLayerData = {"cadlink": {
+        "version": __version__,
+        "tolerance": float(run.tolerance),
+        "geometricTolerance": float(run.geometric),
+        "frames": len(times),
+        "times": Vt.DoubleArray([t for t in times if t is not None]),
+        "collidingPairs": len(pairs),
+        "pairs": Vt.StringArray([f"{a} {b}" for a, b in pairs]),
+        "colliding": bool(pairs),
+        # a time code; "none" without collision, "default" at the default time
+        "firstCollisionTime": float(first) if first is not None
+        else ("default" if pairs else "none"),
+    }}
+    # colliding times per solid
+    hit: dict[str, set] = {s.path: set() for s in scene.solids}
+    for (a, b), hits in pairs.items():
+        for t, _ in hits:
+            hit.setdefault(a, set()).add(t)
+            hit.setdefault(b, set()).add(t)
+    for s in scene.solids:
+        prim = stage.OverridePrim(s.path)
+        attr = prim.CreateAttribute("cadlink:colliding", Sdf.ValueTypeNames.Bool, custom=True)
+        if sampled:
+            for t in times:
+                attr.Set(t in hit[s.path], _code(t))
+        else:
+            attr.Set(bool(hit[s.path]))
+        prim.CreateRelationship("cadlink:collidesWith", custom=True).SetTargets(
+            [Sdf.Path(p) for p in partners.get(s.path, [])])
+        if not hit[s.path]:
+            continue
+        for g in s.gprims:
+            gp = stage.OverridePrim(g)
+            pv = UsdGeom.PrimvarsAPI(gp).CreatePrimvar(
+                "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant)
+            if sampled:
+                for t in times:
+                    pv.Set(_RED if t in hit[s.path] else _source_color(scene, g, t), _code(t))
+            else:
+                pv.Set(_RED)
+    width = float(run.scale) * 2e-3
+    if pairs:
+        UsdGeom.Scope.Define(stage, "/CadlinkResults")
+    used: set[str] = set()
+    for (a, b), hits in pairs.items():
+        base = f"/CadlinkResults/{_pair_name(a, b, used)}"
+        UsdGeom.Scope.Define(stage, base)
+        curves = UsdGeom.BasisCurves.Define(stage, f"{base}/curves")
+        curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+        curves.CreateWidthsAttr(Vt.FloatArray([width]))
+        curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+        points = UsdGeom.Points.Define(stage, f"{base}/points")
+        points.CreateWidthsAttr(Vt.FloatArray([2 * width]))
+        points.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+        at = dict(hits)
+        kinds = {r.kind for _, r in hits}
+        for prim in (curves.GetPrim(), points.GetPrim()):
+            prim.CreateRelationship("cadlink:solids", custom=True).SetTargets(
+                [Sdf.Path(a), Sdf.Path(b)])
+            kind = prim.CreateAttribute("cadlink:kind", Sdf.ValueTypeNames.Token, custom=True)
+            kind.Set(hits[0][1].kind)
+            if len(kinds) > 1:
+                for t, r in hits:
+                    kind.Set(r.kind, _code(t))
+        pts_attr, cnt_attr = curves.CreatePointsAttr(), curves.CreateCurveVertexCountsAttr()
+        wit_attr = points.CreatePointsAttr()
+        for t in (times if sampled else times[:1]):
+            r = at.get(t)
+            lines = [np.asarray(p, float).reshape(-1, 3) for p in r.polylines] if r else []
+            lines = [p for p in lines if len(p) >= 2]
+            verts = np.vstack(lines) if lines else np.zeros((0, 3))
+            code = _code(t)
+            pts_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in verts]), code)
+            cnt_attr.Set(Vt.IntArray([len(p) for p in lines]), code)
+            wp = np.asarray(r.points, float).reshape(-1, 3) if r else np.zeros((0, 3))
+            wit_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in wp]), code)
+    codes = [t for t in times if t is not None]
+    if sampled and codes:
+        stage.SetStartTimeCode(min(codes))
+        stage.SetEndTimeCode(max(codes))
+    del stage                     # the sublayer is set on the bare layer (not composed here)
+    layer.subLayerPaths = [sublayer]
+    return layer
+
+
+def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
+                force: bool = False) -> Path:
+    """Write the annotated layer of ``run`` to ``out_path`` (see the module docs).
+
+    Raises
+    ------
+    CadlinkError
+        When OUT exists and ``force`` is not set, or OUT cannot be written
+        (nothing is written then); when the scene has no source file.
+    """
+    if not scene.file:
+        raise CadlinkError("the scene has no source file to sublayer")
+    out = validate_out(out_path, scene.file, force)
+    folder = out.parent.resolve()
+    rel = os.path.relpath(Path(scene.file).resolve(), folder).replace(os.sep, "/")
+    if run.scene is not scene:      # the layer annotates the scene given
+        run = CheckRun(scene, run.tolerance, run.geometric, run.scale, run.frames,
+                       run.filtered)
+    layer = _build(run, rel)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=folder)
+    os.close(fd)
+    try:
+        if not layer.Export(tmp):
+            raise SceneError("could not write the layer", file=str(out))
+        os.replace(tmp, out)
+    except Exception as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, CadlinkError):
+            raise
+        raise SceneError(f"could not write the layer: {exc}", file=str(out)) from None
+    return out

@@ -1,0 +1,64 @@
+"""The JSON report of ``cadlink check`` (scene contract, "JSON report").
+
+The keys of the contract are all present and named as there; a few extra
+fields are added where they help (``touching``, ``inside`` per pair;
+``geometric_tolerance`` and ``scale`` at the top; ``solids``). Times are
+time codes as floats, ``null`` for the default time; points are lists of
+three floats in world coordinates.
+"""
+
+from __future__ import annotations
+
+import json
+
+from detector.solids import SolidPairResult
+
+from . import __version__
+from .check import CheckRun
+
+__all__ = ["pair_dict", "report", "report_json"]
+
+
+def _points(points) -> list[list[float]]:
+    return [[float(x) for x in p] for p in points]
+
+
+def pair_dict(r: SolidPairResult) -> dict:
+    """One listed pair of a frame."""
+    return {
+        "a": r.a,
+        "b": r.b,
+        "colliding": bool(r.colliding),
+        "kind": r.kind if r.colliding else None,
+        "entities": [[str(x), str(y)] for x, y in r.entities],
+        "points": _points(r.points),
+        "touching": bool(r.touching) if r.colliding else False,
+        "inside": r.inside,
+    }
+
+
+def report(run: CheckRun) -> dict:
+    """The report as a JSON-ready dictionary."""
+    return {
+        "scene": run.scene.file,
+        "tool": {"name": "cadlink", "version": __version__},
+        "tolerance": run.tolerance,
+        "frames": [{"time": f.time, "pairs": [pair_dict(p) for p in f.pairs]}
+                   for f in run.frames],
+        "filtered": [[a, b] for a, b in run.filtered],
+        "summary": {
+            "frames": len(run.frames),
+            "pairs_checked": run.pairs_checked,
+            "pairs_culled": run.pairs_culled,
+            "colliding_pairs": len(run.colliding_pairs()),
+            "first_collision_time": run.first_collision_time,
+        },
+        "geometric_tolerance": run.geometric,
+        "scale": run.scale,
+        "solids": [s.path for s in run.scene.solids],
+    }
+
+
+def report_json(run: CheckRun) -> str:
+    """The report as JSON text (indented, ending with a newline)."""
+    return json.dumps(report(run), indent=2) + "\n"
