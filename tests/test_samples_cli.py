@@ -56,3 +56,31 @@ def test_describe_rejects_bad_tolerance(bad, capsys):
         main(["describe", "--tolerance", bad])
     assert exc.value.code == 2
     assert "tolerance" in capsys.readouterr().err
+
+
+CASES = [n for n in sample_names() if n.startswith("case_")]
+
+
+def test_case_samples_are_current():
+    from samples.make_cases import cases
+
+    built = cases()
+    assert sorted(f"case_{n}.usda" for n in built) == sorted(CASES)
+    for name, stage in built.items():
+        assert sample_path(f"case_{name}.usda").read_text() == \
+            stage.GetRootLayer().ExportToString()
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_case_samples_get_their_recorded_verdict(name, capsys):
+    """``cadlink check`` on each closed-form case exits 1 exactly when the
+    case records a collision, of the recorded kind."""
+    from cadlink.check import check
+
+    path = str(sample_path(name))
+    scene = load_scene(path)
+    expect = scene.stage.GetRootLayer().customLayerData["cadlink"]
+    assert main(["check", path, "--no-progress"]) == (1 if expect["expectColliding"] else 0)
+    kinds = {p.kind for f in check(scene, [None], progress=False).frames for p in f.pairs
+             if p.colliding}
+    assert kinds == ({expect["expectKind"]} if expect["expectColliding"] else set())
