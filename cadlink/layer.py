@@ -27,7 +27,6 @@ or not at all.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +37,7 @@ from entities import CadlinkError, SceneError
 from . import __version__
 from .check import CheckRun
 from .scene import Scene
+from .usd import export_atomic
 
 __all__ = ["USD_SUFFIXES", "validate_out", "write_layer"]
 
@@ -219,17 +219,5 @@ def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
     if run.scene is not scene:      # the layer annotates the scene given
         run = CheckRun(scene, run.tolerance, run.geometric, run.scale, run.frames,
                        run.filtered)
-    layer = _build(run, rel)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=folder)
-    os.close(fd)
-    try:
-        if not layer.Export(tmp):
-            raise SceneError("could not write the layer", file=str(out))
-        os.replace(tmp, out)
-    except Exception as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(exc, CadlinkError):
-            raise
-        raise SceneError(f"could not write the layer: {exc}", file=str(out)) from None
+    export_atomic(_build(run, rel), out)
     return out

@@ -8,12 +8,16 @@ imports and round-trip tests produce scenes any USD tool opens.
 
 from __future__ import annotations
 
+import os
+import tempfile
+from pathlib import Path
+
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
-from entities import Entity, Solid, Transform, surface_attributes
+from entities import Entity, SceneError, Solid, Transform, surface_attributes
 
-__all__ = ["author_solid", "new_stage"]
+__all__ = ["author_solid", "export_atomic", "new_stage"]
 
 _T = Sdf.ValueTypeNames
 # Contract attribute -> USD value type (surface attributes and regions).
@@ -37,6 +41,30 @@ def new_stage(path: str | None = None, meters_per_unit: float = 1.0,
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up_axis == "Z" else UsdGeom.Tokens.y)
     return stage
+
+
+def export_atomic(layer, path) -> Path:
+    """Export a layer (or a stage's root layer) to ``path`` whole or not at all:
+    a temporary file beside it, then a rename. Raises :class:`SceneError`
+    naming ``path`` when it cannot be written (nothing is left behind)."""
+    owner = layer                        # keeps a stage (and so its layer) alive
+    if isinstance(owner, Usd.Stage):
+        layer = owner.GetRootLayer()
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                               dir=path.parent.resolve())
+    os.close(fd)
+    try:
+        if not layer.Export(tmp):
+            raise SceneError("could not write the layer", file=str(path))
+        os.replace(tmp, path)
+    except Exception as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, SceneError):
+            raise
+        raise SceneError(f"could not write the layer: {exc}", file=str(path)) from None
+    return path
 
 
 def _matrix(tf: Transform) -> Gf.Matrix4d:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pxr import Gf, Usd, UsdGeom
 
-from cadlink.usd import author_solid, new_stage
+from cadlink.usd import author_solid, export_atomic, new_stage
 from entities import plate_with_holes, torus_solid
 
 HERE = Path(__file__).parent
@@ -84,11 +84,7 @@ def cases() -> dict[str, Usd.Stage]:
 
 def main() -> int:
     for name, stage in cases().items():
-        path = HERE / f"case_{name}.usda"
-        tmp = path.with_suffix(".usda.tmp")
-        tmp.write_text(stage.GetRootLayer().ExportToString())
-        tmp.replace(path)                  # whole or not at all
-        print(f"wrote {path}")
+        print(f"wrote {export_atomic(stage, HERE / f'case_{name}.usda')}")
     return 0
 
 

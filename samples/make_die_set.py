@@ -38,7 +38,7 @@ from pathlib import Path
 
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
-from cadlink.usd import author_solid, new_stage
+from cadlink.usd import author_solid, export_atomic, new_stage
 from entities import Transform, box_solid, plate_with_holes
 
 OUT = Path(__file__).with_name("die_set.usda")
@@ -110,12 +110,7 @@ def build() -> Usd.Stage:
 
 
 def main() -> int:
-    stage = build()
-    text = stage.GetRootLayer().ExportToString()
-    tmp = OUT.with_suffix(".usda.tmp")
-    tmp.write_text(text)
-    tmp.replace(OUT)                      # whole or not at all
-    print(f"wrote {OUT}")
+    print(f"wrote {export_atomic(build(), OUT)}")
     return 0
 
 

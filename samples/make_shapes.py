@@ -11,7 +11,7 @@ from pathlib import Path
 
 from pxr import Usd, UsdGeom
 
-from cadlink.usd import author_solid, new_stage
+from cadlink.usd import author_solid, export_atomic, new_stage
 from samples.shapes import sample_solids
 
 OUT = Path(__file__).with_name("shapes.usda")
@@ -31,12 +31,7 @@ def build() -> Usd.Stage:
 
 
 def main() -> int:
-    stage = build()
-    text = stage.GetRootLayer().ExportToString()
-    tmp = OUT.with_suffix(".usda.tmp")
-    tmp.write_text(text)
-    tmp.replace(OUT)                      # whole or not at all
-    print(f"wrote {OUT}")
+    print(f"wrote {export_atomic(build(), OUT)}")
     return 0
 
 
