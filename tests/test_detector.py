@@ -205,3 +205,12 @@ def test_ball_inside_a_torus_tube(centre, kind):
     assert check_solids(ring, ball).kind == kind
     if kind == "containment":
         assert r.inside == "/Ball"
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+@pytest.mark.parametrize("radius, colliding", [(0.5 - 1e-6, False), (0.5 + 1e-6, True)])
+def test_scale_invariance_of_entity_level_verdicts(scale, radius, colliding):
+    """The peg through a torus (no convex shortcut) at 1e-3 and 1e3 scale."""
+    ring = torus_solid("/Ring", scale, 0.5 * scale, pose=TILT)
+    peg = cylinder_solid("/Peg", radius * scale, 3.0 * scale, pose=TILT)
+    assert check_solids(peg, ring).colliding is colliding
