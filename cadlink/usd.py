@@ -9,7 +9,7 @@ imports and round-trip tests produce scenes any USD tool opens.
 from __future__ import annotations
 
 import os
-import tempfile
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +51,10 @@ def export_atomic(layer, path) -> Path:
     if isinstance(owner, Usd.Stage):
         layer = owner.GetRootLayer()
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
-                               dir=path.parent.resolve())
-    os.close(fd)
+    # A unique name beside the target (not mkstemp: its 0600 mode would stick
+    # to the result; USD's Export creates the file with the user's umask).
+    tmp = str(path.parent.resolve() / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
+              f"{path.suffix}")
     try:
         if not layer.Export(tmp):
             raise SceneError("could not write the layer", file=str(path))
