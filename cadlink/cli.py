@@ -159,6 +159,112 @@ def _check(args: argparse.Namespace) -> int:
     return 1 if run.colliding else 0
 
 
+def _plan_summary(run, scene_label: str, traj_label: str, out) -> None:
+    """The readable summary of a plan run."""
+    times = run.times
+    print(f"cadlink {__version__}: {scene_label}", file=out)
+    print(f"trajectory {traj_label}: {len(times)} steps, times {_fmt_time(times[0])} .. "
+          f"{_fmt_time(times[-1])}; joints {', '.join(j.rsplit('/', 1)[-1] for j in run.joints)}",
+          file=out)
+    print(f"{len(run.scene.solids)} solids ({len(run.link_transforms)} moving links), "
+          f"{len(run.filtered)} filtered pairs; tolerance {run.tolerance:g} (x scene size "
+          f"{run.scale:g} = {run.geometric:.3g})", file=out)
+    exact = run.pairs_checked - run.pairs_culled
+    print(f"pairs checked {run.pairs_checked} (over all steps), culled by bounds "
+          f"{run.pairs_culled}, decided exactly {exact}", file=out)
+    spans = run.spans()
+    if spans:
+        rows = [(s.a, s.b, "/".join(s.kinds) + (" (touching)" if s.touching else ""),
+                 f"{_fmt_time(s.first_time)} .. {_fmt_time(s.last_time)}", str(s.steps))
+                for s in spans]
+        head = ("solid a", "solid b", "kind", "colliding times", "steps")
+        w = [max(len(r[i]) for r in [*rows, head]) for i in range(5)]
+        print(f"{len(spans)} colliding pair{'s' if len(spans) != 1 else ''}:", file=out)
+        for r in (head, *rows):
+            print("  " + "  ".join(x.ljust(w[i]) if i < 4 else x.rjust(w[i])
+                                   for i, x in enumerate(r)), file=out)
+    else:
+        print("no collision along the trajectory", file=out)
+    if run.closest:
+        print("closest calls (free pairs within the broad phase; clearance for convex "
+              "pairs, else steps within bounds only):", file=out)
+        for c in run.closest[:5]:
+            what = (f"clearance {c.clearance:.4g} at time {_fmt_time(c.time)}"
+                    if c.clearance is not None else "no distance computed")
+            print(f"  {c.a}  {c.b}  {what}; within bounds at {c.steps} step"
+                  f"{'s' if c.steps != 1 else ''}", file=out)
+    if spans:
+        print(f"first collision at time {_fmt_time(run.first_collision_time)}", file=out)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    """Check a robot program step by step; exit 0 free, 1 colliding, 2 bad input."""
+    import json
+    from pathlib import Path
+
+    from detector.kinematics import Kinematics
+
+    from .layer import validate_out, write_layer
+    from .plan import joint_specs, plan, plan_report
+    from .scene import load_scene
+    from .trajectory import load_trajectory
+
+    traj = args.trajectory
+    if args.scene is None:
+        from samples import sample_path
+
+        try:
+            path = str(sample_path("robot_cell.usda"))
+        except FileNotFoundError:
+            raise SceneError("no bundled robot cell is installed (samples/robot_cell.usda); "
+                             "give a SCENE and --trajectory", file="robot_cell.usda") from None
+        if traj is None:
+            try:
+                traj = str(sample_path("robot_cell.csv"))
+            except FileNotFoundError:
+                raise SceneError("the bundled robot cell has no trajectory "
+                                 "(samples/robot_cell.csv); give --trajectory",
+                                 file=path) from None
+        label = f"no SCENE given: planning the bundled robot cell {path}"
+    else:
+        path = args.scene
+        label = f"planning {path}"
+    if traj is None:
+        guess = Path(path).with_suffix(".csv")
+        if not guess.is_file():
+            raise SceneError(f"no trajectory given and no {guess.name} next to the scene; "
+                             "use --trajectory CSV", file=path)
+        traj = str(guess)
+    if args.out is not None:
+        validate_out(args.out, path, args.force)       # before any work
+    if args.json not in (None, "-"):
+        validate_out_json(args.json, path)
+    scene = load_scene(path)
+    kin = Kinematics.from_scene(scene)
+    if kin.dof == 0:
+        raise SceneError("the scene has no moving (revolute or prismatic) joint between "
+                         "solids", file=path)
+    trajectory = load_trajectory(traj, joint_specs(kin)).sample(args.dt)
+    run = plan(scene, trajectory, kin, args.tolerance, progress=not args.no_progress)
+    if args.out is not None:
+        write_layer(scene, run, args.out, args.force, transforms=run.link_transforms)
+    text = None
+    if args.json is not None:
+        text = json.dumps(plan_report(run, traj), indent=2) + "\n"
+    out = sys.stderr if args.json == "-" else sys.stdout
+    _plan_summary(run, label, traj, out)
+    if args.out is not None:
+        print(f"wrote {args.out}", file=out)
+    if text is not None:
+        if args.json == "-":
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        else:
+            _write_atomic(args.json, text)
+            print(f"wrote {args.json}", file=out)
+    return 1 if run.colliding else 0
+
+
 def validate_out_json(path: str, source: str) -> None:
     """The JSON report may be written to ``path`` (its folder exists, it is
     not the scene, not a folder)."""
@@ -225,6 +331,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help="relative geometric tolerance (default 1e-9), scaled by the scene size")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=_check)
+    p = sub.add_parser(
+        "plan", help="check a robot program along its trajectory (exit 0 free, 1 colliding, "
+                     "2 bad input)",
+        description="Move the robot of a USD scene (UsdPhysics joints) along a trajectory "
+                    "CSV and check every step: links against the cell and against "
+                    "non-adjacent links. Exit status 0: no collision; 1: a collision was "
+                    "found; 2: bad input or usage.")
+    p.add_argument("scene", nargs="?", metavar="SCENE",
+                   help="the USD file (default: the bundled robot cell, "
+                        "samples/robot_cell.usda)")
+    p.add_argument("--trajectory", metavar="CSV",
+                   help="the trajectory (default: SCENE with the suffix .csv)")
+    p.add_argument("--dt", type=_positive, default=None, metavar="DT",
+                   help="resample the trajectory every DT (waypoints kept; default: the "
+                        "waypoints only)")
+    p.add_argument("--json", metavar="FILE",
+                   help="write the JSON report to FILE ('-': standard output; the summary "
+                        "then goes to standard error)")
+    p.add_argument("--out", metavar="LAYER.usda",
+                   help="write an annotated layer over the scene with the links' motion "
+                        "(the scene is never written)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out layer")
+    p.add_argument("--tolerance", type=_positive, default=None, metavar="X",
+                   help="relative geometric tolerance (default 1e-9), scaled by the scene size")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_plan)
     return parser
 
 

@@ -101,7 +101,23 @@ def _pair_name(a: str, b: str, used: set[str]) -> str:
     return name
 
 
-def _build(run: CheckRun, sublayer: str) -> Sdf.Layer:
+def _write_transforms(stage: Usd.Stage, times, transforms) -> None:
+    """Time-sampled world matrices of moving links: an ``over`` per link with
+    ``xformOpOrder = ["!resetXformStack!", "xformOp:transform"]``, so the
+    matrix is the prim's world transform as is (ancestors ignored)."""
+    codes = [t for t in times if t is not None]
+    for path, mats in sorted(transforms.items()):
+        mats = np.asarray(mats, dtype=float).reshape(-1, 4, 4)
+        if len(mats) != len(codes):
+            raise CadlinkError(f"{path}: {len(mats)} transforms for {len(codes)} times")
+        xf = UsdGeom.Xformable(stage.OverridePrim(path))
+        op = xf.AddTransformOp(UsdGeom.XformOp.PrecisionDouble)
+        xf.SetResetXformStack(True)
+        for t, M in zip(codes, mats, strict=True):
+            op.Set(Gf.Matrix4d(M.T.tolist()), Usd.TimeCode(t))
+
+
+def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
     scene = run.scene
     layer = Sdf.Layer.CreateAnonymous(".usda")
     stage = Usd.Stage.Open(layer)
@@ -192,6 +208,8 @@ def _build(run: CheckRun, sublayer: str) -> Sdf.Layer:
             cnt_attr.Set(Vt.IntArray([len(p) for p in lines]), code)
             wp = np.asarray(r.points, float).reshape(-1, 3) if r else np.zeros((0, 3))
             wit_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in wp]), code)
+    if transforms:
+        _write_transforms(stage, times, transforms)
     codes = [t for t in times if t is not None]
     if sampled and codes:
         stage.SetStartTimeCode(min(codes))
@@ -202,8 +220,14 @@ def _build(run: CheckRun, sublayer: str) -> Sdf.Layer:
 
 
 def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
-                force: bool = False) -> Path:
+                force: bool = False, transforms=None) -> Path:
     """Write the annotated layer of ``run`` to ``out_path`` (see the module docs).
+
+    ``transforms`` (``cadlink plan``): optional ``{prim path: (n, 4, 4)}``
+    world matrices (column-vector convention), one per checked time of
+    ``run``; each prim gets an ``over`` with a time-sampled
+    ``xformOp:transform`` after ``!resetXformStack!``, so the motion plays
+    under the annotations.
 
     Raises
     ------
@@ -219,5 +243,5 @@ def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
     if run.scene is not scene:      # the layer annotates the scene given
         run = CheckRun(scene, run.tolerance, run.geometric, run.scale, run.frames,
                        run.filtered)
-    export_atomic(_build(run, rel), out)
+    export_atomic(_build(run, rel, transforms), out)
     return out

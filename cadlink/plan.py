@@ -1,0 +1,247 @@
+"""Off-line programming: a robot program checked step by step (``cadlink plan``).
+
+:func:`plan` runs :func:`detector.trajectories.plan_frames` on a scene's
+solids along a :class:`~cadlink.trajectory.Trajectory` of its UsdPhysics
+joints (:class:`~detector.kinematics.Kinematics`), and returns a
+:class:`PlanRun`: a :class:`~cadlink.check.CheckRun` with one frame per
+trajectory step (frame times are the trajectory's times), so the JSON
+report (:func:`plan_report`, a superset of :func:`cadlink.report.report`)
+and the annotated layer (:func:`cadlink.layer.write_layer` with the links'
+time-sampled world transforms, :attr:`PlanRun.link_transforms`) work as for
+``cadlink check``.
+
+Summary. Besides the contract's summary (first collision time, colliding
+pairs), a plan reports
+
+- per colliding pair its *span*: the first and last colliding step times and
+  the number of colliding steps (:meth:`PlanRun.spans`);
+- *closest calls* (:attr:`PlanRun.closest`): each pair with at least one
+  moving link that the broad phase could not separate at some step but
+  that never collided (pairs of static solids are the cell's own business,
+  not the program's, and are left out). For pairs of two
+  convex solids (native cubes, spheres, cylinders, cones, capsules) the
+  smallest clearance over those steps is computed — certified GJK bounds
+  ``[lower, upper]`` on the true distance, to 1e-6 relative — with the time
+  it occurs. For other pairs no distance is computed (``clearance`` is None):
+  they are ranked by how many steps they came within the broad phase (their
+  bounding boxes overlapped) — a proximity count, not a distance.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from detector.kinematics import Kinematics
+from detector.trajectories import clearance, moving_bodies, plan_frames, step_pose
+
+from .check import CheckRun, FrameResult, _context
+from .report import report
+from .scene import Scene
+from .trajectory import JointSpec, Trajectory
+
+__all__ = ["ClosestCall", "PairSpan", "PlanRun", "joint_specs", "plan", "plan_report"]
+
+
+@dataclass
+class PairSpan:
+    """A colliding pair over the trajectory: first..last colliding step."""
+
+    a: str
+    b: str
+    first_time: float
+    last_time: float
+    steps: int
+    kinds: list[str]
+    touching: bool
+
+
+@dataclass
+class ClosestCall:
+    """A pair that came within the broad phase but never collided.
+
+    Attributes
+    ----------
+    clearance : float or None
+        The smallest distance seen over the steps where the pair was listed
+        (midpoint of ``[lower, upper]``); None when the solids are not both
+        convex (no distance computed).
+    lower, upper : float or None
+        Certified bounds on that distance.
+    time : float or None
+        The step time of the smallest distance (None without distance).
+    steps : int
+        Steps at which the broad phase could not separate the pair.
+    """
+
+    a: str
+    b: str
+    clearance: float | None
+    lower: float | None
+    upper: float | None
+    time: float | None
+    steps: int
+
+
+@dataclass
+class PlanRun(CheckRun):
+    """The result of :func:`plan`: a :class:`CheckRun` with one frame per step.
+
+    Attributes (beyond CheckRun's)
+    ------------------------------
+    joints : list of str
+        The moving joints, in the order of ``values`` columns.
+    values : ndarray (n, dof)
+        Joint values per step.
+    link_transforms : dict of str -> ndarray (n, 4, 4)
+        World matrices (column-vector convention) of the links that move,
+        per step.
+    closest : list of ClosestCall
+        Pairs with a moving link listed free at some step, never colliding:
+        convex pairs by
+        clearance first, then the others by steps listed (decreasing).
+    """
+
+    joints: list[str] = field(default_factory=list)
+    values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    link_transforms: dict[str, np.ndarray] = field(default_factory=dict)
+    closest: list[ClosestCall] = field(default_factory=list)
+
+    def spans(self) -> list[PairSpan]:
+        """Each colliding pair with its first and last colliding step time."""
+        out = []
+        for (a, b), hits in self.colliding_pairs().items():
+            out.append(PairSpan(a, b, hits[0][0], hits[-1][0], len(hits),
+                                sorted({r.kind for _, r in hits}),
+                                all(r.touching for _, r in hits)))
+        return out
+
+
+def joint_specs(kin: Kinematics) -> list[JointSpec]:
+    """The trajectory columns a robot needs: its moving joints and limits."""
+    return [JointSpec(j.name, j.lower, j.upper)
+            for j in (kin.joint(n) for n in kin.joint_names)]
+
+
+def _ordered_values(trajectory: Trajectory, kin: Kinematics) -> np.ndarray:
+    values = np.asarray(trajectory.values, dtype=float).reshape(len(trajectory.times), -1)
+    if list(trajectory.joints) == kin.joint_names:
+        return values
+    Q = np.tile(kin.value0, (len(trajectory.times), 1))
+    for col, name in enumerate(trajectory.joints):
+        Q[:, kin.index(name)] = values[:, col]
+    return Q
+
+
+def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
+         tolerance: float | None = None, progress: bool = True,
+         closest: bool = True) -> PlanRun:
+    """Check a robot program: every step of ``trajectory`` (see the module docs).
+
+    Parameters
+    ----------
+    scene : Scene
+    trajectory : Trajectory
+        Times and joint values (columns named by ``kin``'s moving joints).
+    kin : Kinematics
+        ``Kinematics.from_scene(scene)``.
+    tolerance : float, optional
+        Relative geometric tolerance, as for :func:`cadlink.check.check`.
+    progress : bool
+        Progress bar on standard error when there are more than ten steps.
+    closest : bool
+        Compute the closest calls' clearances.
+
+    Returns
+    -------
+    PlanRun
+    """
+    ctx, rel, scale = _context(scene, tolerance)
+    paths = [s.path for s in scene.solids]
+    names = set(paths)
+    skip = {frozenset(p) for p in scene.filtered if len(p) == 2 and set(p) <= names}
+    skip |= {p for p in kin.adjacent_pairs() if p <= names}
+    filtered = sorted(tuple(sorted(p)) for p in skip)
+    n = len(paths)
+    unfiltered = n * (n - 1) // 2 - len(filtered)
+    times = [float(t) for t in trajectory.times]
+    Q = _ordered_values(trajectory, kin)
+    solids = {s.path: s.solid for s in scene.solids}
+    wrap = None
+    if progress and len(times) > 10:
+        from tqdm import tqdm
+
+        def wrap(it):
+            return tqdm(it, total=len(times), desc="cadlink plan", unit="step",
+                        file=sys.stderr, leave=False)
+
+    results = plan_frames(solids, kin, times, Q, skip, ctx, progress=wrap)
+    world = {b: W for b, W in kin.fk(Q).items() if b in solids} if times else {}
+    moving = moving_bodies(world)
+    run = PlanRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered,
+                  joints=list(kin.joint_names), values=Q,
+                  link_transforms={b: world[b] for b in moving})
+    for t, listed in zip(times, results, strict=True):
+        run.frames.append(FrameResult(t, listed, unfiltered, unfiltered - len(listed)))
+    run.closest = _closest_calls(run, solids, world) if closest else []
+    return run
+
+
+def _closest_calls(run: PlanRun, solids, world) -> list[ClosestCall]:
+    colliding = set(run.colliding_pairs())
+    moving = set(run.link_transforms)
+    seen: dict[tuple[str, str], list[int]] = {}
+    for k, f in enumerate(run.frames):
+        for p in f.pairs:
+            if (p.a, p.b) not in colliding and (p.a in moving or p.b in moving):
+                seen.setdefault((p.a, p.b), []).append(k)
+
+    def pose(name: str, k: int):
+        return step_pose(world[name][k]) if name in world else solids[name].pose
+
+    out = []
+    for (a, b), steps in seen.items():
+        best = None
+        if solids[a].convex is not None and solids[b].convex is not None:
+            for k in steps:
+                bounds = clearance(solids[a], solids[b], pose(a, k), pose(b, k))
+                if bounds is not None and (best is None or bounds[1] < best[1][1]):
+                    best = (k, bounds)
+        if best is None:
+            out.append(ClosestCall(a, b, None, None, None, None, len(steps)))
+        else:
+            k, (lo, up) = best
+            out.append(ClosestCall(a, b, 0.5 * (lo + up), lo, up, run.frames[k].time,
+                                   len(steps)))
+    out.sort(key=lambda c: (c.clearance is None,
+                            c.clearance if c.clearance is not None else -c.steps, c.a, c.b))
+    return out
+
+
+def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
+    """The JSON report of a plan: :func:`cadlink.report.report` (one frame per
+    step), each frame with its joint values, plus a ``plan`` section."""
+    out = report(run)
+    for f, q in zip(out["frames"], run.values, strict=True):
+        f["joints"] = {j: float(v) for j, v in zip(run.joints, q, strict=True)}
+    out["plan"] = {
+        "trajectory": trajectory_file,
+        "joints": list(run.joints),
+        "steps": len(run.frames),
+        "first_collision_time": run.first_collision_time,
+        "colliding_pairs": [
+            {"a": s.a, "b": s.b, "first_time": s.first_time, "last_time": s.last_time,
+             "steps": s.steps, "kinds": s.kinds, "touching": s.touching}
+            for s in run.spans()],
+        "closest_calls": [
+            {"a": c.a, "b": c.b, "clearance": c.clearance, "clearance_lower": c.lower,
+             "clearance_upper": c.upper, "time": c.time, "steps_listed": c.steps}
+            for c in run.closest],
+        "closest_calls_note": "clearance: certified GJK distance bounds for convex pairs; "
+                              "null for other pairs, ranked by steps_listed (steps their "
+                              "bounding boxes overlapped), which is not a distance",
+        "moving_links": sorted(run.link_transforms),
+    }
+    return out
