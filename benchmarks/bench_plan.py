@@ -1,0 +1,105 @@
+"""Frames per second of ``cadlink plan`` on the bundled robot cell, side by
+side with python-fcl on meshes of the same links and obstacles (dynamic AABB
+tree broad phase, same poses), and how the cost grows with the number of
+obstacles (1, 10, 100 copies of a guide post).
+
+Run: python benchmarks/bench_plan.py [--dt 0.05]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from cadlink.plan import joint_specs
+from cadlink.scene import load_scene
+from cadlink.trajectory import load_trajectory
+from detector import context_for
+from detector.kinematics import Kinematics
+from detector.trajectories import plan_frames, step_pose
+from entities import Transform
+from samples import sample_path
+
+
+def exact(solids, kin, times, Q, skip, ctx, first_only):
+    t0 = time.perf_counter()
+    res = plan_frames(solids, kin, times, Q, skip, ctx, first_only=first_only)
+    dt = time.perf_counter() - t0
+    steps = sum(any(p.colliding for p in r) for r in res)
+    return dt / len(times), steps
+
+
+def with_fcl(solids, kin, Q, skip, tol=1e-3):
+    import fcl
+
+    objs, geom_path = {}, {}
+    for path, s in solids.items():
+        m = s.tessellate(tol, Transform())
+        bvh = fcl.BVHModel()
+        bvh.beginModel(len(m.vertices), len(m.faces))
+        bvh.addSubModel(m.vertices, m.faces)
+        bvh.endModel()
+        geom_path[id(bvh)] = path
+        objs[path] = fcl.CollisionObject(bvh, fcl.Transform(s.pose.matrix3, s.pose.translation))
+    world = kin.fk(Q)
+    manager = fcl.DynamicAABBTreeCollisionManager()
+    manager.registerObjects(list(objs.values()))
+    manager.setup()
+    request = fcl.CollisionRequest(num_max_contacts=100_000, enable_contact=True)
+    steps = 0
+    t0 = time.perf_counter()
+    for i in range(len(Q)):
+        for b, W in world.items():
+            if b in objs:
+                pose = step_pose(W[i])
+                objs[b].setTransform(fcl.Transform(pose.matrix3, pose.translation))
+        manager.update()
+        data = fcl.CollisionData(request=request)
+        manager.collide(data, fcl.defaultCollisionCallback)
+        pairs = {frozenset((geom_path[id(c.o1)], geom_path[id(c.o2)]))
+                 for c in data.result.contacts}
+        steps += bool(pairs - skip)
+    return (time.perf_counter() - t0) / len(Q), steps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dt", type=float, default=0.05)
+    args = ap.parse_args()
+    scene = load_scene(str(sample_path("robot_cell.usda")))
+    kin = Kinematics.from_scene(scene)
+    traj = load_trajectory(sample_path("robot_cell.csv"), joint_specs(kin)).sample(args.dt)
+    idx = [list(traj.joints).index(j) for j in kin.joint_names]
+    Q = traj.values[:, idx]
+    times = list(traj.times)
+    solids = {s.path: s.solid for s in scene.solids}
+    skip = {frozenset(p) for p in scene.filtered} | set(kin.adjacent_pairs())
+    ctx = context_for(solids.values(), curves=False)
+    print(f"# bundled robot cell, {len(times)} steps (dt {args.dt}), {len(solids)} solids")
+    for first_only in (True, False):
+        per, steps = exact(solids, kin, times, Q, skip, ctx, first_only)
+        label = "exact, verdicts" if first_only else "exact, full report"
+        print(f"{label:28s} {1e3 * per:8.2f} ms/frame  {1 / per:8.1f} frames/s  "
+              f"colliding steps {steps}")
+    try:
+        per, steps = with_fcl(solids, kin, Q, skip)
+        print(f"{'python-fcl (meshes 1e-3)':28s} {1e3 * per:8.2f} ms/frame  {1 / per:8.1f} "
+              f"frames/s  colliding steps {steps}")
+    except ImportError:
+        print("python-fcl not installed (pip install python-fcl)")
+    post = next(p for p in solids if p.endswith("PostA"))
+    for copies in (1, 10, 100):
+        extra = dict(solids)
+        rng = np.random.default_rng(0)
+        for k in range(copies - 1):
+            off = rng.uniform(-0.2, 0.2, 3) * [1, 1, 0] + [2.0 + 0.3 * (k % 10), 0.3 * (k // 10), 0]
+            extra[f"{post}_copy{k}"] = solids[post].posed(
+                Transform.from_translation(off) @ solids[post].pose)
+        per, _ = exact(extra, kin, times, Q, skip, ctx, True)
+        print(f"{'posts x ' + str(copies):28s} {1e3 * per:8.2f} ms/frame")
+
+
+if __name__ == "__main__":
+    main()
