@@ -27,9 +27,19 @@ def boundary_hits(p: PosedEntity, q: PosedEntity, ctx: Context) -> tuple[np.ndar
     from .curves import EntityBoundary, boundary_curves, curve_surface_intersections
 
     hits, transversal = [], False
+    qlo, qhi = q.entity.bounds(q.pose)
+    pad = ctx.tol.geometric
     for ent in (p.entity, *p.holes):
         owner = PosedEntity(ent, p.pose)
-        for curve in boundary_curves(ent):
+        curves = boundary_curves(ent)
+        if not curves:
+            continue
+        # One batch of exact boxes for every boundary piece: pieces whose box
+        # misses the other entity's box cannot meet it.
+        rects = np.vstack([c.param_box(np.zeros(1), np.ones(1)) for c in curves])
+        lo, hi = ent.bounds(p.pose, rects)
+        near = np.all((lo <= qhi + pad) & (qlo <= hi + pad), axis=1)
+        for curve in (c for c, ok in zip(curves, near, strict=True) if ok):
             space = EntityBoundary(owner, curve)
             tau, st, pts = curve_surface_intersections(space, q, ctx)
             if not len(tau):

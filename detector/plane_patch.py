@@ -106,13 +106,6 @@ def plane_patch(p: PosedEntity, q: PosedEntity, ctx: Context) -> EntityPairResul
     tol = ctx.tol.geometric
     o, n = _plane(p)
     pts, penetrating = [], False
-    for x, y in ((p, q), (q, p)):
-        hits, transversal = boundary_hits(x, y, ctx)
-        if len(hits):
-            pts.append(hits)
-            penetrating |= transversal
-            if not ctx.curves:
-                return EntityPairResult(True, not penetrating, hits, method="plane-patch")
     s, w = q.entity.surface, q.world
     dirn = (n @ w.matrix3)[None]                    # n . (R x + t) = (R^T n) . x + n . t
     off = n @ w.translation - n @ o
@@ -172,6 +165,19 @@ def plane_patch(p: PosedEntity, q: PosedEntity, ctx: Context) -> EntityPairResul
 
                     y = np.column_stack([puv[mat], good])
                     polylines = trace_curves(p, q, y, ctx)
+                elif penetrating:
+                    # a verdict is all that is wanted: a crossing root settles it
+                    return EntityPairResult(True, False, xyz[mat], method="plane-patch")
+    # Boundary crossings (after the roots: in verdict mode they are often not
+    # needed at all).
+    for x, y in ((p, q), (q, p)):
+        hits, transversal = boundary_hits(x, y, ctx)
+        if len(hits):
+            pts.append(hits)
+            penetrating |= transversal
+            if not ctx.curves:
+                return EntityPairResult(True, not penetrating, np.vstack(pts),
+                                        method="plane-patch")
     if not pts:
         return EntityPairResult.free("plane-patch")
     return EntityPairResult(True, not penetrating, np.vstack(pts), polylines, "plane-patch")
