@@ -3,6 +3,9 @@ side with python-fcl on meshes of the same links and obstacles (dynamic AABB
 tree broad phase, same poses), and how the cost grows with the number of
 obstacles (1, 10, 100 copies of a guide post).
 
+Exact timings are the best of three passes over the trajectory (the
+machine is shared; single passes vary by about 25 %).
+
 Run: python benchmarks/bench_plan.py [--dt 0.05]
 """
 
@@ -23,12 +26,15 @@ from entities import Transform
 from samples import sample_path
 
 
-def exact(solids, kin, times, Q, skip, ctx, first_only):
-    t0 = time.perf_counter()
-    res = plan_frames(solids, kin, times, Q, skip, ctx, first_only=first_only)
-    dt = time.perf_counter() - t0
+def exact(solids, kin, times, Q, skip, ctx, first_only, repeat=3):
+    """Best of ``repeat`` passes over the trajectory: seconds per frame."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = plan_frames(solids, kin, times, Q, skip, ctx, first_only=first_only)
+        best = min(best, time.perf_counter() - t0)
     steps = sum(any(p.colliding for p in r) for r in res)
-    return dt / len(times), steps
+    return best / len(times), steps
 
 
 def with_fcl(solids, kin, Q, skip, tol=1e-3):
