@@ -142,11 +142,15 @@ def _check(args: argparse.Namespace) -> int:
     run = check(scene, times, args.tolerance, progress=not args.no_progress)
     if args.out is not None:
         write_layer(scene, run, args.out, args.force)
-    text = None
-    if args.json is not None:
-        text = report_json(run)
+    text = report_json(run) if args.json is not None else None
+    return _finish(run, args, text, lambda out: _summary(run, label, out))
+
+
+def _finish(run, args: argparse.Namespace, text: str | None, summary) -> int:
+    """Print the summary and write the JSON (``--json -``: on standard output,
+    the summary then going to standard error); the exit status of the run."""
     out = sys.stderr if args.json == "-" else sys.stdout
-    _summary(run, label, out)
+    summary(out)
     if args.out is not None:
         print(f"wrote {args.out}", file=out)
     if text is not None:
@@ -248,21 +252,8 @@ def _plan(args: argparse.Namespace) -> int:
     run = plan(scene, trajectory, kin, args.tolerance, progress=not args.no_progress)
     if args.out is not None:
         write_layer(scene, run, args.out, args.force, transforms=run.link_transforms)
-    text = None
-    if args.json is not None:
-        text = json.dumps(plan_report(run, traj), indent=2) + "\n"
-    out = sys.stderr if args.json == "-" else sys.stdout
-    _plan_summary(run, label, traj, out)
-    if args.out is not None:
-        print(f"wrote {args.out}", file=out)
-    if text is not None:
-        if args.json == "-":
-            sys.stdout.write(text)
-            sys.stdout.flush()
-        else:
-            _write_atomic(args.json, text)
-            print(f"wrote {args.json}", file=out)
-    return 1 if run.colliding else 0
+    text = json.dumps(plan_report(run, traj), indent=2) + "\n" if args.json is not None else None
+    return _finish(run, args, text, lambda out: _plan_summary(run, label, traj, out))
 
 
 def validate_out_json(path: str, source: str) -> None:
