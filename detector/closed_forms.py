@@ -39,6 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from entities.surface import TWO_PI
+
 from .core import Context, EntityPairResult, PosedEntity
 
 __all__ = [
@@ -51,7 +53,6 @@ __all__ = [
     "sphere_sphere",
 ]
 
-TWO_PI = 2.0 * np.pi
 #: Misalignment (as a fraction of ``ctx.tol.geometric``) accepted as aligned.
 _ALIGN = 1e-2
 #: Relative slack when testing that a range covers a whole period or domain.

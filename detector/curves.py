@@ -48,6 +48,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from entities import TOL, Entity, Plane, Surface
+from entities.surface import TWO_PI
 
 from .core import Context, PosedEntity
 from .subdivision import paired_extent
@@ -68,7 +69,6 @@ __all__ = [
     "ray_crossings",
 ]
 
-TWO_PI = 2.0 * np.pi
 
 #: Initial subdivision: τ pieces, and target sub-rectangles per direction.
 INITIAL_PIECES = 8

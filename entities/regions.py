@@ -71,6 +71,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import GeometryError
+from .surface import TWO_PI
 from .tolerance import TOL
 
 __all__ = [
@@ -86,7 +87,6 @@ __all__ = [
     "winding_number",
 ]
 
-TWO_PI = 2.0 * np.pi
 
 #: Upper bound on the elements of one (points x edges) temporary. Far below
 #: the 2e6 memory budget: blocks this size stay in cache and run ~2x faster.
