@@ -2,7 +2,7 @@
 
 :func:`check` poses a :class:`~cadlink.scene.Scene`'s solids at each
 requested time code, runs the detector's :func:`detector.check_scene` on
-them (broad phase on world boxes, then the exact algorithms) and keeps, per
+them (broad phase on world boxes and hulls, then the exact algorithms) and keeps, per
 frame, the pairs the broad phase could not separate — colliding or not.
 :mod:`cadlink.report` turns the result into the contract's JSON report and
 :mod:`cadlink.layer` into an annotated USD layer.

@@ -24,7 +24,8 @@ pairs), a plan reports
   ``[lower, upper]`` on the true distance, to 1e-6 relative — with the time
   it occurs. For other pairs no distance is computed (``clearance`` is None):
   they are ranked by how many steps they came within the broad phase (their
-  bounding boxes overlapped) — a proximity count, not a distance.
+  hulls — k-DOPs of exact extents, :mod:`entities.hull` — were not
+  separated) — a proximity count, not a distance.
 """
 
 from __future__ import annotations
@@ -241,7 +242,7 @@ def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
             for c in run.closest],
         "closest_calls_note": "clearance: certified GJK distance bounds for convex pairs; "
                               "null for other pairs, ranked by steps_listed (steps their "
-                              "bounding boxes overlapped), which is not a distance",
+                              "hulls were not separated), which is not a distance",
         "moving_links": sorted(run.link_transforms),
     }
     return out

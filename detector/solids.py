@@ -1,7 +1,8 @@
 """Solid versus solid: culling, entity pairs, containment, batches.
 
-``check_solids`` decides whether two posed solids collide: solid boxes
-first, then entity boxes, then the exact pair algorithms
+``check_solids`` decides whether two posed solids collide: solid hulls
+first (k-DOPs of exact extents, :mod:`entities.hull`), then entity hulls,
+then the exact pair algorithms
 (:func:`detector.pairs.entity_pair`) on the surviving entity pairs; when no
 surface interferes and both solids are closed, the containment test decides
 whether one lies wholly inside the other. ``check_scene`` does it for many
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from entities import TOL, Entity, Solid, Tolerance, Transform
+from entities.hull import PosedHull
 
 from .core import Context, PosedEntity
 from .gjk import gjk_verdict
@@ -53,7 +55,8 @@ class SolidPairResult:
     polylines : list of (m, 3) ndarrays
         World intersection polylines.
     culled : bool
-        Separated by the solids' boxes (no exact work done).
+        Separated by the solids' hulls (:mod:`entities.hull`: world boxes
+        or k-DOP planes), so no exact work was done.
     inside : str or None
         For containment, the name of the inner solid.
     """
@@ -82,13 +85,13 @@ def context_for(solids: Iterable[Solid], poses: Iterable[Transform] | None = Non
     return Context.for_scale(size, tol, curves=curves)
 
 
-def _posed(solid: Solid, pose: Transform) -> list[tuple[Entity, PosedEntity, np.ndarray,
-                                                          np.ndarray]]:
-    out = []
-    for e in solid.positives:
-        lo, hi = e.bounds(pose)
-        out.append((e, PosedEntity(e, pose, solid.holes(e)), lo, hi))
-    return out
+def _candidates(solid: Solid, hull: PosedHull,
+                pad: float) -> list[tuple[Entity, PosedEntity, PosedHull]]:
+    """The solid's positive entities whose hulls are not separated from
+    ``hull`` (the other solid's), posed, with their world hulls."""
+    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), h)
+            for e, h in zip(solid.positives, solid.entity_hulls(), strict=True)
+            if not h.separated(hull, pad)]
 
 
 def _material_point(solid: Solid, pose: Transform) -> np.ndarray:
@@ -147,34 +150,32 @@ def check_solids(a: Solid, b: Solid, ctx: Context | None = None,
     first_only : bool
         Stop at the first interfering entity pair (verdict only).
     """
-    pose_a = a.pose if pose_a is None else pose_a
-    pose_b = b.pose if pose_b is None else pose_b
+    if pose_a is not None and pose_a is not a.pose:
+        a = a.posed(pose_a)
+    if pose_b is not None and pose_b is not b.pose:
+        b = b.posed(pose_b)
     if ctx is None:
-        ctx = context_for([a, b], [pose_a, pose_b])
+        ctx = context_for([a, b])
     pad = ctx.tol.geometric
-    la, ha = a.bounds(pose_a)
-    lb, hb = b.bounds(pose_b)
-    if np.any(ha < lb - pad) or np.any(hb < la - pad):
+    hull_a, hull_b = a.world_hull(), b.world_hull()
+    if hull_a.separated(hull_b, pad):
         return SolidPairResult(a.name, b.name, False, culled=True)
     if a.convex is not None and b.convex is not None:
         # Solid-level closed form: GJK on the exact convex solids.
+        (la, ha), (lb, hb) = a.bounds(), b.bounds()
         size = float(max(np.max(ha - la), np.max(hb - lb)))
-        v = gjk_verdict(a, pose_a, b, pose_b, pad, size)
+        v = gjk_verdict(a, a.pose, b, b.pose, pad, size)
         if v is not None and not v[0]:
             return SolidPairResult(a.name, b.name, False)
-        nested = (np.all(la >= lb - pad) and np.all(ha <= hb + pad)) or \
-            (np.all(lb >= la - pad) and np.all(hb <= ha + pad))
-        if v is not None and first_only and not nested:
+        if v is not None and first_only and not _nested((la, ha), (lb, hb), pad):
             # they meet and neither box holds the other: the surfaces cross
             return SolidPairResult(a.name, b.name, True, "surface", v[1], points=v[2][None])
     res = SolidPairResult(a.name, b.name, False)
-    ents_a, ents_b = _posed(a, pose_a), _posed(b, pose_b)
+    ents_b = _candidates(b, hull_a, pad)
     touching = True
-    for ea, pa, lo1, hi1 in ents_a:
-        if np.any(hi1 < lb - pad) or np.any(hb < lo1 - pad):
-            continue
-        for eb, pb, lo2, hi2 in ents_b:
-            if np.any(hi1 < lo2 - pad) or np.any(hi2 < lo1 - pad):
+    for ea, pa, h1 in _candidates(a, hull_b, pad):
+        for eb, pb, h2 in ents_b:
+            if h1.separated(h2, pad):
                 continue
             r = entity_pair(pa, pb, ctx)
             if r.colliding:
@@ -190,31 +191,40 @@ def check_solids(a: Solid, b: Solid, ctx: Context | None = None,
         res.touching = touching
         return res
     if a.closed and b.closed:
-        for inner, ip, outer, op, lo_i, hi_i, lo_o, hi_o in (
-                (a, pose_a, b, pose_b, la, ha, lb, hb), (b, pose_b, a, pose_a, lb, hb, la, ha)):
-            if np.all(lo_i >= lo_o - pad) and np.all(hi_i <= hi_o + pad):
-                p = _material_point(inner, ip)
-                if point_in_solid(p, outer, ctx, op):
+        box_a, box_b = a.bounds(), b.bounds()
+        for inner, outer, box_i, box_o in ((a, b, box_a, box_b), (b, a, box_b, box_a)):
+            if _nested(box_i, box_o, pad, one_way=True):
+                p = _material_point(inner, inner.pose)
+                if point_in_solid(p, outer, ctx):
                     res.colliding, res.kind, res.inside = True, "containment", inner.name
                     res.points = p[None]
                     return res
     return res
 
 
+def _nested(box_i, box_o, pad: float, one_way: bool = False) -> bool:
+    """Whether box ``i`` lies inside box ``o`` (or, unless ``one_way``, either
+    inside the other), within ``pad``."""
+    (lo_i, hi_i), (lo_o, hi_o) = box_i, box_o
+    inside = bool(np.all(lo_i >= lo_o - pad) and np.all(hi_i <= hi_o + pad))
+    return inside or (not one_way and _nested(box_o, box_i, pad, True))
+
+
 def check_scene(solids: Sequence[Solid], filtered: Iterable[tuple[str, str]] = (),
                 ctx: Context | None = None, first_only: bool = False) -> list[SolidPairResult]:
     """Every unfiltered pair of solids at their poses: a sweep-and-prune broad
-    phase on the world boxes, then :func:`check_solids` on the survivors.
+    phase on the world boxes of the solids' hulls, then :func:`check_solids`
+    on the survivors.
 
-    Pairs separated by boxes come back with ``culled = True``.
+    Surviving pairs that the hulls' planes separate come back with
+    ``culled = True``.
     """
     solids = list(solids)
     if ctx is None:
         ctx = context_for(solids)
     skip = {frozenset(p) for p in filtered}
-    boxes = [s.bounds() for s in solids]
-    lo = np.array([b[0] for b in boxes])
-    hi = np.array([b[1] for b in boxes])
+    lo = np.array([s.world_hull().lo for s in solids])
+    hi = np.array([s.world_hull().hi for s in solids])
     order = np.argsort(lo[:, 0])
     out = []
     pad = ctx.tol.geometric

@@ -22,8 +22,9 @@ contract asks, at the cost of one check.
 
 Reuse across steps. The :class:`~entities.Solid` objects are built once by
 the caller and re-posed with :meth:`~entities.Solid.posed` (entities,
-regions and their cached edge data are shared by all steps); the world
-boxes of static solids are computed once.
+regions, their hulls and cached edge data are shared by all steps); static
+solids are posed once, so their world hulls are computed once; a moving
+link's world hulls once per step, whatever the number of pairs it is in.
 
 :func:`clearance` gives certified distance bounds of two convex solids
 (GJK on their exact support mappings), for "closest call" reports.
@@ -111,40 +112,39 @@ def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     live_pairs = [p for p in pairs if p[0] in moving or p[1] in moving]
     pad = ctx.tol.geometric
 
-    def posed_at(k: int) -> dict[str, Solid]:
-        out = {}
-        for name in names:
-            s = solids[name]
-            if name in world and (name in moving or k == 0):
-                s = s.posed(step_pose(world[name][k]))
-            out[name] = s
-        return out
+    base = {name: solids[name].posed(step_pose(world[name][0])) if name in world
+            else solids[name] for name in names}
 
-    def decide(pair_list, posed, boxes) -> list[SolidPairResult]:
+    def posed_at(k: int) -> dict[str, Solid]:
+        if k == 0:
+            return base
+        return base | {name: solids[name].posed(step_pose(world[name][k])) for name in moving}
+
+    index = {name: i for i, name in enumerate(names)}
+
+    def decide(pair_list, posed) -> list[SolidPairResult]:
+        # broad phase for every pair at once: the world boxes of the hulls
+        hulls = [posed[name].world_hull() for name in names]
+        lo, hi = np.array([h.lo for h in hulls]), np.array([h.hi for h in hulls])
+        ia = np.array([index[a] for a, _ in pair_list], dtype=int)
+        ib = np.array([index[b] for _, b in pair_list], dtype=int)
+        near = np.all((lo[ia] <= hi[ib] + pad) & (lo[ib] <= hi[ia] + pad), axis=1)
         res = []
-        for a, b in pair_list:
-            (la, ha), (lb, hb) = boxes[a], boxes[b]
-            if np.any(ha < lb - pad) or np.any(hb < la - pad):
-                continue
+        for k in np.flatnonzero(near):
+            a, b = pair_list[k]
             r = check_solids(posed[a], posed[b], ctx, first_only=first_only)
             if not r.culled:
                 res.append(r)
         return res
 
-    # static solids: posed and boxed once
-    base = posed_at(0)
-    static_boxes = {name: s.bounds() for name, s in base.items() if name not in moving}
-    static_results = decide(static_pairs, base, static_boxes)
+    static_results = decide(static_pairs, base)
     steps: Iterable[int] = range(n)
     if progress is not None:
         steps = progress(steps)
     out: list[list[SolidPairResult]] = []
     for k in steps:
-        posed = base if k == 0 else posed_at(k)
-        boxes = dict(static_boxes)
-        for name in moving:
-            boxes[name] = posed[name].bounds()
-        listed = static_results + decide(live_pairs, posed, boxes)
+        posed = posed_at(k)
+        listed = static_results + decide(live_pairs, posed)
         listed.sort(key=lambda r: (r.a, r.b))
         out.append(listed)
     return out

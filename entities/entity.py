@@ -11,10 +11,12 @@ inside the entity's region and outside the regions of all its holes
 from __future__ import annotations
 
 from enum import StrEnum
+from functools import cached_property
 
 import numpy as np
 
 from .errors import GeometryError, entity_context
+from .hull import Hull, hull_of
 from .regions import Region, combined_indicator
 from .surface import Surface, SurfaceEval, as_rects
 from .tolerance import TOL
@@ -245,6 +247,12 @@ class Entity:
         r = self.rect[None, :] if single else as_rects(rects)
         lo, hi = self.surface.box(r, self._to(transform))
         return (lo[0], hi[0]) if single else (lo, hi)
+
+    @cached_property
+    def hull(self) -> Hull:
+        """A k-DOP containing the entity's rect, in the solid frame (built once;
+        see :mod:`entities.hull`)."""
+        return hull_of([self])
 
     def __repr__(self) -> str:
         neg = ", negative" if self.is_negative else ""

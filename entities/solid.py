@@ -9,6 +9,7 @@ import numpy as np
 from .convex import ConvexSupport
 from .entity import Entity
 from .errors import GeometryError
+from .hull import Hull, PosedHull, hull_of
 from .transform import Transform
 
 __all__ = ["Solid"]
@@ -52,6 +53,16 @@ class Solid:
                         e.name)
                 holes.setdefault(id(e.host), []).append(e)
         self._holes = {k: tuple(v) for k, v in holes.items()}
+        self._cache: dict = {}           # shared by every posed copy
+        self._at_pose: dict = {}         # this copy's pose only
+
+    @property
+    def hull(self) -> Hull:
+        """A k-DOP containing the positive entities, in the solid frame (built
+        once for the solid and all its posed copies)."""
+        if "hull" not in self._cache:
+            self._cache["hull"] = hull_of(self.positives)
+        return self._cache["hull"]
 
     @property
     def positives(self) -> tuple[Entity, ...]:
@@ -72,7 +83,21 @@ class Solid:
         other = object.__new__(Solid)
         other.__dict__.update(self.__dict__)
         other.pose = pose
+        other._at_pose = {}
         return other
+
+    def world_hull(self) -> PosedHull:
+        """The :attr:`hull` at the solid's pose (computed once per posed copy)."""
+        if "hull" not in self._at_pose:
+            self._at_pose["hull"] = self.hull.posed(self.pose)
+        return self._at_pose["hull"]
+
+    def entity_hulls(self) -> tuple[PosedHull, ...]:
+        """The hulls of the :attr:`positives` at the solid's pose, in their
+        order (computed once per posed copy)."""
+        if "entities" not in self._at_pose:
+            self._at_pose["entities"] = tuple(e.hull.posed(self.pose) for e in self.positives)
+        return self._at_pose["entities"]
 
     def bounds(self, pose: Transform | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World axis-aligned box ``(lo, hi)`` of the positive entities."""

@@ -119,8 +119,9 @@ def test_first_collision_within_dt_of_closed_form(arm, tmp_path):
 
 
 def test_closest_call_clearance_is_exact_for_convex_pairs(arm, tmp_path):
-    # swing the arm up to 5 degrees short of contact: free, clearance known in closed form
-    theta = THETA_HIT - 5.0
+    # swing the arm up to half a degree short of contact (close enough for the hulls to
+    # overlap): free, clearance known in closed form
+    theta = THETA_HIT - 0.5
     scene, kin, traj = _load(arm, f"time,J1,J2\n0,{theta - 10},0\n1,{theta},0\n", tmp_path,
                              0.25)
     run = plan(scene, traj, kin, progress=False)
