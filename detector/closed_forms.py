@@ -47,6 +47,7 @@ __all__ = [
     "CLOSED_FORMS",
     "ClosedForm",
     "coaxial",
+    "parallel_cylinders",
     "plane_cylinder",
     "plane_sphere",
     "sphere_cylinder",
@@ -230,6 +231,9 @@ def _pieces(pe: PosedEntity) -> _Pieces:
                    cat(cn, 2))
 
 
+_NO_PIECES = _Pieces(*(np.zeros((0, 2)),) * 5, np.zeros(0), np.zeros((0, 2)))
+
+
 def _closed_material(pe: PosedEntity, uv: np.ndarray, band: float) -> np.ndarray:
     """Π with a boundary band ``band`` (boundary points are material)."""
     if len(uv) == 0:
@@ -336,13 +340,15 @@ class _Hits:
     runs: list[np.ndarray]           # (m, 2) pieces of the curve inside the material
 
 
-def _classify(pe: PosedEntity, band: float, curves: list[_Curve]) -> list[_Hits]:
-    """Classify several curves with one evaluation of Π (closed and strict)."""
+def _classify(pe: PosedEntity, band: float, curves: list[_Curve],
+              clear: bool = False) -> list[_Hits]:
+    """Classify several curves with one evaluation of Π (closed and strict;
+    the same when the curves are ``clear`` of the boundary by the band)."""
     nc = [len(c.cut_pts) for c in curves]
     nm = [len(c.mid_pts) for c in curves]
     mids = np.concatenate([c.mid_pts for c in curves] + [np.zeros((0, 2))])
     closed = _closed_material(pe, np.concatenate([*(c.cut_pts for c in curves), mids]), band)
-    strict = _strict_material(pe, mids, band)
+    strict = closed[sum(nc):] if clear else _strict_material(pe, mids, band)
     closed_c = np.split(closed[:sum(nc)], np.cumsum(nc)[:-1])
     closed_m = np.split(closed[sum(nc):], np.cumsum(nm)[:-1])
     strict_m = np.split(strict, np.cumsum(nm)[:-1])
@@ -531,28 +537,40 @@ def _plane_ok(pe: PosedEntity) -> bool:
     return pe.entity.surface.kind == "plane" and _positive(pe)
 
 
-def _planar_verdict(method: str, pe: PosedEntity, frame: _PlaneFrame, band: float,
-                    crossing: list[Callable[[], _Curve]], touch_only: list[Callable[[], _Curve]],
-                    near_set: Callable[[], bool]) -> EntityPairResult | None:
+def _planar_verdict(method: str, pe: PosedEntity, P: _Pieces, frame: _PlaneFrame, band: float,
+                    crossing: list[Callable[[_Pieces], _Curve]],
+                    touch_only: list[Callable[[_Pieces], _Curve]],
+                    near_set: Callable[[float], bool]) -> EntityPairResult | None:
     """Combine curve classifications into a verdict.
 
     ``crossing``: the exact intersection curves along which the surfaces
     cross; ``touch_only``: curves on which the surfaces meet only within
     tolerance (tangency band, rims, the tolerance set's boundary). Both are
-    given as callables so that the second set is only built when needed.
-    ``near_set()`` is True when a boundary piece enters the set of plane points
-    within tolerance of the other surface, where an island of material could
-    hide between the tested curves (then the pair is declined).
+    given as callables of the pieces that cut them, so that the second set
+    is only built when needed. ``near_set(m)`` is True when a boundary piece
+    comes within ``m`` of the set of plane points within tolerance of the
+    other surface.
+
+    When no piece comes within the band of that set, Π is constant on each
+    of its components (which hold every tested curve), so the curves are
+    classified uncut, by one point each. Otherwise they are cut by every
+    piece; and when no cut curve meets the material but a piece enters the
+    set, an island of material could hide between them: the pair is declined.
     """
-    hits = _classify(pe, band, [f() for f in crossing]) if crossing else []
+    clear = not near_set(band)
+    Q = _NO_PIECES if clear else P
+    hits = _classify(pe, band, [f(Q) for f in crossing], clear) if crossing else []
     if any(h.penetrating for h in hits):
         pts = np.concatenate([h.points for h in hits if h.penetrating])
         return _hit(method, False, frame.world(pts), [frame.world(r) for h in hits for r in h.runs])
-    hits += _classify(pe, band, [f() for f in touch_only])
+    if clear and crossing:
+        # each component of the set holds a crossing curve, none of them material
+        return _free(method)
+    hits += _classify(pe, band, [f(Q) for f in touch_only], clear)
     if any(h.touching for h in hits):
         pts = np.concatenate([h.points for h in hits if h.touching])
         return _hit(method, True, frame.world(pts), [frame.world(r) for h in hits for r in h.runs])
-    if near_set():
+    if not clear and near_set(0.0):
         return None
     return _free(method)
 
@@ -644,16 +662,16 @@ def plane_sphere(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResu
     P = _pieces(pl)
     hi = _sqrt_diff(R + tol, h)
     lo = _sqrt_diff(R - tol, h) if h < R - tol else 0.0
-    crossing, touch = [], [lambda: _circle_curve(P, c, hi, False)]
+    crossing, touch = [], [lambda Q: _circle_curve(Q, c, hi, False)]
     if h < R - tol:
         rho = _sqrt_diff(R, h)
-        crossing.append(lambda: _circle_curve(P, c, rho, ctx.curves))
+        crossing.append(lambda Q: _circle_curve(Q, c, rho, ctx.curves))
     if lo > 0:
-        touch.append(lambda: _circle_curve(P, c, lo, False))
+        touch.append(lambda Q: _circle_curve(Q, c, lo, False))
     else:
-        touch.append(lambda: _point_curve(c))
-    return _planar_verdict(method, pl, fr, band, crossing, touch,
-                           lambda: _pieces_meet_annulus(P, c, lo, hi))
+        touch.append(lambda Q: _point_curve(c))
+    return _planar_verdict(method, pl, P, fr, band, crossing, touch,
+                           lambda m: _pieces_meet_annulus(P, c, lo - m, hi + m))
 
 
 # ---------------------------------------------------------------------------
@@ -707,11 +725,11 @@ def plane_cylinder(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairRe
         interior = v0 + tol < t < v1 - tol
         w = tol if out == 0 else _sqrt_diff(tol, out)
         crossing, touch = [], []
-        (crossing if interior else touch).append(lambda: _circle_curve(P, c, r, ctx.curves))
-        touch += [lambda: _circle_curve(P, c, r + w, False),
-                  lambda: _circle_curve(P, c, max(r - w, 0.0), False)]
-        return _planar_verdict(method, pl, fr, band, crossing, touch,
-                               lambda: _pieces_meet_annulus(P, c, r - w, r + w))
+        (crossing if interior else touch).append(lambda Q: _circle_curve(Q, c, r, ctx.curves))
+        touch += [lambda Q: _circle_curve(Q, c, r + w, False),
+                  lambda Q: _circle_curve(Q, c, max(r - w, 0.0), False)]
+        return _planar_verdict(method, pl, P, fr, band, crossing, touch,
+                               lambda m: _pieces_meet_annulus(P, c, r - w - m, r + w + m))
     if abs(cos) * (v1 - v0) <= slack:
         # parallel: the axis runs at height h above the plane
         tm = 0.5 * (v0 + v1)
@@ -732,20 +750,20 @@ def plane_cylinder(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairRe
             s = _sqrt_diff(r, h)
             s_lo = _sqrt_diff(r - tol, h)
             for off in (s, -s):
-                crossing.append(lambda off=off: _segment_curve(P, *seg(off), ctx.curves))
+                crossing.append(lambda Q, off=off: _segment_curve(Q, *seg(off), ctx.curves))
             offsets = (s_lo, -s_lo, s_hi, -s_hi)
 
-            def near():
-                return (_pieces_meet_strip(P, q0, w2, v0, v1, s_lo, s_hi)
-                        or _pieces_meet_strip(P, q0, w2, v0, v1, -s_hi, -s_lo))
+            def near(m):
+                return (_pieces_meet_strip(P, q0, w2, v0 - m, v1 + m, s_lo - m, s_hi + m)
+                        or _pieces_meet_strip(P, q0, w2, v0 - m, v1 + m, -s_hi - m, -s_lo + m))
         else:
             offsets = (0.0, s_hi, -s_hi)
 
-            def near():
-                return _pieces_meet_strip(P, q0, w2, v0, v1, -s_hi, s_hi)
+            def near(m):
+                return _pieces_meet_strip(P, q0, w2, v0 - m, v1 + m, -s_hi - m, s_hi + m)
         for off in offsets:
-            touch.append(lambda off=off: _segment_curve(P, *seg(off), False))
-        return _planar_verdict(method, pl, fr, band, crossing, touch, near)
+            touch.append(lambda Q, off=off: _segment_curve(Q, *seg(off), False))
+        return _planar_verdict(method, pl, P, fr, band, crossing, touch, near)
     return None
 
 
@@ -1166,6 +1184,70 @@ def coaxial(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | 
 
 
 # ---------------------------------------------------------------------------
+# parallel cylinders
+# ---------------------------------------------------------------------------
+def parallel_cylinders(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
+    """Two v-ranged cylinders (whole u period) on parallel, distinct axes: a
+    peg beside a hole wall, a pin in a bore, two posts.
+
+    In a plane across both axes the cylinders are circles of radii ``ra``,
+    ``rb`` whose centres are ``e`` apart, the same at every height; the
+    surfaces meet only over the common axial range ``[lo, hi]``, and no two
+    of their points are closer than ``max(e - ra - rb, |ra - rb| - e, 0)``
+    or than the axial gap. So: free when either exceeds ``tol``; crossing
+    (two lines along the axes, over ``[lo, hi]``) when
+    ``|ra - rb| + tol < e < ra + rb - tol`` and the common range is longer
+    than ``2 tol``; touching along a line when the circles are tangent
+    within ``tol``.
+
+    Returns
+    -------
+    EntityPairResult or None
+        None unless both are positive, untrimmed, whole-period v-ranged
+        cylinders whose axes are parallel (a tilt moving no point by more
+        than ``_ALIGN * tol``) and more than that apart (coaxial ones are
+        :func:`coaxial`'s), and None for contacts of the end rims only (the
+        common range within ``2 tol``), which the general path decides.
+    """
+    method = "parallel_cylinders"
+    if not (_ranged_cylinder(a) and _ranged_cylinder(b)):
+        return None
+    tol = ctx.tol.geometric
+    slack = _ALIGN * tol
+    oa, aa = _axis(a)
+    ob, ab = _axis(b)
+    (a0, a1), (b0, b1) = a.entity.effective_region.v_range, b.entity.effective_region.v_range
+    if float(np.linalg.norm(np.cross(aa, ab))) * max(a1 - a0, b1 - b0) > slack:
+        return None
+    mid = ob + 0.5 * (b0 + b1) * ab - oa          # b's mid-axis point, from a's origin
+    zm = float(mid @ aa)
+    w = mid - zm * aa
+    e = float(np.linalg.norm(w))
+    if e <= slack:
+        return None
+    half = 0.5 * (b1 - b0)
+    lo, hi = max(a0, zm - half), min(a1, zm + half)
+    ra, rb = a.entity.surface.radius, b.entity.surface.radius
+    if max(e - ra - rb, abs(ra - rb) - e, lo - hi) > tol:
+        return _free(method)
+    if hi - lo <= 2.0 * tol:
+        return None
+    ew = w / e
+    ep = np.cross(aa, ew)
+    zc = 0.5 * (lo + hi)
+    if abs(ra - rb) + tol < e < ra + rb - tol:
+        x = (e * e + ra * ra - rb * rb) / (2.0 * e)
+        y = _sqrt_diff(ra, x)
+        lines = [oa + x * ew + s * y * ep for s in (1.0, -1.0)]
+        polys = [np.array([p + lo * aa, p + hi * aa]) for p in lines] if ctx.curves else []
+        return _hit(method, False, lines[0] + zc * aa, polys)
+    # tangent within tol, outside (e ~ ra + rb) or inside (e ~ |ra - rb|)
+    outside = abs(e - ra - rb) <= abs(e - abs(ra - rb))
+    side = 1.0 if (outside or ra >= rb) else -1.0
+    return _hit(method, True, oa + zc * aa + side * ra * ew)
+
+
+# ---------------------------------------------------------------------------
 # table
 # ---------------------------------------------------------------------------
 def _first_of(*fns: ClosedForm) -> ClosedForm:
@@ -1192,7 +1274,7 @@ CLOSED_FORMS: dict[tuple[str, str], ClosedForm] = {
     ("plane", "sphere"): plane_sphere,
     ("plane", "cylinder"): plane_cylinder,
     ("sphere", "cylinder"): _first_of(sphere_cylinder, coaxial),
-    ("cylinder", "cylinder"): coaxial,
+    ("cylinder", "cylinder"): _first_of(coaxial, parallel_cylinders),
     ("cylinder", "cone"): coaxial,
     ("cylinder", "torus"): coaxial,
     ("cone", "cone"): coaxial,

@@ -1138,9 +1138,10 @@ class Region:
             es = self._edge_set()
             # beyond the loops' box padded by tol: outside every loop, off the band
             sel = np.flatnonzero(ok & _in_box(p, es.bbox, tol))
-            ps = p[sel]
-            on = _near(ps, es, tol)
-            odd = (_winding_crossing(ps, es) & 1).astype(bool)
             ok[:] = False
-            ok[sel] = np.where(on, closed, odd)
+            if len(sel):
+                ps = p[sel]
+                on = _near(ps, es, tol)
+                odd = (_winding_crossing(ps, es) & 1).astype(bool)
+                ok[sel] = np.where(on, closed, odd)
         return ok.reshape(shape)

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from detector.closed_forms import (
     CLOSED_FORMS,
     coaxial,
+    parallel_cylinders,
     plane_cylinder,
     plane_sphere,
     sphere_cylinder,
@@ -205,12 +206,30 @@ def coaxial_pair(rng):
     return posed(ea, T @ fa), posed(eb, T @ spin @ fb)
 
 
+def parallel_pair(rng):
+    """Two v-ranged cylinders on parallel axes (either direction), side by
+    side, overlapping or one inside the other's bore."""
+    T = rigid(rng)
+    ra, rb = rng.uniform(0.2, 1.0, 2)
+    ha, hb = rng.uniform(0.3, 1.2, 2)
+    a = Entity(Cylinder(ra), Region(v_range=(-ha, ha)))
+    b = Entity(Cylinder(rb), Region(v_range=(-hb, rng.uniform(-hb + 0.2, hb))))
+    e = rng.uniform(0.05, ra + rb + 0.3)
+    phi = rng.uniform(0, 2 * np.pi)
+    frame = Transform.from_translation([e * np.cos(phi), e * np.sin(phi),
+                                        rng.uniform(-1.5, 1.5)])
+    if rng.random() < 0.4:
+        frame = frame @ Transform.from_rotvec([np.pi, 0, 0])
+    return posed(a, T), posed(b, T @ frame)
+
+
 CASES = {
     "sphere_sphere": (sphere_pair, sphere_sphere),
     "plane_sphere": (plate_sphere, plane_sphere),
     "plane_cylinder": (plate_cylinder, plane_cylinder),
     "sphere_cylinder": (sphere_cyl, sphere_cylinder),
     "coaxial": (coaxial_pair, coaxial),
+    "parallel_cylinders": (parallel_pair, parallel_cylinders),
 }
 
 
@@ -303,6 +322,35 @@ def test_sphere_through_round_hole(hole_as, seed):
     assert state(plane_sphere(plate_with(0.5, (0.3, -0.2)), sp, CTX)) == (False, False)
     assert state(plane_sphere(plate_with(0.5), sphere_at(1.0, [0, 0, 1 + EPS], T),
                               CTX)) == (False, False)
+
+
+def test_parallel_cylinders_thresholds():
+    """A peg in a bore (internal tangency at e = ra - rb) and a peg beside a
+    post (external, e = ra + rb), each side of contact by a relative 1e-6
+    and 0.1, in random poses; crossing pairs give the two lines along the
+    common axial range (0.03 long)."""
+    rng = np.random.default_rng(11)
+    ra, rb = 0.045, 0.032
+    bore = Entity(Cylinder(ra), Region(v_range=(-0.02, 0.02)))
+    peg = Entity(Cylinder(rb), Region(v_range=(0.0, 0.0465)))   # flipped: down from z = 0.01
+    for _ in range(3):
+        T = rigid(rng)
+        phi = rng.uniform(0, 2 * np.pi)
+        u = np.array([np.cos(phi), np.sin(phi), 0.0])
+        for e0, internal in ((ra - rb, True), (ra + rb, False)):
+            for step in (-0.1, -EPS, 0.0, EPS, 0.1):
+                e = e0 * (1 + step)
+                down = Transform.from_translation(e * u + [0, 0, 0.01]) @ \
+                    Transform.from_rotvec([np.pi, 0, 0])
+                a, b = posed(bore, T), posed(peg, T @ down)
+                res = parallel_cylinders(a, b, CTX)
+                want = (True, True) if step == 0 else ((step > 0) == internal, False)
+                assert state(res) == want, (e0, step)
+                check_witnesses(res, a, b)
+                if want == (True, False):
+                    assert len(res.polylines) == 2
+                    for line in res.polylines:
+                        assert np.linalg.norm(line[1] - line[0]) == pytest.approx(0.03)
 
 
 def test_plane_cylinder_thresholds():
