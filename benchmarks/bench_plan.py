@@ -1,6 +1,6 @@
 """Frames per second of ``cadlink plan`` on the bundled robot cell, side by
-side with python-fcl on meshes of the same links and obstacles (dynamic AABB
-tree broad phase, same poses), and how the cost grows with the number of
+side with python-fcl on meshes of the same links and obstacles (a dynamic
+AABB tree manager of the obstacles, same poses), and how the cost grows with the number of
 obstacles (1, 10, 100 copies of a guide post).
 
 Exact timings are the best of three passes over the trajectory (the
@@ -38,35 +38,47 @@ def exact(solids, kin, times, Q, skip, ctx, first_only, repeat=3):
 
 
 def with_fcl(solids, kin, Q, skip, tol=1e-3):
+    """python-fcl on meshes at chordal ``tol``, the way a mesh-based planner
+    would set it up: the static solids that no link is filtered against in
+    one dynamic AABB tree manager (built once), each moving link queried
+    against it, and the remaining unfiltered pairs (link-link, link-base)
+    by direct narrow-phase calls; each query stops at the first contact.
+    Returns seconds per frame and the number of colliding steps."""
     import fcl
 
-    objs, geom_path = {}, {}
+    objs = {}
     for path, s in solids.items():
         m = s.tessellate(tol, Transform())
         bvh = fcl.BVHModel()
         bvh.beginModel(len(m.vertices), len(m.faces))
         bvh.addSubModel(m.vertices, m.faces)
         bvh.endModel()
-        geom_path[id(bvh)] = path
         objs[path] = fcl.CollisionObject(bvh, fcl.Transform(s.pose.matrix3, s.pose.translation))
-    world = kin.fk(Q)
+    world = {b: W for b, W in kin.fk(Q).items() if b in objs}
+    links = sorted(world)
+    shared = [p for p in objs if p not in world
+              and not any(frozenset((p, link)) in skip for link in links)]
     manager = fcl.DynamicAABBTreeCollisionManager()
-    manager.registerObjects(list(objs.values()))
+    manager.registerObjects([objs[p] for p in shared])
     manager.setup()
-    request = fcl.CollisionRequest(num_max_contacts=100_000, enable_contact=True)
+    direct = [(a, b) for a in links for b in objs
+              if b not in shared and a != b and frozenset((a, b)) not in skip
+              and (b not in world or links.index(b) > links.index(a))]
+    request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
     steps = 0
     t0 = time.perf_counter()
     for i in range(len(Q)):
-        for b, W in world.items():
-            if b in objs:
-                pose = step_pose(W[i])
-                objs[b].setTransform(fcl.Transform(pose.matrix3, pose.translation))
-        manager.update()
-        data = fcl.CollisionData(request=request)
-        manager.collide(data, fcl.defaultCollisionCallback)
-        pairs = {frozenset((geom_path[id(c.o1)], geom_path[id(c.o2)]))
-                 for c in data.result.contacts}
-        steps += bool(pairs - skip)
+        for b in links:
+            pose = step_pose(world[b][i])
+            objs[b].setTransform(fcl.Transform(pose.matrix3, pose.translation))
+        hit = False
+        for b in links:
+            data = fcl.CollisionData(request=request)
+            manager.collide(objs[b], data, fcl.defaultCollisionCallback)
+            hit |= data.result.is_collision
+        for a, b in direct:
+            hit |= fcl.collide(objs[a], objs[b], request, fcl.CollisionResult()) > 0
+        steps += hit
     return (time.perf_counter() - t0) / len(Q), steps
 
 
