@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -256,6 +257,200 @@ def _plan(args: argparse.Namespace) -> int:
     return _finish(run, args, text, lambda out: _plan_summary(run, label, traj, out))
 
 
+def _tolerances(text: str) -> list[float]:
+    """``1e-2,1e-3,1e-4`` -> chordal tolerances (numbers > 0)."""
+    try:
+        vals = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers > 0, got {text!r}") from None
+    if not vals or any(not math.isfinite(v) or v <= 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers > 0, got {text!r}")
+    return vals
+
+
+def _crossval_summary(run, label: str, changes, out) -> None:
+    """The agreement table per tolerance and the disagreements."""
+    counts = run.counts()
+    n = sum(len(f.pairs) for f in run.frames)
+    print(f"cadlink {__version__}: {label}", file=out)
+    print(f"{len(run.scene.solids)} solids, {len(run.frames)} frame"
+          f"{'s' if len(run.frames) != 1 else ''}, {n} pair verdicts listed "
+          f"({sum(f.pairs_culled for f in run.frames)} culled by bounds); exact tolerance "
+          f"{run.tolerance:g} (x scene size {run.scale:g})", file=out)
+    exact = [p.exact_seconds for f in run.frames for p in f.pairs]
+    head = ("tolerance", "agree", "mesh false +", "mesh false -", "skipped", "mesh ms",
+            "build s")
+    rows = []
+    for t in run.tolerances:
+        c = counts[t]
+        ms = [m.seconds for f in run.frames for p in f.pairs for m in p.mesh
+              if m.tolerance == t and m.cls != "skipped"]
+        rows.append((f"{t:g}", str(c["agree"]), str(c["mesh_false_positive"]),
+                     str(c["mesh_false_negative"]), str(c["skipped"]),
+                     f"{1e3 * float(np.median(ms)):.2f}" if ms else "-",
+                     f"{run.mesh_seconds.get(t, 0.0):.2f}"))
+    w = [max(len(r[i]) for r in [*rows, head]) for i in range(len(head))]
+    for r in (head, *rows):
+        print("  " + "  ".join(x.rjust(w[i]) for i, x in enumerate(r)), file=out)
+    if exact:
+        print(f"exact verdict: {1e3 * float(np.median(exact)):.2f} ms per pair (median)",
+              file=out)
+    for sk in run.skipped:
+        print(f"skipped: {sk['reason']}", file=out)
+    shown = more = 0
+    for f in run.frames:
+        for p in f.pairs:
+            bad = [m for m in p.mesh if m.cls not in ("agree", "skipped")]
+            if not bad:
+                continue
+            if shown >= 10:
+                more += 1
+                continue
+            shown += 1
+            e = p.explain or {}
+            why = (f"exact {p.exact.kind} at {_xyz(e.get('witness'))}" if p.exact.colliding
+                   else f"exact clearance {e['clearance']:.3g}" if e.get("clearance") is not None
+                   else "exact free")
+            what = ", ".join(f"{m.tolerance:g}: {m.cls.replace('mesh_', '')}"
+                             + (f" (volume {m.volume:.3g})" if m.cls == "mesh_false_positive"
+                                else f" (meshes {m.gap:.3g} apart)" if m.gap is not None
+                                else "") for m in bad)
+            print(f"  t {_fmt_time(f.time)}  {p.a}  {p.b}: {why}; {what}", file=out)
+    if more:
+        print(f"  ... and {more} more disagreeing pair verdicts (see --json)", file=out)
+    if changes is not None:
+        print(f"{len(changes)} verdict{'s' if len(changes) != 1 else ''} changed since the "
+              "baseline", file=out)
+        for c in changes[:10]:
+            print(f"  t {_fmt_time(c['time'])}  {c['a']}  {c['b']}  {c['tolerance']:g}: "
+                  f"{c['was']['class']} -> {c['now']['class']}"
+                  + (" (exact verdict changed)" if c["was"]["exact"] != c["now"]["exact"]
+                     else ""), file=out)
+    finest = min(run.tolerances)
+    print(("everything agrees" if run.agrees else "mesh and exact verdicts disagree")
+          + f" at the finest tolerance {finest:g}", file=out)
+
+
+def _xyz(p) -> str:
+    if p is None:
+        return "?"
+    p = np.asarray(p, float).reshape(-1)[:3]
+    return "(" + ", ".join(f"{x:.4g}" for x in p) + ")"
+
+
+def _crossval(args: argparse.Namespace) -> int:
+    """Cross-validate meshes against the exact detector; exit 0 when all agree
+    at the finest tolerance, 1 otherwise, 2 on bad input."""
+    import json
+    from pathlib import Path
+
+    from .crossval import (
+        baseline_changes,
+        crossval,
+        crossval_report,
+        plot,
+        trajectory_poses,
+        write_crossval_layer,
+    )
+    from .layer import validate_out
+    from .scene import load_scene
+
+    traj = args.trajectory
+    if args.scene is None:
+        from samples import sample_path
+
+        try:
+            path = str(sample_path("robot_cell.usda"))
+            traj = traj or str(sample_path("robot_cell.csv"))
+        except FileNotFoundError:
+            raise SceneError("no bundled robot cell is installed (samples/robot_cell.usda); "
+                             "give a SCENE", file="robot_cell.usda") from None
+        label = f"no SCENE given: cross-validating the bundled robot cell {path}"
+    else:
+        path = args.scene
+        label = f"cross-validating {path}"
+    if traj is not None and (args.time is not None or args.all_times):
+        raise SceneError("--trajectory sets the frames; do not combine it with --time or "
+                         "--all-times", file=path)
+    if args.out is not None:
+        validate_out(args.out, path, args.force)       # before any work
+    if args.json not in (None, "-"):
+        validate_out_json(args.json, path)
+    if args.plot is not None:
+        validate_out_json(args.plot, path)
+        if Path(args.plot).suffix.lower() != ".png":
+            raise SceneError("the plot is a PNG: give a FILE.png", file=args.plot)
+    baseline = None
+    if args.baseline is not None:
+        try:
+            baseline = json.loads(Path(args.baseline).read_text())
+        except (OSError, ValueError) as exc:
+            raise SceneError(f"cannot read the baseline report: {exc}",
+                             file=args.baseline) from None
+        if not isinstance(baseline, dict) or not isinstance(baseline.get("frames"), list):
+            raise SceneError("not a cadlink crossval report (no \"frames\" list)",
+                             file=args.baseline)
+    scene = load_scene(path)
+    poses, filtered, transforms = None, (), None
+    if traj is not None:
+        from detector.kinematics import Kinematics
+        from detector.trajectories import moving_bodies
+
+        from .plan import _ordered_values, joint_specs
+        from .trajectory import load_trajectory
+
+        kin = Kinematics.from_scene(scene)
+        if kin.dof == 0:
+            raise SceneError("a trajectory needs moving (revolute or prismatic) joints "
+                             "between solids", file=path)
+        trajectory = load_trajectory(traj, joint_specs(kin)).sample(args.dt)
+        times = [float(t) for t in trajectory.times]
+        Q = _ordered_values(trajectory, kin)
+        poses = trajectory_poses(scene, kin, Q)
+        filtered = [tuple(p) for p in kin.adjacent_pairs()]
+        world = {b: W for b, W in kin.fk(Q).items() if b in {s.path for s in scene.solids}}
+        transforms = {b: world[b] for b in moving_bodies(world)}
+        label += f", trajectory {traj}"
+    elif args.all_times:
+        times = list(scene.time_samples()) or [None]
+    elif args.time is not None:
+        times = [args.time]
+    else:
+        times = [None]
+    run = crossval(scene, args.tolerances, times, poses, filtered, args.tolerance,
+                   progress=not args.no_progress)
+    report = crossval_report(run)
+    changes = None
+    if baseline is not None:
+        changes = baseline_changes(report, baseline)
+        report["baseline"] = {"file": args.baseline, "changes": changes}
+    if args.out is not None:
+        write_crossval_layer(scene, run, args.out, args.force, transforms)
+    out = sys.stderr if args.json == "-" else sys.stdout
+    _crossval_summary(run, label, changes, out)
+    if args.plot is not None:
+        tmp = Path(args.plot).with_name(f".{Path(args.plot).name}.tmp.png")
+        try:
+            plot(run, tmp)
+            tmp.replace(args.plot)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise SceneError(f"could not write the plot: {exc}", file=args.plot) from None
+        print(f"wrote {args.plot}", file=out)
+    if args.out is not None:
+        print(f"wrote {args.out}", file=out)
+    if args.json is not None:
+        text = json.dumps(report, indent=2) + "\n"
+        if args.json == "-":
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        else:
+            _write_atomic(args.json, text)
+            print(f"wrote {args.json}", file=out)
+    return 0 if run.agrees else 1
+
+
 def validate_out_json(path: str, source: str) -> None:
     """The JSON report may be written to ``path`` (its folder exists, it is
     not the scene, not a folder)."""
@@ -279,6 +474,9 @@ def _write_atomic(path: str, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)        # mkstemp makes it private; a report is not
         os.replace(tmp, path)
     except OSError as exc:
         if os.path.exists(tmp):
@@ -348,6 +546,42 @@ def build_parser() -> argparse.ArgumentParser:
                    help="relative geometric tolerance (default 1e-9), scaled by the scene size")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_plan)
+    x = sub.add_parser(
+        "crossval", help="cross-validate mesh verdicts (manifold3d) against the exact "
+                         "detector (exit 0 all agree, 1 disagreement, 2 bad input)",
+        description="For every unfiltered pair of solids, decide collision exactly and by "
+                    "manifold3d booleans of meshes at each chordal tolerance (the scene's "
+                    "cadlink:role = \"mesh\" meshes, else cadlink's tessellation), and class "
+                    "each mesh verdict: agree, mesh_false_positive, mesh_false_negative. "
+                    "Exit status 0: everything agrees at the finest tolerance; 1: some "
+                    "verdict disagrees (or a solid was skipped); 2: bad input or usage.")
+    x.add_argument("scene", nargs="?", metavar="SCENE",
+                   help="the USD file (default: the bundled robot cell along its trajectory)")
+    x.add_argument("--tolerances", type=_tolerances, default=[1e-2, 1e-3, 1e-4],
+                   metavar="T1,T2,...",
+                   help="chordal tolerances of the meshes, stage units (default 1e-2,1e-3,1e-4)")
+    when = x.add_mutually_exclusive_group()
+    when.add_argument("--time", type=float, metavar="T", help="check at time code T")
+    when.add_argument("--all-times", action="store_true",
+                      help="check at every authored time sample of the solids' transforms")
+    x.add_argument("--trajectory", metavar="CSV",
+                   help="pose the robot (UsdPhysics joints) along a trajectory CSV: one frame "
+                        "per step")
+    x.add_argument("--dt", type=_positive, default=None, metavar="DT",
+                   help="resample the trajectory every DT (default: the waypoints)")
+    x.add_argument("--json", metavar="FILE",
+                   help="write the JSON report to FILE ('-': standard output)")
+    x.add_argument("--plot", metavar="FILE.png",
+                   help="write a PNG: disagreements and time per pair against tolerance")
+    x.add_argument("--out", metavar="LAYER.usda",
+                   help="write a layer over the scene marking the disagreeing pairs")
+    x.add_argument("--force", action="store_true", help="replace an existing --out layer")
+    x.add_argument("--baseline", metavar="REPORT.json",
+                   help="an earlier crossval JSON report: list the verdicts that changed")
+    x.add_argument("--tolerance", type=_positive, default=None, metavar="X",
+                   help="relative geometric tolerance of the exact detector (default 1e-9)")
+    x.add_argument("--no-progress", action="store_true", help="no progress bar")
+    x.set_defaults(func=_crossval)
     return parser
 
 

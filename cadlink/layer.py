@@ -39,7 +39,8 @@ from .check import CheckRun
 from .scene import Scene
 from .usd import export_atomic
 
-__all__ = ["USD_SUFFIXES", "validate_out", "write_layer"]
+__all__ = ["USD_SUFFIXES", "colour_gprims", "finish_layer", "new_layer", "sublayer_path",
+           "validate_out", "write_layer"]
 
 USD_SUFFIXES = (".usda", ".usd", ".usdc")
 _RED = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 0.0)])
@@ -117,8 +118,9 @@ def _write_transforms(stage: Usd.Stage, times, transforms) -> None:
             op.Set(Gf.Matrix4d(M.T.tolist()), Usd.TimeCode(t))
 
 
-def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
-    scene = run.scene
+def new_layer(scene: Scene) -> tuple[Sdf.Layer, Usd.Stage]:
+    """An anonymous layer and a stage on it with the source's units, up axis
+    and default prim."""
     layer = Sdf.Layer.CreateAnonymous(".usda")
     stage = Usd.Stage.Open(layer)
     src = scene.stage
@@ -127,6 +129,49 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
         UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(src))
         if src.HasDefaultPrim():
             layer.defaultPrim = src.GetDefaultPrim().GetName()
+    return layer, stage
+
+
+def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, at: set, colour) -> None:
+    """A constant ``displayColor`` on ``gprims``: ``colour`` at the times in
+    ``at``, the source's colour at the others (one default value when only
+    one time was checked)."""
+    sampled = len(times) > 1
+    for g in gprims:
+        pv = UsdGeom.PrimvarsAPI(stage.OverridePrim(g)).CreatePrimvar(
+            "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant)
+        if sampled:
+            for t in times:
+                pv.Set(colour if t in at else _source_color(scene, g, t), _code(t))
+        else:
+            pv.Set(colour)
+
+
+def finish_layer(stage: Usd.Stage, layer: Sdf.Layer, times, sublayer: str,
+                 transforms=None) -> Sdf.Layer:
+    """Links' transforms, the time range, then the source as the sublayer."""
+    if transforms:
+        _write_transforms(stage, times, transforms)
+    codes = [t for t in times if t is not None]
+    if len(times) > 1 and codes:
+        stage.SetStartTimeCode(min(codes))
+        stage.SetEndTimeCode(max(codes))
+    del stage                     # the sublayer is set on the bare layer (not composed here)
+    layer.subLayerPaths = [sublayer]
+    return layer
+
+
+def sublayer_path(scene: Scene, out: Path) -> str:
+    """The source scene's path relative to the folder of the layer ``out``."""
+    if not scene.file:
+        raise CadlinkError("the scene has no source file to sublayer")
+    folder = out.parent.resolve()
+    return os.path.relpath(Path(scene.file).resolve(), folder).replace(os.sep, "/")
+
+
+def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
+    scene = run.scene
+    layer, stage = new_layer(scene)
     times = run.times
     sampled = len(times) > 1
     pairs = run.colliding_pairs()
@@ -161,17 +206,8 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
             attr.Set(bool(hit[s.path]))
         prim.CreateRelationship("cadlink:collidesWith", custom=True).SetTargets(
             [Sdf.Path(p) for p in partners.get(s.path, [])])
-        if not hit[s.path]:
-            continue
-        for g in s.gprims:
-            gp = stage.OverridePrim(g)
-            pv = UsdGeom.PrimvarsAPI(gp).CreatePrimvar(
-                "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant)
-            if sampled:
-                for t in times:
-                    pv.Set(_RED if t in hit[s.path] else _source_color(scene, g, t), _code(t))
-            else:
-                pv.Set(_RED)
+        if hit[s.path]:
+            colour_gprims(stage, scene, s.gprims, times, hit[s.path], _RED)
     width = float(run.scale) * 2e-3
     if pairs:
         UsdGeom.Scope.Define(stage, "/CadlinkResults")
@@ -208,15 +244,7 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
             cnt_attr.Set(Vt.IntArray([len(p) for p in lines]), code)
             wp = np.asarray(r.points, float).reshape(-1, 3) if r else np.zeros((0, 3))
             wit_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in wp]), code)
-    if transforms:
-        _write_transforms(stage, times, transforms)
-    codes = [t for t in times if t is not None]
-    if sampled and codes:
-        stage.SetStartTimeCode(min(codes))
-        stage.SetEndTimeCode(max(codes))
-    del stage                     # the sublayer is set on the bare layer (not composed here)
-    layer.subLayerPaths = [sublayer]
-    return layer
+    return finish_layer(stage, layer, times, sublayer, transforms)
 
 
 def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
@@ -238,8 +266,7 @@ def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
     if not scene.file:
         raise CadlinkError("the scene has no source file to sublayer")
     out = validate_out(out_path, scene.file, force)
-    folder = out.parent.resolve()
-    rel = os.path.relpath(Path(scene.file).resolve(), folder).replace(os.sep, "/")
+    rel = sublayer_path(scene, out)
     if run.scene is not scene:      # the layer annotates the scene given
         run = CheckRun(scene, run.tolerance, run.geometric, run.scale, run.frames,
                        run.filtered)

@@ -90,24 +90,32 @@ def intersect(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, re
 def closest_points(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, rect_b,
                    seeds: np.ndarray, iterations: int = 30):
     """Batched damped Gauss–Newton on ``min |x_a(u, v) - x_b(s, t)|`` inside the
-    rectangles (projected onto them). Returns ``y (n, 4)`` and distances ``(n,)``."""
+    rectangles (projected onto them). Returns ``y (n, 4)`` and distances
+    ``(n,)`` of the best iterate of each row."""
     lo = np.concatenate([np.asarray(rect_a, float)[0::2], np.asarray(rect_b, float)[0::2]])
     hi = np.concatenate([np.asarray(rect_a, float)[1::2], np.asarray(rect_b, float)[1::2]])
     y = np.clip(np.asarray(seeds, float), lo, hi)
     mu = np.full(len(y), 1e-6)
     best = np.full(len(y), np.inf)
+    best_y = y.copy()
     for _ in range(iterations):
         pa, au, av = _eval(sa, wa, y[:, 0], y[:, 1])
         pb, bs, bt = _eval(sb, wb, y[:, 2], y[:, 3])
         g = pa - pb
         d = np.linalg.norm(g, axis=1)
-        best = np.minimum(best, d)
+        better = d < best
+        best, best_y[better] = np.where(better, d, best), y[better]
         J = np.stack([au, av, -bs, -bt], axis=2)              # (n, 3, 4)
         JtJ = J.transpose(0, 2, 1) @ J
         scale = np.trace(JtJ, axis1=1, axis2=2)[:, None, None] + 1e-300
         A = JtJ + (mu[:, None, None] * scale) * np.eye(4)
         step = -np.linalg.solve(A, (J.transpose(0, 2, 1) @ g[..., None]))[..., 0]
         y = np.clip(y + np.where(np.isfinite(step), step, 0.0), lo, hi)
+    # the last iterate, or an earlier better one (a rank-deficient problem,
+    # such as concentric cylinders, can drift along its degenerate directions)
     pa = wa.apply(sa.points(y[:, 0], y[:, 1]))
     pb = wb.apply(sb.points(y[:, 2], y[:, 3]))
-    return y, np.linalg.norm(pa - pb, axis=1)
+    d = np.linalg.norm(pa - pb, axis=1)
+    worse = d > best
+    y[worse], d[worse] = best_y[worse], best[worse]
+    return y, d

@@ -1,0 +1,659 @@
+"""Mesh-versus-exact cross-validation (``cadlink crossval``).
+
+For every unfiltered pair of solids at every requested frame, two verdicts:
+
+- the **exact** one, from the detector (:func:`detector.check_solids`), with
+  the time it took;
+- a **mesh** one per chordal tolerance, from manifold3d: the boolean
+  intersection of the two solids' meshes — the scene's own
+  ``cadlink:role = "mesh"`` mesh when the solid has one (the same at every
+  tolerance), else cadlink's tessellation at that tolerance — colliding
+  when the intersection has volume (more than ``1e-12`` of the scene's
+  size cubed: round-off of touching meshes is not a collision), with the
+  volume and the time the boolean took.
+
+Each mesh verdict is classed ``agree``, ``mesh_false_positive`` (the meshes
+overlap, the exact solids do not: an outward or coarse mesh, a near miss)
+or ``mesh_false_negative`` (the exact solids interpenetrate, the meshes do
+not: a penetration shallower than the chordal sagitta). A disagreement is
+explained: for an exact-free pair by the clearance of the exact solids and
+its witness points (certified GJK bounds for two convex solids; otherwise
+the closest pair of dense samples of both materials refined by Newton on
+the closest-point conditions, an upper bound that is the exact clearance
+when the refined points lie inside both materials); for an exact-colliding
+pair by its witness point and the gap that remains between the two meshes
+(manifold3d's ``min_gap``), which is what the sagitta hid.
+
+Containment (one closed solid wholly inside another) is seen by both: the
+boolean's volume is the inner solid's. A surface-only mesh checker
+(triangle-triangle tests, as fcl's) would call such a pair free; the pair
+carries a note saying so.
+
+Pairs are listed when the exact hulls' world boxes or the scene meshes'
+boxes overlap; the others are free for both and counted as culled. A solid
+whose mesh manifold3d rejects (not watertight, non-manifold, empty) is
+reported with the reason and its pairs are ``skipped`` at that tolerance,
+never guessed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time as _time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from detector import Context, PosedEntity, check_solids
+from detector.newton import closest_points
+from detector.solids import SolidPairResult
+from detector.trajectories import clearance as convex_clearance
+from detector.trajectories import step_pose
+from entities import CadlinkError, Solid, Transform
+
+from . import __version__
+from .check import _context
+from .report import pair_dict
+from .scene import Scene
+
+__all__ = ["CLASSES", "CrossFrame", "CrossPair", "CrossvalRun", "MeshVerdict",
+           "baseline_changes", "crossval", "crossval_report", "exact_clearance",
+           "plot", "trajectory_poses", "write_crossval_layer"]
+
+CLASSES = ("agree", "mesh_false_positive", "mesh_false_negative")
+_VOLUME_EPS = 1e-12          # of the scene size cubed
+_SAMPLES = 24                # per direction and entity, for clearances
+
+
+@dataclass
+class MeshVerdict:
+    """The mesh verdict of one pair at one chordal tolerance."""
+
+    tolerance: float
+    source: str        # "tessellation" or "scene" (a's/b's when they differ; "none": no mesh)
+    colliding: bool | None            # None when skipped
+    volume: float | None
+    seconds: float
+    cls: str                          # one of CLASSES, or "skipped"
+    gap: float | None = None          # meshes' gap, for a mesh false negative
+    error: str | None = None
+
+
+@dataclass
+class CrossPair:
+    """One listed pair of a frame: the exact result and its mesh verdicts."""
+
+    exact: SolidPairResult
+    exact_seconds: float
+    mesh: list[MeshVerdict]
+    explain: dict | None = None
+
+    @property
+    def a(self) -> str:
+        return self.exact.a
+
+    @property
+    def b(self) -> str:
+        return self.exact.b
+
+
+@dataclass
+class CrossFrame:
+    time: float | None
+    pairs: list[CrossPair]
+    pairs_culled: int
+
+
+@dataclass
+class CrossvalRun:
+    """Every frame's cross-validated pairs, and the solids that were skipped."""
+
+    scene: Scene
+    tolerances: list[float]
+    tolerance: float                  # the exact detector's relative tolerance
+    geometric: float
+    scale: float
+    filtered: list[tuple[str, str]]
+    frames: list[CrossFrame] = field(default_factory=list)
+    skipped: list[dict] = field(default_factory=list)   # {"solid", "tolerance", "reason"}
+    mesh_seconds: dict[float, float] = field(default_factory=dict)   # tessellation + build
+
+    def counts(self) -> dict[float, dict[str, int]]:
+        """Per tolerance, the number of listed pairs (over all frames) per class."""
+        out = {t: dict.fromkeys((*CLASSES, "skipped"), 0) for t in self.tolerances}
+        for f in self.frames:
+            for p in f.pairs:
+                for m in p.mesh:
+                    out[m.tolerance][m.cls] += 1
+        return out
+
+    @property
+    def agrees(self) -> bool:
+        """Everything agrees at the finest tolerance and nothing was skipped."""
+        finest = min(self.tolerances)
+        return not self.skipped and all(
+            m.cls == "agree" for f in self.frames for p in f.pairs for m in p.mesh
+            if m.tolerance == finest)
+
+    @property
+    def colliding(self) -> bool:
+        """Whether the exact detector found a collision at any frame."""
+        return any(p.exact.colliding for f in self.frames for p in f.pairs)
+
+
+# ---------------------------------------------------------------------------
+# meshes
+# ---------------------------------------------------------------------------
+def _manifold(vertices, faces, what: str):
+    """A manifold3d solid from a triangle mesh, or a CadlinkError saying why not."""
+    import manifold3d
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.uint64)
+    if len(v) == 0 or len(f) == 0:
+        raise CadlinkError(f"{what}: the mesh is empty")
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 \
+            or int(f.max()) >= len(v):
+        raise CadlinkError(f"{what}: not a triangle mesh (vertices (n, 3), faces (m, 3) "
+                           "indexing them)")
+    try:
+        m = manifold3d.Manifold(manifold3d.Mesh64(v, f))
+    except (RuntimeError, ValueError, TypeError) as exc:
+        raise CadlinkError(f"{what}: manifold3d cannot read the mesh ({exc})") from None
+    status = m.status()
+    if status != manifold3d.Error.NoError:
+        raise CadlinkError(f"{what}: manifold3d rejects the mesh "
+                           f"({str(status).rsplit('.', 1)[-1]}: not a closed, "
+                           "oriented 2-manifold)")
+    if m.is_empty():
+        raise CadlinkError(f"{what}: manifold3d makes an empty solid of the mesh")
+    return m
+
+
+def _meshes(scene: Scene, tolerances: Sequence[float], progress: bool):
+    """``{(path, tolerance): (manifold, source) or error text}`` and build
+    seconds per tolerance."""
+    out: dict = {}
+    seconds = dict.fromkeys(tolerances, 0.0)
+    jobs = [(s, t) for s in scene.solids for t in tolerances]
+    it = jobs
+    if progress and len(jobs) > 10:
+        from tqdm import tqdm
+
+        it = tqdm(jobs, desc="cadlink crossval: meshes", unit="mesh", file=sys.stderr,
+                  leave=False)
+    scene_mesh: dict[str, object] = {}
+    for s, t in it:
+        t0 = _time.perf_counter()
+        try:
+            if s.mesh is not None:
+                if s.path not in scene_mesh:
+                    try:
+                        scene_mesh[s.path] = _manifold(*s.mesh, f"{s.path} (its "
+                                                       "cadlink:role = \"mesh\" mesh)")
+                    except CadlinkError as exc:
+                        scene_mesh[s.path] = str(exc)
+                m = scene_mesh[s.path]
+                out[(s.path, t)] = (m, "scene") if not isinstance(m, str) else m
+            else:
+                mesh = s.solid.tessellate(t, Transform())
+                out[(s.path, t)] = (_manifold(mesh.vertices, mesh.faces,
+                                              f"{s.path} (tessellated at {t:g})"),
+                                    "tessellation")
+        except CadlinkError as exc:
+            out[(s.path, t)] = str(exc)
+        seconds[t] += _time.perf_counter() - t0
+    return out, seconds
+
+
+def _placed(m, pose: Transform):
+    return m.transform(np.hstack([pose.matrix3, pose.translation[:, None]]))
+
+
+# ---------------------------------------------------------------------------
+# explanations
+# ---------------------------------------------------------------------------
+def _grid(solid: Solid, n: int):
+    """Parameter samples of each positive entity's material: a list of
+    ``(entity, holes, uv (k, 2), world points (k, 3))``."""
+    out = []
+    for e in solid.positives:
+        u0, u1, v0, v1 = e.rect
+        g = (np.arange(n) + 0.5) / n
+        uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
+        uv = np.column_stack([uu.ravel(), vv.ravel()])
+        uv = uv[e.material(uv, solid.holes(e)).astype(bool)]
+        if len(uv):
+            out.append((e, solid.holes(e), uv, e.points(uv[:, 0], uv[:, 1], solid.pose)))
+    return out
+
+
+def exact_clearance(a: Solid, b: Solid) -> dict:
+    """The clearance of two free posed solids and its witness points.
+
+    Two convex solids: certified GJK bounds (``certified: true``). Others:
+    the closest pair of dense material samples, refined by Newton on the
+    closest-point conditions of that entity pair; the result is an upper
+    bound on the clearance, exact when the refined points lie inside both
+    materials (``refined: true``).
+    """
+    if a.convex is not None and b.convex is not None:
+        lo, up = convex_clearance(a, b)
+        return {"clearance": 0.5 * (lo + up), "lower": lo, "upper": up, "certified": True}
+    from scipy.spatial import cKDTree
+
+    ga, gb = _grid(a, _SAMPLES), _grid(b, _SAMPLES)
+    best = (np.inf, None)
+    for ea, ha, uva, pa in ga:
+        tree = cKDTree(pa)
+        for eb, hb, uvb, pb in gb:
+            d, i = tree.query(pb)
+            j = int(np.argmin(d))
+            if d[j] < best[0]:
+                best = (float(d[j]), (ea, ha, uva[i[j]], pa[i[j]], eb, hb, uvb[j], pb[j]))
+    if best[1] is None:
+        return {"clearance": None, "certified": False}
+    dist, (ea, ha, ua, xa, eb, hb, ub, xb) = best
+    wa, wb = a.pose @ ea.frame, b.pose @ eb.frame
+    y, d = closest_points(ea.surface, wa, ea.rect, eb.surface, wb, eb.rect,
+                          np.concatenate([ua, ub])[None])
+    refined = bool(d[0] <= dist and PosedEntity(ea, a.pose, ha).material(y[:, :2])[0]
+                   and PosedEntity(eb, b.pose, hb).material(y[:, 2:])[0])
+    if refined:
+        dist = float(d[0])
+        xa = wa.apply(ea.surface.points(y[:, 0], y[:, 1]))[0]
+        xb = wb.apply(eb.surface.points(y[:, 2], y[:, 3]))[0]
+    return {"clearance": dist, "certified": False, "refined": refined,
+            "witness": [xa.tolist(), xb.tolist()], "entities": [ea.name, eb.name]}
+
+
+def _explain(a: Solid, b: Solid, exact: SolidPairResult) -> dict:
+    if exact.colliding:
+        out = {"witness": np.asarray(exact.points[0], float).tolist() if len(exact.points)
+               else None, "kind": exact.kind}
+        if exact.kind == "containment":
+            out["note"] = ("containment: the boolean sees the inner solid's volume; a "
+                           "surface-only mesh checker would report this pair free")
+        return out
+    return exact_clearance(a, b)
+
+
+# ---------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------
+def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | None] = (None,),
+             poses: Sequence[dict[str, Transform]] | None = None,
+             filtered: Sequence[tuple[str, str]] = (), tolerance: float | None = None,
+             progress: bool = True) -> CrossvalRun:
+    """Cross-validate every unfiltered pair of the scene at each frame.
+
+    Parameters
+    ----------
+    scene : Scene
+    tolerances : sequence of float
+        Chordal tolerances of cadlink's tessellations, in stage units.
+    times : sequence of float or None
+        Frame times (None: the default time).
+    poses : sequence of dict, optional
+        World pose per solid path, one dict per frame (a robot program's
+        steps); default: the scene's poses at ``times``. Solids missing from
+        a dict keep their scene pose at the default time.
+    filtered : sequence of (str, str)
+        Pairs never checked, besides the scene's own filters.
+    tolerance : float, optional
+        Relative geometric tolerance of the exact detector (default 1e-9).
+    progress : bool
+        Progress bars on standard error for long runs.
+    """
+    tolerances = sorted({float(t) for t in tolerances}, reverse=True)
+    if not tolerances or any(not np.isfinite(t) or t <= 0 for t in tolerances):
+        raise CadlinkError(f"tolerances must be numbers > 0 (got {tolerances})")
+    ctx, rel, scale = _context(scene, tolerance)
+    ctx = Context(ctx.tol, ctx.resolution, curves=False)
+    paths = [s.path for s in scene.solids]
+    names = set(paths)
+    skip = {frozenset(p) for p in (*scene.filtered, *filtered)
+            if len(p) == 2 and set(p) <= names}
+    run = CrossvalRun(scene, tolerances, rel, ctx.tol.geometric, scale,
+                      filtered=sorted(tuple(sorted(p)) for p in skip))
+    meshes, run.mesh_seconds = _meshes(scene, tolerances, progress)
+    for (path, t), m in meshes.items():
+        if isinstance(m, str):
+            run.skipped.append({"solid": path, "tolerance": t, "reason": m})
+    by_path = {s.path: s for s in scene.solids}
+    pairs = [(a, b) for i, a in enumerate(sorted(paths)) for b in sorted(paths)[i + 1:]
+             if frozenset((a, b)) not in skip]
+    frames = list(times)
+    if poses is None:
+        poses = [scene.poses(t) for t in frames]
+    vol_eps = _VOLUME_EPS * scale ** 3
+    pad = ctx.tol.geometric
+    it = range(len(frames))
+    if progress and len(frames) * max(len(pairs), 1) > 200:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc="cadlink crossval", unit="frame", file=sys.stderr, leave=False)
+    for k in it:
+        posed = {p: by_path[p].solid.posed(poses[k].get(p, by_path[p].solid.pose))
+                 for p in paths}
+        boxes = {p: _world_box(posed[p], by_path[p].mesh) for p in paths}
+        listed = []
+        for a, b in pairs:
+            (la, ha), (lb, hb) = boxes[a], boxes[b]
+            if np.any(ha < lb - pad) or np.any(hb < la - pad):
+                continue
+            listed.append(_pair(posed[a], posed[b], meshes, tolerances, ctx, vol_eps))
+        run.frames.append(CrossFrame(frames[k], listed, len(pairs) - len(listed)))
+    return run
+
+
+def _world_box(solid: Solid, mesh) -> tuple[np.ndarray, np.ndarray]:
+    """The box of the solid's hull and, if it has one, of its scene mesh."""
+    h = solid.world_hull()
+    if mesh is None:
+        return h.lo, h.hi
+    v = solid.pose.apply(np.asarray(mesh[0], float))
+    return np.minimum(h.lo, v.min(axis=0)), np.maximum(h.hi, v.max(axis=0))
+
+
+def _pair(a: Solid, b: Solid, meshes, tolerances, ctx: Context, vol_eps: float) -> CrossPair:
+    import manifold3d
+
+    t0 = _time.perf_counter()
+    exact = check_solids(a, b, ctx)
+    seconds = _time.perf_counter() - t0
+    verdicts = []
+    for t in tolerances:
+        ma, mb = meshes[(a.name, t)], meshes[(b.name, t)]
+        sa, sb = ("none" if isinstance(m, str) else m[1] for m in (ma, mb))
+        source = sa if sa == sb else f"{sa}/{sb}"
+        if isinstance(ma, str) or isinstance(mb, str):
+            err = ma if isinstance(ma, str) else mb
+            verdicts.append(MeshVerdict(t, source, None, None, 0.0, "skipped", error=err))
+            continue
+        A, B = ma[0], mb[0]
+        t0 = _time.perf_counter()
+        PA, PB = _placed(A, a.pose), _placed(B, b.pose)
+        inter = PA ^ PB
+        volume = float(inter.volume()) if not inter.is_empty() else 0.0
+        dt = _time.perf_counter() - t0
+        if inter.status() != manifold3d.Error.NoError or not np.isfinite(volume):
+            verdicts.append(MeshVerdict(
+                t, source, None, None, dt, "skipped",
+                error=f"manifold3d failed on the intersection of {a.name} and {b.name} "
+                      f"({str(inter.status()).rsplit('.', 1)[-1]})"))
+            continue
+        hit = volume > vol_eps
+        cls = ("agree" if hit == exact.colliding
+               else "mesh_false_positive" if hit else "mesh_false_negative")
+        gap = None
+        if cls == "mesh_false_negative":
+            gap = float(PA.min_gap(PB, 10.0 * t))
+        verdicts.append(MeshVerdict(t, source, hit, volume, dt, cls, gap))
+    res = CrossPair(exact, seconds, verdicts)
+    if any(m.cls in CLASSES[1:] for m in verdicts) or exact.kind == "containment":
+        res.explain = _explain(a, b, exact)
+    return res
+
+
+# ---------------------------------------------------------------------------
+# the report
+# ---------------------------------------------------------------------------
+def _key(t: float) -> str:
+    return f"{t:g}"
+
+
+def crossval_report(run: CrossvalRun) -> dict:
+    """The JSON report: the contract's ``frames``/``pairs`` shape, each pair
+    with ``exact`` and ``mesh`` (one entry per tolerance), and a ``summary``
+    counting each class per tolerance."""
+    counts = run.counts()
+    frames = []
+    for f in run.frames:
+        pairs = []
+        for p in f.pairs:
+            d = pair_dict(p.exact)
+            d["exact"] = bool(p.exact.colliding)
+            d["exact_seconds"] = p.exact_seconds
+            d["mesh"] = [{"tolerance": m.tolerance, "source": m.source,
+                          "colliding": m.colliding, "volume": m.volume,
+                          "seconds": m.seconds, "class": m.cls,
+                          **({"gap": m.gap} if m.gap is not None else {}),
+                          **({"error": m.error} if m.error else {})} for m in p.mesh]
+            if p.explain is not None:
+                d["explain"] = p.explain
+            pairs.append(d)
+        frames.append({"time": f.time, "pairs": pairs})
+    first = next((f.time for f in run.frames if any(p.exact.colliding for p in f.pairs)),
+                 None)
+    colliding = {(p.a, p.b) for f in run.frames for p in f.pairs if p.exact.colliding}
+    return {
+        "scene": run.scene.file,
+        "tool": {"name": "cadlink", "version": __version__},
+        "tolerance": run.tolerance,
+        "tolerances": run.tolerances,
+        "frames": frames,
+        "filtered": [[a, b] for a, b in run.filtered],
+        "skipped": run.skipped,
+        "summary": {
+            "frames": len(run.frames),
+            "pairs_checked": sum(len(f.pairs) + f.pairs_culled for f in run.frames),
+            "pairs_culled": sum(f.pairs_culled for f in run.frames),
+            "colliding_pairs": len(colliding),
+            "first_collision_time": first,
+            "classes": {_key(t): counts[t] for t in run.tolerances},
+            "mesh_build_seconds": {_key(t): run.mesh_seconds.get(t, 0.0)
+                                   for t in run.tolerances},
+            "agree_at_finest": run.agrees,
+        },
+        "geometric_tolerance": run.geometric,
+        "scale": run.scale,
+    }
+
+
+def baseline_changes(report: dict, baseline: dict) -> list[dict]:
+    """Verdicts that changed since ``baseline`` (an earlier crossval report):
+    per frame time, pair and tolerance, the exact verdict or the class. A
+    pair missing from one report was culled there (free for both, agree)."""
+    def index(rep):
+        out = {}
+        for f in rep.get("frames", []):
+            for p in f.get("pairs", []):
+                for m in p.get("mesh", []):
+                    out[(f.get("time"), p["a"], p["b"], _key(float(m["tolerance"])))] = (
+                        bool(p.get("exact", p.get("colliding"))), m.get("class"))
+        return out
+
+    now, was = index(report), index(baseline)
+    free = (False, "agree")
+    changes = []
+    for key in sorted(set(now) | set(was), key=lambda k: (k[0] is not None, k[0] or 0.0,
+                                                           k[1], k[2], float(k[3]))):
+        a, b = was.get(key, free), now.get(key, free)
+        if a != b:
+            t, pa, pb, tol = key
+            changes.append({"time": t, "a": pa, "b": pb, "tolerance": float(tol),
+                            "was": {"exact": a[0], "class": a[1]},
+                            "now": {"exact": b[0], "class": b[1]}})
+    return changes
+
+
+def trajectory_poses(scene: Scene, kin, Q: np.ndarray) -> list[dict[str, Transform]]:
+    """World poses of the scene's solids at each row of joint values ``Q``
+    (links by forward kinematics, the rest at their scene pose)."""
+    world = kin.fk(np.asarray(Q, float))
+    base = {s.path: s.solid.pose for s in scene.solids}
+    return [base | {p: step_pose(W[k]) for p, W in world.items() if p in base}
+            for k in range(len(Q))]
+
+
+# ---------------------------------------------------------------------------
+# the plot and the layer
+# ---------------------------------------------------------------------------
+def plot(run: CrossvalRun, path) -> None:
+    """A PNG of the run: disagreements per tolerance (false positives and
+    negatives, stacked) and the time per pair against tolerance, mesh
+    booleans versus the exact verdict (median and range over the pairs)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tols = run.tolerances
+    counts = run.counts()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    x = np.arange(len(tols))
+    fp = [counts[t]["mesh_false_positive"] for t in tols]
+    fn = [counts[t]["mesh_false_negative"] for t in tols]
+    ax1.bar(x, fp, color="tab:orange", label="mesh false positive")
+    ax1.bar(x, fn, bottom=fp, color="tab:purple", label="mesh false negative")
+    ax1.set_xticks(x, [f"{t:g}" for t in tols])
+    ax1.set_xlabel("chordal tolerance (stage units)")
+    ax1.set_ylabel("disagreeing pair verdicts (all frames)")
+    total = sum(len(f.pairs) for f in run.frames)
+    ax1.set_title(f"mesh vs exact: {total} pair verdicts per tolerance")
+    ax1.legend()
+    pairs = [p for f in run.frames for p in f.pairs]
+    exact = np.array([p.exact_seconds for p in pairs]) * 1e3
+    mesh = [np.array([m.seconds for p in pairs for m in p.mesh
+                      if m.tolerance == t and m.cls != "skipped"]) * 1e3 for t in tols]
+    if len(exact):
+        med = [np.median(m) if len(m) else np.nan for m in mesh]
+        lo = [np.min(m) if len(m) else np.nan for m in mesh]
+        hi = [np.max(m) if len(m) else np.nan for m in mesh]
+        ax2.plot(tols, med, "o-", color="tab:blue", label="manifold3d boolean (median)")
+        ax2.fill_between(tols, lo, hi, color="tab:blue", alpha=0.15, label="range")
+        ax2.axhline(np.median(exact), color="k", label="exact verdict (median)")
+        ax2.axhspan(exact.min(), exact.max(), color="k", alpha=0.08)
+        ax2.set_xscale("log")
+        ax2.set_yscale("log")
+        ax2.invert_xaxis()
+        ax2.legend()
+    ax2.set_xlabel("chordal tolerance (stage units)")
+    ax2.set_ylabel("ms per pair")
+    ax2.set_title("time per pair")
+    name = Path(run.scene.file).name if run.scene.file else "scene"
+    fig.suptitle(f"cadlink crossval: {name}, {len(run.frames)} frame(s)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_crossval_layer(scene: Scene, run: CrossvalRun, out_path, force: bool = False,
+                         transforms=None):
+    """An annotated layer over the scene marking the disagreeing pairs.
+
+    Per pair that disagrees at some frame, a ``Points`` prim
+    ``/CadlinkResults/Crossval/<a_b>`` at the exact witness points (the
+    closest points for a clearance) at the frames where it disagrees (empty
+    at the others), time-sampled over all frames, with ``rel cadlink:solids``,
+    ``bool cadlink:exactVerdict``, ``bool cadlink:meshVerdict`` (at the finest
+    tolerance), ``bool[] cadlink:meshVerdicts`` and ``token[] cadlink:classes``
+    (one per tolerance, ``double[] cadlink:tolerances``). Each solid gets
+    ``bool cadlink:meshDisagrees`` and, at the frames where it is in a
+    disagreeing pair, a magenta ``displayColor`` on its gprims (red is the
+    collision colour of ``check`` and ``plan``). ``transforms`` as for
+    :func:`cadlink.layer.write_layer`.
+    """
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    from .layer import (
+        _code,
+        _pair_name,
+        colour_gprims,
+        finish_layer,
+        new_layer,
+        sublayer_path,
+        validate_out,
+    )
+    from .usd import export_atomic
+
+    if not scene.file:
+        raise CadlinkError("the scene has no source file to sublayer")
+    out = validate_out(out_path, scene.file, force)
+    rel = sublayer_path(scene, out)
+    magenta = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 1.0)])
+    layer, stage = new_layer(scene)
+    times = [f.time for f in run.frames]
+    sampled = len(times) > 1
+    counts = run.counts()
+    layer.customLayerData = {"cadlink": {
+        "version": __version__, "command": "crossval",
+        "tolerances": Vt.DoubleArray(run.tolerances),
+        "frames": len(times), "agreeAtFinest": bool(run.agrees),
+        "disagreements": Vt.IntArray([counts[t]["mesh_false_positive"]
+                                      + counts[t]["mesh_false_negative"]
+                                      for t in run.tolerances]),
+    }}
+    def disagrees(p: CrossPair) -> bool:
+        return any(m.cls in CLASSES[1:] for m in p.mesh)
+
+    hit: dict[str, set] = {s.path: set() for s in scene.solids}
+    for f in run.frames:
+        for p in f.pairs:
+            if disagrees(p):
+                hit[p.a].add(f.time)
+                hit[p.b].add(f.time)
+    # every listed frame of each pair that disagrees somewhere
+    bad: dict[tuple[str, str], dict] = {}
+    keys = {(p.a, p.b) for f in run.frames for p in f.pairs if disagrees(p)}
+    for f in run.frames:
+        for p in f.pairs:
+            if (p.a, p.b) in keys:
+                bad.setdefault((p.a, p.b), {})[f.time] = p
+    for s in scene.solids:
+        prim = stage.OverridePrim(s.path)
+        attr = prim.CreateAttribute("cadlink:meshDisagrees", Sdf.ValueTypeNames.Bool,
+                                    custom=True)
+        if sampled:
+            for t in times:
+                attr.Set(t in hit[s.path], _code(t))
+        else:
+            attr.Set(bool(hit[s.path]))
+        if hit[s.path]:
+            colour_gprims(stage, scene, s.gprims, times, hit[s.path], magenta)
+    if bad:
+        UsdGeom.Scope.Define(stage, "/CadlinkResults")
+        UsdGeom.Scope.Define(stage, "/CadlinkResults/Crossval")
+    used: set[str] = set()
+    width = float(run.scale) * 4e-3
+    finest = run.tolerances.index(min(run.tolerances))
+    for (a, b), at in sorted(bad.items()):
+        pts = UsdGeom.Points.Define(stage, f"/CadlinkResults/Crossval/{_pair_name(a, b, used)}")
+        pts.CreateWidthsAttr(Vt.FloatArray([width]))
+        pts.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+        prim = pts.GetPrim()
+        prim.CreateRelationship("cadlink:solids", custom=True).SetTargets(
+            [Sdf.Path(a), Sdf.Path(b)])
+        prim.CreateAttribute("cadlink:tolerances", Sdf.ValueTypeNames.DoubleArray,
+                             custom=True).Set(Vt.DoubleArray(run.tolerances))
+        attrs = {name: prim.CreateAttribute(f"cadlink:{name}", kind, custom=True)
+                 for name, kind in (("exactVerdict", Sdf.ValueTypeNames.Bool),
+                                    ("meshVerdict", Sdf.ValueTypeNames.Bool),
+                                    ("meshVerdicts", Sdf.ValueTypeNames.BoolArray),
+                                    ("classes", Sdf.ValueTypeNames.TokenArray))}
+        for t in (times if sampled else times[:1]):
+            code = _code(t) if sampled else Usd.TimeCode.Default()
+            p = at.get(t)                 # not listed: culled, free for both
+            witness = _witness_points(p) if p is not None and disagrees(p) else []
+            pts.CreatePointsAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, w))
+                                                      for w in witness]), code)
+            attrs["exactVerdict"].Set(bool(p is not None and p.exact.colliding), code)
+            attrs["meshVerdict"].Set(bool(p is not None and p.mesh[finest].colliding), code)
+            attrs["meshVerdicts"].Set(Vt.BoolArray(
+                [bool(m.colliding) for m in p.mesh] if p is not None
+                else [False] * len(run.tolerances)), code)
+            attrs["classes"].Set(Vt.TokenArray(
+                [m.cls for m in p.mesh] if p is not None
+                else ["agree"] * len(run.tolerances)), code)
+    export_atomic(finish_layer(stage, layer, times, rel, transforms), out)
+    return out
+
+
+def _witness_points(p: CrossPair) -> np.ndarray:
+    if p.exact.colliding:
+        return np.asarray(p.exact.points, float).reshape(-1, 3)
+    w = (p.explain or {}).get("witness")
+    return np.asarray(w, float).reshape(-1, 3) if w else np.zeros((0, 3))
