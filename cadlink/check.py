@@ -169,11 +169,8 @@ def check(scene: Scene, times: list[float | None], tolerance: float | None = Non
     CheckRun
     """
     ctx, rel, scale = _context(scene, tolerance)
-    paths = [s.path for s in scene.solids]
-    names = set(paths)
-    filtered = sorted({tuple(sorted(p)) for p in scene.filtered
-                       if len(p) == 2 and set(p) <= names})
-    n = len(paths)
+    filtered = scene.skipped_pairs()
+    n = len(scene.solids)
     unfiltered = n * (n - 1) // 2 - len(filtered)
     run = CheckRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered)
     frames = list(times) if times else [None]

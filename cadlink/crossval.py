@@ -313,11 +313,9 @@ def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | 
     ctx, rel, scale = _context(scene, tolerance)
     ctx = Context(ctx.tol, ctx.resolution, curves=False)
     paths = [s.path for s in scene.solids]
-    names = set(paths)
-    skip = {frozenset(p) for p in (*scene.filtered, *filtered)
-            if len(p) == 2 and set(p) <= names}
     run = CrossvalRun(scene, tolerances, rel, ctx.tol.geometric, scale,
-                      filtered=sorted(tuple(sorted(p)) for p in skip))
+                      filtered=scene.skipped_pairs(filtered))
+    skip = {frozenset(p) for p in run.filtered}
     meshes, run.mesh_seconds = _meshes(scene, tolerances, progress)
     for (path, t), m in meshes.items():
         if isinstance(m, str):

@@ -160,12 +160,9 @@ def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
     PlanRun
     """
     ctx, rel, scale = _context(scene, tolerance)
-    paths = [s.path for s in scene.solids]
-    names = set(paths)
-    skip = {frozenset(p) for p in scene.filtered if len(p) == 2 and set(p) <= names}
-    skip |= {p for p in kin.adjacent_pairs() if p <= names}
-    filtered = sorted(tuple(sorted(p)) for p in skip)
-    n = len(paths)
+    filtered = scene.skipped_pairs(kin.adjacent_pairs())
+    skip = {frozenset(p) for p in filtered}
+    n = len(scene.solids)
     unfiltered = n * (n - 1) // 2 - len(filtered)
     times = [float(t) for t in trajectory.times]
     Q = _ordered_values(trajectory, kin)

@@ -114,6 +114,14 @@ class Scene:
     def _prim(self, path: str) -> Usd.Prim:
         return self.stage.GetPrimAtPath(path)
 
+    def skipped_pairs(self, extra=()) -> list[tuple[str, str]]:
+        """The filtered pairs of solids of this scene and ``extra`` ones (a
+        robot's jointed links), each as a sorted ``(a, b)``, sorted; pairs
+        naming anything but two of the scene's solids are left out."""
+        names = {s.path for s in self.solids}
+        return sorted({tuple(sorted(p)) for p in (*self.filtered, *extra)
+                       if len(p) == 2 and set(p) <= names})
+
     def poses(self, time: float | None = None) -> dict[str, Transform]:
         """World pose of every solid at a time code (default: the stage's
         default time), from ``UsdGeom.XformCache``.
