@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from detector import Context, PosedEntity, check_solids
-from detector.newton import closest_points
+from detector.newton import closest_pair
 from detector.solids import SolidPairResult
 from detector.trajectories import clearance as convex_clearance
 from detector.trajectories import step_pose
@@ -234,10 +234,12 @@ def exact_clearance(a: Solid, b: Solid) -> dict:
     """The clearance of two free posed solids and its witness points.
 
     Two convex solids: certified GJK bounds (``certified: true``). Others:
-    the closest pair of dense material samples, refined by Newton on the
-    closest-point conditions of that entity pair; the result is an upper
-    bound on the clearance, exact when the refined points lie inside both
-    materials (``refined: true``).
+    the closest pair of dense material samples, refined by full Newton on
+    the closest-point conditions of that entity pair
+    (:func:`detector.newton.closest_pair`); the result is an upper bound on
+    the clearance, and a local minimum of the distance (the segment normal to
+    both surfaces) inside both materials when ``refined: true`` — the exact
+    clearance when the samples found the right basin.
     """
     if a.convex is not None and b.convex is not None:
         lo, up = convex_clearance(a, b)
@@ -257,9 +259,10 @@ def exact_clearance(a: Solid, b: Solid) -> dict:
         return {"clearance": None, "certified": False}
     dist, (ea, ha, ua, xa, eb, hb, ub, xb) = best
     wa, wb = a.pose @ ea.frame, b.pose @ eb.frame
-    y, d = closest_points(ea.surface, wa, ea.rect, eb.surface, wb, eb.rect,
-                          np.concatenate([ua, ub])[None])
-    refined = bool(d[0] <= dist and PosedEntity(ea, a.pose, ha).material(y[:, :2])[0]
+    y, d, ok = closest_pair(ea.surface, wa, ea.rect, eb.surface, wb, eb.rect,
+                            np.concatenate([ua, ub])[None])
+    refined = bool(ok[0] and d[0] <= dist
+                   and PosedEntity(ea, a.pose, ha).material(y[:, :2])[0]
                    and PosedEntity(eb, b.pose, hb).material(y[:, 2:])[0])
     if refined:
         dist = float(d[0])
@@ -388,7 +391,10 @@ def _pair(a: Solid, b: Solid, meshes, tolerances, ctx: Context, vol_eps: float) 
                else "mesh_false_positive" if hit else "mesh_false_negative")
         gap = None
         if cls == "mesh_false_negative":
-            gap = float(PA.min_gap(PB, 10.0 * t))
+            # search as far as the pair's extent: the gap is the meshes', not the tolerance's
+            ha, hb = a.world_hull(), b.world_hull()
+            reach = float(np.linalg.norm(np.maximum(ha.hi, hb.hi) - np.minimum(ha.lo, hb.lo)))
+            gap = float(PA.min_gap(PB, reach))
         verdicts.append(MeshVerdict(t, source, hit, volume, dt, cls, gap))
     res = CrossPair(exact, seconds, verdicts)
     if any(m.cls in CLASSES[1:] for m in verdicts) or exact.kind == "containment":
@@ -453,8 +459,9 @@ def crossval_report(run: CrossvalRun) -> dict:
 
 def baseline_changes(report: dict, baseline: dict) -> list[dict]:
     """Verdicts that changed since ``baseline`` (an earlier crossval report):
-    per frame time, pair and tolerance, the exact verdict or the class. A
-    pair missing from one report was culled there (free for both, agree)."""
+    per frame time, pair and tolerance, the exact verdict or the class, over
+    the tolerances both reports checked. A pair missing from one report was
+    culled there (free for both, agree)."""
     def index(rep):
         out = {}
         for f in rep.get("frames", []):
@@ -464,11 +471,18 @@ def baseline_changes(report: dict, baseline: dict) -> list[dict]:
                         bool(p.get("exact", p.get("colliding"))), m.get("class"))
         return out
 
+    def tolerances(rep, idx):
+        if "tolerances" in rep:
+            return {_key(float(t)) for t in rep["tolerances"]}
+        return {k[3] for k in idx}
+
     now, was = index(report), index(baseline)
+    common = tolerances(report, now) & tolerances(baseline, was)
     free = (False, "agree")
     changes = []
-    for key in sorted(set(now) | set(was), key=lambda k: (k[0] is not None, k[0] or 0.0,
-                                                           k[1], k[2], float(k[3]))):
+    keys = {k for k in set(now) | set(was) if k[3] in common}
+    for key in sorted(keys, key=lambda k: (k[0] is not None, k[0] or 0.0, k[1], k[2],
+                                           float(k[3]))):
         a, b = was.get(key, free), now.get(key, free)
         if a != b:
             t, pa, pb, tol = key

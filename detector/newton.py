@@ -16,7 +16,7 @@ import numpy as np
 
 from entities import Surface, Transform
 
-__all__ = ["closest_points", "intersect"]
+__all__ = ["closest_pair", "closest_points", "intersect"]
 
 
 def _eval(surface: Surface, world: Transform, u, v):
@@ -119,3 +119,68 @@ def closest_points(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transfor
     worse = d > best
     y[worse], d[worse] = best_y[worse], best[worse]
     return y, d
+
+
+def closest_pair(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, rect_b,
+                 seeds: np.ndarray, iterations: int = 40, rtol: float = 1e-10):
+    """Batched full Newton on the closest-point conditions of two surfaces,
+    for pairs apart (a non-zero residual, where Gauss–Newton stalls).
+
+    ``f = |x_a(u, v) - x_b(s, t)|² / 2`` has gradient ``Jᵀ g`` and Hessian
+    ``JᵀJ + (g · ∂²x_a) ⊕ (-g · ∂²x_b)`` (second derivatives of both
+    surfaces); the step is damped (Levenberg) until f decreases, and
+    parameters stay inside the rectangles.
+
+    Returns
+    -------
+    y : (n, 4) ndarray
+    dist : (n,) ndarray
+        ``|x_a - x_b|`` at ``y``.
+    converged : (n,) bool
+        A stationary point inside the rectangles: the segment between the
+        two points is normal to both surfaces to ``rtol`` (relative), or a
+        constrained one on the rectangle's boundary.
+    """
+    lo = np.concatenate([np.asarray(rect_a, float)[0::2], np.asarray(rect_b, float)[0::2]])
+    hi = np.concatenate([np.asarray(rect_a, float)[1::2], np.asarray(rect_b, float)[1::2]])
+    y = np.clip(np.asarray(seeds, float).reshape(-1, 4), lo, hi)
+    n = len(y)
+    mu = np.full(n, 1e-9)
+
+    def state(y):
+        ea, eb = sa.evaluate(y[:, 0], y[:, 1], 2), sb.evaluate(y[:, 2], y[:, 3], 2)
+        g = wa.apply(ea.p) - wb.apply(eb.p)
+        J = np.stack([wa.apply_vector(ea.du), wa.apply_vector(ea.dv),
+                      -wb.apply_vector(eb.du), -wb.apply_vector(eb.dv)], axis=2)
+        H = J.transpose(0, 2, 1) @ J
+        second = [(0, 0, ea.duu, wa, 1), (0, 1, ea.duv, wa, 1), (1, 1, ea.dvv, wa, 1),
+                  (2, 2, eb.duu, wb, -1), (2, 3, eb.duv, wb, -1), (3, 3, eb.dvv, wb, -1)]
+        for i, j, d2, w, s in second:
+            h = s * np.einsum("ij,ij->i", g, w.apply_vector(d2))
+            H[:, i, j] += h
+            if i != j:
+                H[:, j, i] += h
+        grad = (J.transpose(0, 2, 1) @ g[..., None])[..., 0]
+        return 0.5 * np.einsum("ij,ij->i", g, g), grad, H, J, g
+
+    f, grad, H, J, g = state(y)
+    eye = np.eye(4)
+    for _ in range(iterations):
+        scale = np.trace(np.abs(H), axis1=1, axis2=2)[:, None, None] + 1e-300
+        step = -np.linalg.solve(H + (mu[:, None, None] * scale) * eye, grad[..., None])[..., 0]
+        step = np.where(np.isfinite(step), step, 0.0)
+        y_new = np.clip(y + step, lo, hi)
+        f_new, grad_new, H_new, J_new, g_new = state(y_new)
+        ok = f_new <= f
+        y[ok], f[ok], grad[ok], H[ok], J[ok], g[ok] = (y_new[ok], f_new[ok], grad_new[ok],
+                                                       H_new[ok], J_new[ok], g_new[ok])
+        mu = np.where(ok, np.maximum(mu * 0.1, 1e-12), mu * 10.0)
+        if np.all(np.abs(step) <= 1e-15 * (1 + np.abs(y))):
+            break
+    # stationarity: the gradient is normal to the active bounds, and small
+    # relative to |g| |J| elsewhere
+    free = (y > lo + 1e-12 * (hi - lo)) & (y < hi - 1e-12 * (hi - lo))
+    size = np.linalg.norm(g, axis=1)[:, None] * np.linalg.norm(J, axis=1) + 1e-300
+    pinned = ~free & (np.sign(grad) == np.where(y <= lo + 1e-12 * (hi - lo), 1.0, -1.0))
+    converged = np.all((np.abs(grad) <= rtol * size) | pinned, axis=1)
+    return y, np.sqrt(2.0 * f), converged
