@@ -451,6 +451,34 @@ def _crossval(args: argparse.Namespace) -> int:
     return 0 if run.agrees else 1
 
 
+def _import_step(args: argparse.Namespace) -> int:
+    """Import a STEP file into a USD scene; exit 0 every face mapped, 1 some
+    face could not be mapped (written without it, and named), 2 bad input."""
+    from collections import Counter
+    from pathlib import Path
+
+    from .layer import validate_out
+    from .step import import_step, write_usd
+
+    out = args.out or str(Path(args.step).with_suffix(".usda"))
+    validate_out(out, args.step, args.force)            # before any work
+    imp = import_step(args.step, args.tolerance)
+    write_usd(imp, out, args.force)
+    kinds = Counter(f.kind for s in imp.solids for f in s.faces)
+    holes = sum(len(f.holes) for s in imp.solids for f in s.faces)
+    print(f"cadlink {__version__}: imported {args.step}", file=sys.stdout)
+    print(f"{len(imp.solids)} solid{'s' if len(imp.solids) != 1 else ''}: "
+          + ", ".join(s.path for s in imp.solids))
+    print(f"{sum(kinds.values())} faces mapped (" + ", ".join(f"{n} {k}" for k, n
+                                                         in sorted(kinds.items()))
+          + f"), {holes} inner wires as negative entities; largest approximation "
+            f"deviation {imp.deviation:.3g} m (tolerance {imp.tolerance:g} m)")
+    for msg in imp.unmapped:
+        print(f"not mapped: {msg}")
+    print(f"wrote {out}")
+    return 1 if imp.unmapped else 0
+
+
 def validate_out_json(path: str, source: str) -> None:
     """The JSON report may be written to ``path`` (its folder exists, it is
     not the scene, not a folder)."""
@@ -502,7 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "for collisions at one or more time codes. Exit status 0: no collision; "
                     "1: a collision was found; 2: bad input or usage.")
     c.add_argument("scene", nargs="?", metavar="SCENE",
-                   help="the USD file (default: the bundled die set, samples/die_set.usda)")
+                   help="the USD (or STEP) file (default: the bundled die set, "
+                        "samples/die_set.usda)")
     when = c.add_mutually_exclusive_group()
     when.add_argument("--time", type=float, metavar="T",
                       help="check at time code T (default: the stage's default time)")
@@ -582,6 +611,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="relative geometric tolerance of the exact detector (default 1e-9)")
     x.add_argument("--no-progress", action="store_true", help="no progress bar")
     x.set_defaults(func=_crossval)
+    st = sub.add_parser(
+        "import-step", help="import a STEP file (OpenCASCADE) as a USD scene of exact "
+                            "entities (needs cadlink[step])",
+        description="Read an AP203/AP214/AP242 STEP file with OpenCASCADE (OCP) and write "
+                    "it as a USD scene per the scene contract: one solid per STEP solid, "
+                    "each face an exact entity (inner wires as negative entities), OCCT's "
+                    "tessellation as each solid's mesh. Exit status 0: every face mapped; "
+                    "1: some face could not be mapped (named; the rest is written); 2: bad "
+                    "input or usage.")
+    st.add_argument("step", metavar="PART.step", help="the STEP file")
+    st.add_argument("--out", metavar="PART.usda",
+                    help="the USD file to write (default: PART.usda beside the STEP file)")
+    st.add_argument("--force", action="store_true", help="replace an existing --out file")
+    st.add_argument("--tolerance", type=_positive, default=1e-4, metavar="M",
+                    help="metres: largest deviation of approximated curves and of the "
+                         "tessellation (default 1e-4)")
+    st.set_defaults(func=_import_step)
     return parser
 
 

@@ -19,6 +19,9 @@ never written to. The layer holds
   (the two solids) and ``token cadlink:kind`` (``surface`` or
   ``containment``).
 
+A scene imported in memory from a file USD cannot read (STEP,
+``Scene.inline``) is not sublayered: the layer carries its content.
+
 The layer is exported to a temporary file in the destination folder and
 moved over the destination with :func:`os.replace`, so OUT is written whole
 or not at all.
@@ -122,6 +125,8 @@ def new_layer(scene: Scene) -> tuple[Sdf.Layer, Usd.Stage]:
     """An anonymous layer and a stage on it with the source's units, up axis
     and default prim."""
     layer = Sdf.Layer.CreateAnonymous(".usda")
+    if scene.inline:                  # the source is not USD: carry its content
+        layer.TransferContent(scene.stage.GetRootLayer())
     stage = Usd.Stage.Open(layer)
     src = scene.stage
     if src is not None:
@@ -147,7 +152,7 @@ def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, at: set, colour
             pv.Set(colour)
 
 
-def finish_layer(stage: Usd.Stage, layer: Sdf.Layer, times, sublayer: str,
+def finish_layer(stage: Usd.Stage, layer: Sdf.Layer, times, sublayer: str | None,
                  transforms=None) -> Sdf.Layer:
     """Links' transforms, the time range, then the source as the sublayer."""
     if transforms:
@@ -157,14 +162,17 @@ def finish_layer(stage: Usd.Stage, layer: Sdf.Layer, times, sublayer: str,
         stage.SetStartTimeCode(min(codes))
         stage.SetEndTimeCode(max(codes))
     del stage                     # the sublayer is set on the bare layer (not composed here)
-    layer.subLayerPaths = [sublayer]
+    layer.subLayerPaths = [sublayer] if sublayer else []
     return layer
 
 
-def sublayer_path(scene: Scene, out: Path) -> str:
-    """The source scene's path relative to the folder of the layer ``out``."""
+def sublayer_path(scene: Scene, out: Path) -> str | None:
+    """The source scene's path relative to the folder of the layer ``out``
+    (None for an inline scene, whose content the layer carries)."""
     if not scene.file:
         raise CadlinkError("the scene has no source file to sublayer")
+    if scene.inline:
+        return None
     folder = out.parent.resolve()
     return os.path.relpath(Path(scene.file).resolve(), folder).replace(os.sep, "/")
 

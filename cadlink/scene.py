@@ -91,6 +91,10 @@ class Scene:
     meters_per_unit : float
     up_axis : str
         ``"Y"`` or ``"Z"``.
+    inline : bool
+        The stage was made in memory from a file USD cannot read (a STEP
+        file): annotated layers then carry the stage's content themselves
+        instead of sublayering the file.
 
     Poses are in stage units and stage axes, as USD gives them.
     """
@@ -101,6 +105,7 @@ class Scene:
     filtered: set[frozenset[str]] = field(default_factory=set)
     meters_per_unit: float = 1.0
     up_axis: str = "Z"
+    inline: bool = False
     _caches: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _cache(self, time: float | None) -> UsdGeom.XformCache:
@@ -502,7 +507,8 @@ def _filters(prims, solid_paths: list[str]) -> set[frozenset[str]]:
 # load_scene
 # ---------------------------------------------------------------------------
 def load_scene(path: str) -> Scene:
-    """Open a USD file and read its solids per the scene contract.
+    """Open a USD file and read its solids per the scene contract (a STEP
+    file, ``.step``/``.stp``, is imported in memory first: :mod:`cadlink.step`).
 
     Solids are the ``cadlink:role = "solid"`` Xformables (entities: their
     descendant prims with ``cadlink:surface``, not entering nested solids)
@@ -519,6 +525,12 @@ def load_scene(path: str) -> Scene:
     file = os.fspath(path)
     if not os.path.isfile(file):
         raise SceneError("no such file", file)
+    if file.lower().endswith((".step", ".stp")):
+        from .step import import_step, step_stage
+
+        scene = _read(step_stage(import_step(file)), file)
+        scene.inline = True
+        return scene
     try:
         layer = Sdf.Layer.Find(file)
         if layer is not None:  # already open: read the file as it is now

@@ -1,0 +1,732 @@
+"""STEP import through OpenCASCADE (OCP): CAD parts become exact entities.
+
+:func:`import_step` reads an AP203/AP214/AP242 file with OCCT's XCAF reader
+(lengths in metres: ``metersPerUnit = 1``), walks the assembly tree
+(component names and placements kept), and maps every face of every solid
+to a positive entity in the solid's own frame, its inner wires to negative
+entities:
+
+- planes, cylinders, cones, spheres and tori exactly (the face's
+  ``gp_Ax3`` is the entity frame; OCCT's parameters map to cadlink's by
+  :attr:`FaceMap.to_uv`: identity for planes, cylinders and spheres, the
+  axial parameter scaled for cones, u and v swapped for tori, the axial one
+  negated where the placement is left-handed);
+- surfaces of revolution (planar profile in a meridian plane) and of
+  linear extrusion as cadlink's ``revolution`` and ``ruled`` surfaces, their
+  basis curve interpolated by the not-a-knot cubic of those surfaces through
+  samples, refined until it is within the tolerance (the deviation is
+  reported);
+- non-rational Bezier surfaces of degree up to 3, and B-spline surfaces that
+  are one such patch, as ``bicubic`` Bezier entities (degree elevated).
+
+Other faces (multi-span B-splines, offset and rational surfaces, profiles
+that do not lie in a meridian plane) are **not** mapped; each is named in
+:attr:`StepImport.unmapped`, never dropped silently.
+
+Trimming: a face whose boundary lies on its parameter rectangle's sides
+(a drilled hole's wall, a fillet strip, a rectangular face) gets ranges
+(a whole period becomes no range); any other face gets its outer wire as a
+loop in its (u, v) plane — lines and circles of the parameter plane as exact
+straight and arc edges (when the parameter map keeps circles circles), other
+pcurves as polylines within the tolerance (the deviation is reported). Each
+solid also gets OCCT's own tessellation (``BRepMesh`` at the tolerance),
+written as its ``cadlink:role = "mesh"`` mesh.
+
+OCP is an optional dependency (``pip install 'cadlink[step]'``); the rest
+of cadlink imports and runs without it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from entities import (
+    Bicubic,
+    CadlinkError,
+    Cone,
+    Cylinder,
+    Entity,
+    GeometryError,
+    Loop,
+    Plane,
+    Region,
+    Revolution,
+    Ruled,
+    SceneError,
+    Solid,
+    Sphere,
+    Torus,
+    Transform,
+)
+from entities.surface import TWO_PI
+
+__all__ = [
+    "STEP_SUFFIXES",
+    "FaceMap",
+    "StepImport",
+    "StepSolid",
+    "import_step",
+    "require_ocp",
+    "step_stage",
+    "write_usd",
+]
+
+STEP_SUFFIXES = (".step", ".stp")
+_INSTALL = "pip install 'cadlink[step]'"
+_MAX_SEGMENTS = 4096
+
+
+def require_ocp() -> None:
+    """Raise a clear :class:`CadlinkError` when OCP is not installed."""
+    try:
+        import OCP  # noqa: F401
+    except ImportError:
+        raise CadlinkError("reading STEP needs OpenCASCADE's Python bindings (OCP), an "
+                           f"optional extra: {_INSTALL}") from None
+
+
+@dataclass
+class FaceMap:
+    """One STEP face and the entities it became.
+
+    Attributes
+    ----------
+    index : int
+        Position of the face in ``TopExp_Explorer(solid, TopAbs_FACE)``.
+    face : TopoDS_Face
+        The face of the solid as placed in the world.
+    kind : str
+        The cadlink surface kind.
+    entity : Entity
+        The positive entity (solid frame).
+    holes : list of Entity
+        Negative entities from the face's inner wires.
+    deviation : float
+        Largest distance of an approximated curve (polyline edges, spline
+        profiles) from OCCT's; 0 when everything is exact.
+    to_uv : callable
+        ``to_uv(u, v) -> (n, 2)``: OCCT's face parameters to the entity's.
+    """
+
+    index: int
+    face: object
+    kind: str
+    entity: Entity
+    holes: list[Entity]
+    deviation: float
+    to_uv: Callable
+
+
+@dataclass
+class StepSolid:
+    """One solid of the STEP file."""
+
+    name: str
+    path: str
+    solid: Solid
+    shape: object                     # TopoDS_Solid placed in the world
+    mesh: tuple[np.ndarray, np.ndarray]
+    faces: list[FaceMap] = field(default_factory=list)
+
+
+@dataclass
+class StepImport:
+    file: str
+    solids: list[StepSolid]
+    unmapped: list[str]
+    tolerance: float
+    meters_per_unit: float = 1.0
+
+    @property
+    def deviation(self) -> float:
+        """The largest approximation deviation over every face."""
+        return max((f.deviation for s in self.solids for f in s.faces), default=0.0)
+
+
+# ---------------------------------------------------------------------------
+# reading and walking
+# ---------------------------------------------------------------------------
+def _identifier(name: str, used: set[str]) -> str:
+    from pxr import Tf
+
+    base = Tf.MakeValidIdentifier(name or "Part")
+    out, k = base, 1
+    while out in used:
+        out, k = f"{base}_{k}", k + 1
+    used.add(out)
+    return out
+
+
+def _label_name(label) -> str:
+    from OCP.TDataStd import TDataStd_Name
+
+    attr = TDataStd_Name()
+    if label.FindAttribute(TDataStd_Name.GetID_s(), attr):
+        name = attr.Get().ToExtString()
+        # OCCT names unnamed components by their label entry, "=>[0:1:1:2]"
+        return "" if name.startswith("=>") else name
+    return ""
+
+
+def _transform(trsf, file: str, what: str) -> Transform:
+    if abs(trsf.ScaleFactor() - 1.0) > 1e-9 or trsf.IsNegative():
+        raise SceneError(f"{what}: placement is not a rigid motion (scale "
+                         f"{trsf.ScaleFactor():g})", file)
+    M = np.array([[trsf.Value(i, j) for j in range(1, 5)] for i in range(1, 4)])
+    return Transform.from_matrix(np.vstack([M, [0.0, 0.0, 0.0, 1.0]]))
+
+
+def _read(file: str):
+    """``[(path segments, TopoDS_Shape in the world)]`` of the file's parts."""
+    from OCP.collections import Sequence_TDF_Label
+    from OCP.IFSelect import IFSelect_RetDone
+    from OCP.STEPCAFControl import STEPCAFControl_Reader
+    from OCP.TCollection import TCollection_ExtendedString
+    from OCP.TDF import TDF_Label
+    from OCP.TDocStd import TDocStd_Document
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.XCAFDoc import XCAFDoc_DocumentTool
+
+    doc = TDocStd_Document(TCollection_ExtendedString("MDTV-XCAF"))
+    XCAFDoc_DocumentTool.SetLengthUnit_s(doc, 1.0)          # metres
+    reader = STEPCAFControl_Reader()
+    reader.SetNameMode(True)
+    if reader.ReadFile(file) != IFSelect_RetDone:
+        raise SceneError("not a readable STEP file (OpenCASCADE's reader refused it)", file)
+    if not reader.Transfer(doc):
+        raise SceneError("OpenCASCADE could not transfer the STEP file's shapes", file)
+    tool = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
+    out = []
+
+    def walk(label, loc, names):
+        if tool.IsAssembly_s(label):
+            comps = Sequence_TDF_Label()
+            tool.GetComponents_s(label, comps)
+            for i in range(1, comps.Length() + 1):
+                comp = comps.Value(i)
+                ref = TDF_Label()
+                if not tool.GetReferredShape_s(comp, ref):
+                    continue
+                walk(ref, loc.Multiplied(tool.GetLocation_s(comp)),
+                     [*names, _label_name(comp) or _label_name(ref)])
+        else:
+            shape = tool.GetShape_s(label)
+            out.append((names, shape.Moved(loc)))
+
+    free = Sequence_TDF_Label()
+    tool.GetFreeShapes(free)
+    for i in range(1, free.Length() + 1):
+        lab = free.Value(i)
+        walk(lab, TopLoc_Location(), [_label_name(lab)])
+    return out
+
+
+def import_step(path: str | os.PathLike, tolerance: float = 1e-4) -> StepImport:
+    """Read a STEP file and map its solids and faces (see the module docs).
+
+    Parameters
+    ----------
+    tolerance : float
+        Metres: the largest deviation allowed for approximated curves and
+        OCCT's tessellation deflection.
+
+    Raises
+    ------
+    SceneError
+        Missing or unreadable file, no solid in it, non-rigid placements.
+    CadlinkError
+        OCP is not installed (with the install command).
+    """
+    file = os.fspath(path)
+    if not os.path.isfile(file):
+        raise SceneError("no such file", file)
+    require_ocp()
+    from OCP.TopAbs import TopAbs_SOLID
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS
+
+    tolerance = float(tolerance)
+    if not np.isfinite(tolerance) or tolerance <= 0:
+        raise SceneError(f"the tolerance must be > 0 (got {tolerance})", file)
+    root = _identifier(Path(file).stem, set())
+    used: dict[str, set[str]] = {}
+    groups: dict[tuple, str] = {}
+    solids, unmapped = [], []
+    for names, shape in _read(file):
+        parts = []
+        exp = TopExp_Explorer(shape, TopAbs_SOLID)
+        while exp.More():
+            parts.append(TopoDS.Solid(exp.Current()))
+            exp.Next()
+        for k, placed in enumerate(parts):
+            segs = [n for n in names if n] or ["Part"]
+            parent = "/" + root
+            for depth in range(len(segs) - 1):
+                key = tuple(segs[:depth + 1])   # one prim per assembly node
+                if key not in groups:
+                    groups[key] = parent + "/" + _identifier(segs[depth],
+                                                             used.setdefault(parent, set()))
+                parent = groups[key]
+            leaf = segs[-1] + (f"_{k}" if len(parts) > 1 else "")
+            prim = parent + "/" + _identifier(leaf, used.setdefault(parent, set()))
+            pose = _transform(placed.Location().Transformation(), file, prim)
+            local = placed.Located(TopLoc_Location())
+            solids.append(_solid(file, prim, placed, local, pose, tolerance, unmapped))
+    if not solids:
+        raise SceneError("the STEP file holds no solid", file)
+    return StepImport(file, solids, unmapped, tolerance)
+
+
+def _faces(shape) -> list:
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    out = []
+    exp = TopExp_Explorer(shape, TopAbs_FACE)
+    while exp.More():
+        out.append(TopoDS.Face(exp.Current()))
+        exp.Next()
+    return out
+
+
+def _solid(file, prim, placed, local, pose, tol, unmapped) -> StepSolid:
+    entities, faces = [], []
+    for i, (fw, fl) in enumerate(zip(_faces(placed), _faces(local), strict=True)):
+        name = f"{prim}/face{i}"
+        try:
+            fm = _map_face(fl, name, tol)
+        except (_Unmapped, GeometryError) as exc:
+            unmapped.append(f"{prim}: face {i} ({_surface_type(fl)}): {exc}")
+            continue
+        fm.index, fm.face = i, fw
+        faces.append(fm)
+        entities += [fm.entity, *fm.holes]
+    if not entities:
+        raise SceneError(f"{prim}: no face of the solid could be mapped", file)
+    solid = Solid(prim, entities, pose, closed=len(faces) == len(_faces(local)))
+    return StepSolid(prim.rsplit("/", 1)[-1], prim, solid, placed, _mesh(local, tol), faces)
+
+
+class _Unmapped(Exception):
+    """A face cadlink cannot represent (the reason is the message)."""
+
+
+def _surface_type(face) -> str:
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+
+    return str(BRepAdaptor_Surface(face).GetType()).rsplit(".", 1)[-1].replace("GeomAbs_", "")
+
+
+# ---------------------------------------------------------------------------
+# surfaces
+# ---------------------------------------------------------------------------
+def _frame(ax3) -> tuple[Transform, float]:
+    """The right-handed frame of a ``gp_Ax3`` (z = X x Y) and ``flip`` = -1
+    when the placement is left-handed (its main direction is -z)."""
+    o, x, y = ax3.Location(), ax3.XDirection(), ax3.YDirection()
+    X = np.array([x.X(), x.Y(), x.Z()])
+    Y = np.array([y.X(), y.Y(), y.Z()])
+    Z = np.cross(X, Y)
+    R = np.column_stack([X, Y, Z])
+    return Transform(R, [o.X(), o.Y(), o.Z()]), (1.0 if ax3.Direct() else -1.0)
+
+
+def _pnt(p) -> np.ndarray:
+    return np.array([p.X(), p.Y(), p.Z()])
+
+
+def _surface(face, tol: float):
+    """``(surface, frame, to_uv, similarity, deviation, kind)`` of a face."""
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.GeomAbs import GeomAbs_SurfaceType as T
+
+    ad = BRepAdaptor_Surface(face, True)
+    t = ad.GetType()
+    if t == T.GeomAbs_Plane:
+        frame, _ = _frame(ad.Plane().Position())
+        return Plane(), frame, lambda u, v: np.column_stack([u, v]), True, 0.0
+    if t == T.GeomAbs_Cylinder:
+        c = ad.Cylinder()
+        frame, s = _frame(c.Position())
+        return (Cylinder(c.Radius()), frame, lambda u, v: np.column_stack([u, s * v]), True,
+                0.0)
+    if t == T.GeomAbs_Cone:
+        c = ad.Cone()
+        frame, s = _frame(c.Position())
+        a = c.SemiAngle()
+        ca = float(np.cos(a))
+        return (Cone(c.RefRadius(), s * a), frame,
+                lambda u, v: np.column_stack([u, s * ca * np.asarray(v)]), False, 0.0)
+    if t == T.GeomAbs_Sphere:
+        c = ad.Sphere()
+        frame, s = _frame(c.Position())
+        return Sphere(c.Radius()), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
+    if t == T.GeomAbs_Torus:
+        c = ad.Torus()
+        frame, s = _frame(c.Position())
+        return (Torus(c.MajorRadius(), c.MinorRadius()), frame,
+                lambda u, v: np.column_stack([s * np.asarray(v), u]), True, 0.0)
+    if t == T.GeomAbs_SurfaceOfRevolution:
+        return _revolution(ad, face, tol)
+    if t == T.GeomAbs_SurfaceOfExtrusion:
+        return _extrusion(ad, face, tol)
+    if t in (T.GeomAbs_BezierSurface, T.GeomAbs_BSplineSurface):
+        return _bezier(ad, t == T.GeomAbs_BSplineSurface)
+    raise _Unmapped("no cadlink surface for this kind")
+
+
+def _samples(curve, t0: float, t1: float, tol: float, fit):
+    """Parameters of ``curve`` (an Adaptor3d curve) from ``t0`` to ``t1``,
+    doubled until ``fit(params, points)`` (a spline through them) is within
+    ``tol`` of the curve at the midpoints; returns ``(params, points, dev)``."""
+    def pts(ts):
+        return np.array([_pnt(curve.Value(float(x))) for x in ts])
+
+    n = 8
+    while True:
+        ts = np.linspace(t0, t1, n + 1)
+        P = pts(ts)
+        mids = 0.5 * (ts[:-1] + ts[1:])
+        dev = float(np.max(np.linalg.norm(fit(ts, P, mids) - pts(mids), axis=1)))
+        if dev <= tol or n >= 512:
+            return ts, P, dev
+        n *= 2
+
+
+def _revolution(ad, face, tol):
+    from OCP.BRepTools import BRepTools
+    from scipy.interpolate import CubicSpline
+
+    ax = ad.AxeOfRevolution()
+    o, d = _pnt(ax.Location()), _pnt(ax.Direction())
+    curve = ad.BasisCurve()
+    _, _, v0, v1 = BRepTools.UVBounds_s(face)
+    # the profile's plane: the axis and the curve's farthest sample
+    probe = np.array([_pnt(curve.Value(float(x))) for x in np.linspace(v0, v1, 17)]) - o
+    radial = probe - np.outer(probe @ d, d)
+    k = int(np.argmax(np.linalg.norm(radial, axis=1)))
+    if np.linalg.norm(radial[k]) <= 0:
+        raise _Unmapped("the basis curve lies on the axis")
+    x = radial[k] / np.linalg.norm(radial[k])
+    y = np.cross(d, x)
+    frame = Transform(np.column_stack([x, y, d]), o)
+
+    def fg(P):
+        q = P - o
+        return np.column_stack([q @ x, q @ d]), q @ y
+
+    def fit(ts, P, mids):
+        prof, _ = fg(P)
+        f = CubicSpline(ts, prof, bc_type="not-a-knot")(mids)
+        return o + np.outer(f[:, 0], x) + np.outer(f[:, 1], d)
+
+    ts, P, dev = _samples(curve, v0, v1, tol, fit)
+    prof, off = fg(P)
+    if np.max(np.abs(off)) > tol:
+        raise _Unmapped("the profile does not lie in a meridian plane")
+    if np.any(prof[:, 0] <= 0):
+        raise _Unmapped("the profile touches or crosses the axis")
+    return (Revolution(ts, prof), frame, lambda u, v: np.column_stack([u, v]), True,
+            max(dev, float(np.max(np.abs(off)))))
+
+
+def _extrusion(ad, face, tol):
+    from OCP.BRepTools import BRepTools
+    from scipy.interpolate import CubicSpline
+
+    dd = ad.Direction()
+    w = np.array([dd.X(), dd.Y(), dd.Z()])
+    curve = ad.BasisCurve()
+    u0, u1, _, _ = BRepTools.UVBounds_s(face)
+
+    def fit(ts, P, mids):
+        return CubicSpline(ts, P, bc_type="not-a-knot")(mids)
+
+    ts, P, dev = _samples(curve, u0, u1, tol, fit)
+    return (Ruled(ts, P, np.tile(w, (len(ts), 1))), Transform(),
+            lambda u, v: np.column_stack([u, v]), True, dev)
+
+
+def _bezier(ad, bspline: bool):
+    from OCP.Geom import Geom_BezierSurface
+
+    if bspline:
+        bs = ad.BSpline()
+        if bs.NbUKnots() != 2 or bs.NbVKnots() != 2:
+            raise _Unmapped(f"B-spline surface with {bs.NbUKnots() - 1} x "
+                            f"{bs.NbVKnots() - 1} spans (cadlink maps single Bezier patches)")
+        if bs.IsURational() or bs.IsVRational():
+            raise _Unmapped("rational B-spline surface")
+        nu, nv = bs.NbUPoles(), bs.NbVPoles()
+        poles = [[bs.Pole(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)]
+        from OCP.collections import Array2_gp_Pnt
+
+        arr = Array2_gp_Pnt(1, nu, 1, nv)
+        for i in range(nu):
+            for j in range(nv):
+                arr.SetValue(i + 1, j + 1, poles[i][j])
+        bz = Geom_BezierSurface(arr)
+        ku0, ku1 = bs.UKnot(1), bs.UKnot(2)
+        kv0, kv1 = bs.VKnot(1), bs.VKnot(2)
+    else:
+        bz = ad.Bezier()
+        if bz.IsURational() or bz.IsVRational():
+            raise _Unmapped("rational Bezier surface")
+        ku0, ku1, kv0, kv1 = 0.0, 1.0, 0.0, 1.0
+    if bz.UDegree() > 3 or bz.VDegree() > 3:
+        raise _Unmapped(f"Bezier surface of degree {bz.UDegree()} x {bz.VDegree()} (> 3)")
+    bz.Increase(3, 3)                      # degree elevation (a copy for B-splines)
+    P = np.array([[_pnt(bz.Pole(i, j)) for j in range(1, 5)] for i in range(1, 5)])
+    return (Bicubic(P.reshape(16, 3), "bezier"), Transform(),
+            lambda u, v: np.column_stack([(np.asarray(u) - ku0) / (ku1 - ku0),
+                                          (np.asarray(v) - kv0) / (kv1 - kv0)]), False, 0.0)
+
+
+# ---------------------------------------------------------------------------
+# trimming
+# ---------------------------------------------------------------------------
+def _map_face(face, name: str, tol: float) -> FaceMap:
+    from OCP.BRepTools import BRepTools
+
+    surface, frame, to_uv, similar, dev = _surface(face, tol)
+    u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+    outer = BRepTools.OuterWire_s(face)
+    wires = _wires(face)
+    inner = [w for w in wires if not w.IsSame(outer)]
+    if _on_rectangle(face, outer, (u0, u1, v0, v1)):
+        corners = to_uv(np.array([u0, u1]), np.array([v0, v1]))
+        (a0, b0), (a1, b1) = corners
+        ur, vr = (min(a0, a1), max(a0, a1)), (min(b0, b1), max(b0, b1))
+        pu, pv = surface.periods
+        region = Region(u_range=None if pu and ur[1] - ur[0] >= TWO_PI - 1e-9 else ur,
+                        v_range=None if pv and vr[1] - vr[0] >= TWO_PI - 1e-9 else vr)
+        if region.u_range is None and region.v_range is None and surface.kind != "torus":
+            region = Region(v_range=vr)
+    else:
+        loop, d = _loop(face, outer, to_uv, similar, tol)
+        region, dev = Region(loops=[loop]), max(dev, d)
+    entity = Entity(surface, region, frame=frame, name=name)
+    holes = []
+    for j, w in enumerate(inner):
+        loop, d = _loop(face, w, to_uv, similar, tol)
+        dev = max(dev, d)
+        holes.append(Entity(region=Region(loops=[loop]), sign="negative", host=entity,
+                            name=f"{name}_hole{j}"))
+    return FaceMap(-1, None, surface.kind, entity, holes, dev, to_uv)
+
+
+def _wires(face) -> list:
+    from OCP.TopAbs import TopAbs_WIRE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    out = []
+    exp = TopExp_Explorer(face, TopAbs_WIRE)
+    while exp.More():
+        out.append(TopoDS.Wire(exp.Current()))
+        exp.Next()
+    return out
+
+
+def _edges(face, wire) -> list:
+    """``[(edge, pcurve adaptor, t_start, t_end)]`` in wire order, oriented."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve2d
+    from OCP.BRepTools import BRepTools_WireExplorer
+    from OCP.TopAbs import TopAbs_REVERSED
+
+    out = []
+    exp = BRepTools_WireExplorer(wire, face)
+    while exp.More():
+        e = exp.Current()
+        c = BRepAdaptor_Curve2d(e, face)
+        t0, t1 = c.FirstParameter(), c.LastParameter()
+        if e.Orientation() == TopAbs_REVERSED:
+            t0, t1 = t1, t0
+        out.append((e, c, t0, t1))
+        exp.Next()
+    return out
+
+
+def _xy(p) -> np.ndarray:
+    return np.array([p.X(), p.Y()])
+
+
+def _on_rectangle(face, wire, bounds) -> bool:
+    """Whether every pcurve of the wire is a straight line along a side of
+    the parameter rectangle (the face is the whole rectangle)."""
+    from OCP.GeomAbs import GeomAbs_CurveType as C
+
+    u0, u1, v0, v1 = bounds
+    eps = 1e-9 * (1.0 + max(abs(u0), abs(u1), abs(v0), abs(v1)))
+    for _, c, t0, t1 in _edges(face, wire):
+        if c.GetType() != C.GeomAbs_Line:
+            return False
+        a, b = _xy(c.Value(t0)), _xy(c.Value(t1))
+        on_u = abs(a[0] - b[0]) <= eps and min(abs(a[0] - u0), abs(a[0] - u1)) <= eps
+        on_v = abs(a[1] - b[1]) <= eps and min(abs(a[1] - v0), abs(a[1] - v1)) <= eps
+        if not (on_u or on_v):
+            return False
+    return True
+
+
+def _arc_bulge(a, m, b) -> float | None:
+    """Bulge of the circular arc a -> m -> b (None when the three points are
+    collinear)."""
+    ax, ay = a
+    bx, by = b
+    mx, my = m
+    d = 2.0 * (ax * (my - by) + mx * (by - ay) + bx * (ay - my))
+    if abs(d) <= 1e-300:
+        return None
+    ux = ((ax * ax + ay * ay) * (my - by) + (mx * mx + my * my) * (by - ay)
+          + (bx * bx + by * by) * (ay - my)) / d
+    uy = ((ax * ax + ay * ay) * (bx - mx) + (mx * mx + my * my) * (ax - bx)
+          + (bx * bx + by * by) * (mx - ax)) / d
+    c = np.array([ux, uy])
+    ang = [float(np.arctan2(*(p - c)[::-1])) for p in (a, m, b)]
+    ccw = (ang[2] - ang[0]) % TWO_PI
+    mid = (ang[1] - ang[0]) % TWO_PI
+    theta = ccw if mid <= ccw else -((ang[0] - ang[2]) % TWO_PI)
+    return float(np.tan(theta / 4.0))
+
+
+def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
+    """A wire as a loop of the entity's (u, v) plane and its deviation."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.GeomAbs import GeomAbs_CurveType as C
+
+    srf = BRepAdaptor_Surface(face, True)
+    pts, bulges, dev = [], [], 0.0
+
+    def uv(p2):
+        return to_uv(np.array([p2[0]]), np.array([p2[1]]))[0]
+
+    for e, c, t0, t1 in _edges(face, wire):
+        if BRep_Tool.Degenerated_s(e) and c.GetType() != C.GeomAbs_Line:
+            continue
+        kind = c.GetType()
+        if kind == C.GeomAbs_Line:
+            pts.append(uv(_xy(c.Value(t0))))
+            bulges.append(0.0)
+        elif kind == C.GeomAbs_Circle and similar:
+            # split at quarter turns: no arc edge closes on itself
+            n = max(1, int(np.ceil(abs(t1 - t0) / (np.pi / 2) - 1e-9)))
+            for k in range(n):
+                a, b = t0 + (t1 - t0) * k / n, t0 + (t1 - t0) * (k + 1) / n
+                pa, pm, pb = (uv(_xy(c.Value(float(x)))) for x in (a, 0.5 * (a + b), b))
+                pts.append(pa)
+                bulges.append(_arc_bulge(pa, pm, pb) or 0.0)
+        else:
+            ts, d = _polyline(c, srf, e, t0, t1, tol)
+            dev = max(dev, d)
+            for x in ts[:-1]:
+                pts.append(uv(_xy(c.Value(float(x)))))
+                bulges.append(0.0)
+    P = np.array(pts)
+    keep = np.ones(len(P), dtype=bool)
+    if len(P) > 1:   # drop repeated vertices (zero-length edges)
+        nxt = np.roll(P, -1, axis=0)
+        keep = np.linalg.norm(P - nxt, axis=1) > 1e-12 * (1.0 + np.abs(P).max())
+    return Loop(P[keep], np.array(bulges)[keep]), dev
+
+
+def _polyline(c, srf, edge, t0: float, t1: float, tol: float) -> tuple[np.ndarray, float]:
+    """Parameters of the pcurve from t0 to t1 whose chords in (u, v) stay
+    within ``tol`` of the edge in space; and the deviation reached."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+
+    c3 = BRepAdaptor_Curve(edge)
+    n = 8
+    while True:
+        ts = np.linspace(t0, t1, n + 1)
+        mids = 0.5 * (ts[:-1] + ts[1:])
+        uva = np.array([_xy(c.Value(float(x))) for x in ts])
+        chord = 0.5 * (uva[:-1] + uva[1:])
+        dev = float(max(np.linalg.norm(_pnt(srf.Value(q[0], q[1])) - _pnt(c3.Value(float(m))))
+                        for q, m in zip(chord, mids, strict=True)))
+        if dev <= tol or n >= _MAX_SEGMENTS:
+            return ts, dev
+        n *= 2
+
+
+# ---------------------------------------------------------------------------
+# meshes and USD
+# ---------------------------------------------------------------------------
+def _mesh(shape, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """OCCT's tessellation of a solid (its own frame), welded along edges."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.TopAbs import TopAbs_REVERSED
+    from OCP.TopLoc import TopLoc_Location
+
+    BRepMesh_IncrementalMesh(shape, tol, False, 0.5, False)
+    verts, faces, base = [], [], 0
+    for f in _faces(shape):
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(f, loc)
+        if tri is None:
+            continue
+        trsf = loc.Transformation()
+        V = np.array([_pnt(tri.Node(i).Transformed(trsf)) for i in range(1, tri.NbNodes() + 1)])
+        T = np.array([tri.Triangle(i).Get() for i in range(1, tri.NbTriangles() + 1)]) - 1
+        if f.Orientation() == TopAbs_REVERSED:
+            T = T[:, ::-1]
+        verts.append(V)
+        faces.append(T + base)
+        base += len(V)
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=int)
+    V, F = np.vstack(verts), np.vstack(faces)
+    scale = max(float(np.abs(V).max()), 1e-300)
+    _, first, inv = np.unique(np.round(V / (1e-9 * scale)), axis=0, return_index=True,
+                              return_inverse=True)
+    return V[first], inv.reshape(-1)[F]
+
+
+def step_stage(imp: StepImport):
+    """The imported parts as a USD stage in memory (scene contract)."""
+    from pxr import Sdf, UsdGeom, Vt
+
+    from .usd import author_solid, new_stage
+
+    stage = new_stage(None, imp.meters_per_unit)
+    root = imp.solids[0].path.split("/")[1]
+    UsdGeom.Xform.Define(stage, "/" + root)
+    stage.SetDefaultPrim(stage.GetPrimAtPath("/" + root))
+    for s in imp.solids:
+        parent = s.path.rsplit("/", 1)[0]
+        if not stage.GetPrimAtPath(parent):
+            UsdGeom.Xform.Define(stage, parent)
+        author_solid(stage, s.solid, s.path)
+        V, F = s.mesh
+        if len(F):
+            mesh = UsdGeom.Mesh.Define(stage, f"{s.path}/mesh")
+            mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(V, np.float32)))
+            mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(F)))
+            mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(np.asarray(F, int).ravel().tolist()))
+            mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+            mesh.GetPrim().CreateAttribute("cadlink:role", Sdf.ValueTypeNames.Token,
+                                           custom=False,
+                                           variability=Sdf.VariabilityUniform).Set("mesh")
+    stage.GetRootLayer().customLayerData = {"cadlink": {
+        "source": os.path.basename(imp.file), "tolerance": imp.tolerance,
+        "deviation": imp.deviation, "unmapped": Vt.StringArray(imp.unmapped)}}
+    return stage
+
+
+def write_usd(imp: StepImport, out_path, force: bool = False) -> Path:
+    """Write the imported parts as a USD file (whole or not at all)."""
+    from .layer import validate_out
+    from .usd import export_atomic
+
+    out = validate_out(out_path, imp.file, force)
+    export_atomic(step_stage(imp), out)
+    return out
