@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from detector.core import Context
+from detector.distance import annotate
 from detector.solids import SolidPairResult, check_scene, context_for
 from entities import TOL, GeometryError, Transform
 
@@ -78,6 +79,10 @@ class CheckRun:
     frames : list of FrameResult
     filtered : list of (str, str)
         The filtered pairs among the scene's solids, ``a < b``, sorted.
+    margin : float or None
+        The safety margin (stage units) when one was asked for: listed pairs
+        then carry their exact distance, and free pairs closer than it are
+        ``near``.
     """
 
     scene: Scene
@@ -86,6 +91,7 @@ class CheckRun:
     scale: float
     frames: list[FrameResult] = field(default_factory=list)
     filtered: list[tuple[str, str]] = field(default_factory=list)
+    margin: float | None = None
 
     @property
     def times(self) -> list[float | None]:
@@ -126,6 +132,17 @@ class CheckRun:
                 return f.time
         return None
 
+    def near_pairs(self) -> dict[tuple[str, str], list[tuple[float | None,
+                                                             SolidPairResult]]]:
+        """Each pair that is near (free, closer than the margin) at some
+        checked time -> its ``(time, result)`` at those times."""
+        out: dict[tuple[str, str], list] = {}
+        for f in self.frames:
+            for p in f.pairs:
+                if p.near:
+                    out.setdefault((p.a, p.b), []).append((f.time, p))
+        return dict(sorted(out.items()))
+
     def collides_with(self) -> dict[str, list[str]]:
         """Each solid path -> the solids it collides with at any checked time."""
         out: dict[str, set[str]] = {s.path: set() for s in self.scene.solids}
@@ -149,7 +166,7 @@ def _context(scene: Scene, tolerance: float | None) -> tuple[Context, float, flo
 
 
 def check(scene: Scene, times: list[float | None], tolerance: float | None = None,
-          progress: bool = True) -> CheckRun:
+          progress: bool = True, margin: float | None = None) -> CheckRun:
     """Check every unfiltered pair of the scene's solids at each time code.
 
     Parameters
@@ -163,6 +180,9 @@ def check(scene: Scene, times: list[float | None], tolerance: float | None = Non
     progress : bool
         Show a progress bar on standard error when there are more than ten
         frames.
+    margin : float, optional
+        Safety margin in stage units: pairs closer than it are listed with
+        their exact distance (:func:`detector.distance.annotate`).
 
     Returns
     -------
@@ -172,7 +192,7 @@ def check(scene: Scene, times: list[float | None], tolerance: float | None = Non
     filtered = scene.skipped_pairs()
     n = len(scene.solids)
     unfiltered = n * (n - 1) // 2 - len(filtered)
-    run = CheckRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered)
+    run = CheckRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered, margin=margin)
     frames = list(times) if times else [None]
     it = frames
     if progress and len(frames) > 10:
@@ -182,7 +202,7 @@ def check(scene: Scene, times: list[float | None], tolerance: float | None = Non
     skip = [tuple(p) for p in filtered]
     for t in it:
         solids = scene.posed(t)
-        results = check_scene(solids, skip, ctx)
+        results = check_scene(solids, skip, ctx, margin=margin or 0.0)
         listed = []
         for r in results:
             if r.culled:
@@ -192,6 +212,10 @@ def check(scene: Scene, times: list[float | None], tolerance: float | None = Non
                 r.entities = [(y, x) for x, y in r.entities]
             listed.append(r)
         listed.sort(key=lambda r: (r.a, r.b))
+        if margin is not None:
+            by_name = {x.name: x for x in solids}
+            for r in listed:
+                annotate(r, by_name[r.a], by_name[r.b], ctx, margin)
         run.frames.append(FrameResult(None if t is None else float(t), listed, unfiltered,
                                       unfiltered - len(listed)))
     return run

@@ -92,6 +92,7 @@ def _summary(run, scene_label: str, out) -> None:
     exact = run.pairs_checked - run.pairs_culled
     print(f"pairs checked {run.pairs_checked} (over all frames), culled by bounds "
           f"{run.pairs_culled}, decided exactly {exact}", file=out)
+    _near_summary(run, out)
     pairs = run.colliding_pairs()
     if not pairs:
         print("no collision", file=out)
@@ -107,6 +108,22 @@ def _summary(run, scene_label: str, out) -> None:
         print("  " + "  ".join(x.ljust(w[i]) if i < 3 else x.rjust(w[i])
                                for i, x in enumerate(r)), file=out)
     print(f"first collision at time {_fmt_time(run.first_collision_time)}", file=out)
+
+
+def _near_summary(run, out) -> None:
+    """With a safety margin: the pairs closer than it (free), nearest first."""
+    if run.margin is None:
+        return
+    near = run.near_pairs()
+    print(f"{len(near)} near pair{'s' if len(near) != 1 else ''} (free, closer than the "
+          f"margin {run.margin:g})" + (":" if near else ""), file=out)
+    rows = []
+    for (a, b), hits in near.items():
+        t, r = min(hits, key=lambda h: h[1].distance)
+        rows.append((r.distance, a, b, t, len(hits)))
+    for d, a, b, t, n in sorted(rows, key=lambda r: r[0])[:10]:
+        print(f"  {a}  {b}  distance {d:.6g} at time {_fmt_time(t)}; near at {n} "
+              f"frame{'s' if n != 1 else ''}", file=out)
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -140,7 +157,8 @@ def _check(args: argparse.Namespace) -> int:
         times = [args.time]
     else:
         times = [None]
-    run = check(scene, times, args.tolerance, progress=not args.no_progress)
+    run = check(scene, times, args.tolerance, progress=not args.no_progress,
+                margin=args.margin)
     if args.out is not None:
         write_layer(scene, run, args.out, args.force)
     text = report_json(run) if args.json is not None else None
@@ -190,16 +208,34 @@ def _plan_summary(run, scene_label: str, traj_label: str, out) -> None:
                                    for i, x in enumerate(r)), file=out)
     else:
         print("no collision along the trajectory", file=out)
+    _near_summary(run, out)
     if run.closest:
         print("closest calls (free pairs within the broad phase; clearance for convex "
               "pairs, else steps within bounds only):", file=out)
         for c in run.closest[:5]:
-            what = (f"clearance {c.clearance:.4g} at time {_fmt_time(c.time)}"
-                    if c.clearance is not None else "no distance computed")
+            what = (f"{'distance' if c.lower is None else 'clearance'} {c.clearance:.4g} at "
+                    f"time {_fmt_time(c.time)}" if c.clearance is not None
+                    else "no distance computed (use --margin)")
             print(f"  {c.a}  {c.b}  {what}; within bounds at {c.steps} step"
                   f"{'s' if c.steps != 1 else ''}", file=out)
-    if spans:
-        print(f"first collision at time {_fmt_time(run.first_collision_time)}", file=out)
+    if run.segments is not None:
+        segs = run.segments
+        hits = [sg for sg in segs if sg.first_collision is not None]
+        unproven = [sg for sg in segs if not sg.certified and sg.first_collision is None]
+        print(f"continuous (resolution {run.resolution:g}): {sum(sg.certified for sg in segs)} "
+              f"of {len(segs)} segments certified free, {len(hits)} with a collision between "
+              f"steps, {len(unproven)} not proven", file=out)
+        for sg in hits[:5]:
+            print(f"  {_fmt_time(sg.t0)} .. {_fmt_time(sg.t1)}: first collision at "
+                  f"{sg.first_collision:.6g} (" + ", ".join(f"{a} {b}" for a, b in sg.pairs)
+                  + ")", file=out)
+        for sg in unproven[:5]:
+            print(f"  {_fmt_time(sg.t0)} .. {_fmt_time(sg.t1)}: not proven for "
+                  + ", ".join(f"{a} {b}" for a, b in sg.pairs[:3])
+                  + (" ..." if len(sg.pairs) > 3 else ""), file=out)
+    first = run.first_contact_time
+    if first is not None:
+        print(f"first collision at time {first:.6g}", file=out)
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -250,7 +286,8 @@ def _plan(args: argparse.Namespace) -> int:
         raise SceneError("the scene has no moving (revolute or prismatic) joint between "
                          "solids", file=path)
     trajectory = load_trajectory(traj, joint_specs(kin)).sample(args.dt)
-    run = plan(scene, trajectory, kin, args.tolerance, progress=not args.no_progress)
+    run = plan(scene, trajectory, kin, args.tolerance, progress=not args.no_progress,
+               margin=args.margin, continuous=args.continuous, resolution=args.resolution)
     if args.out is not None:
         write_layer(scene, run, args.out, args.force, transforms=run.link_transforms)
     text = json.dumps(plan_report(run, traj), indent=2) + "\n" if args.json is not None else None
@@ -547,6 +584,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--force", action="store_true", help="replace an existing --out layer")
     c.add_argument("--tolerance", type=_positive, default=None, metavar="X",
                    help="relative geometric tolerance (default 1e-9), scaled by the scene size")
+    c.add_argument("--margin", type=_positive, default=None, metavar="M",
+                   help="safety margin (stage units): listed pairs get their exact distance "
+                        "and witness points; free pairs closer than M are reported as near")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=_check)
     p = sub.add_parser(
@@ -573,6 +613,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace an existing --out layer")
     p.add_argument("--tolerance", type=_positive, default=None, metavar="X",
                    help="relative geometric tolerance (default 1e-9), scaled by the scene size")
+    p.add_argument("--margin", type=_positive, default=None, metavar="M",
+                   help="safety margin (stage units): listed pairs get their exact distance "
+                        "and witness points; free pairs closer than M are reported as near")
+    p.add_argument("--continuous", action="store_true",
+                   help="certify the motion between steps too (conservative advancement): "
+                        "each segment is proven free or gets its first collision time")
+    p.add_argument("--resolution", type=_positive, default=None, metavar="T",
+                   help="time resolution of --continuous (default: the shortest step / 16)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_plan)
     x = sub.add_parser(

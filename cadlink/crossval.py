@@ -625,7 +625,7 @@ def write_crossval_layer(scene: Scene, run: CrossvalRun, out_path, force: bool =
         else:
             attr.Set(bool(hit[s.path]))
         if hit[s.path]:
-            colour_gprims(stage, scene, s.gprims, times, hit[s.path], magenta)
+            colour_gprims(stage, scene, s.gprims, times, dict.fromkeys(hit[s.path], magenta))
     if bad:
         UsdGeom.Scope.Define(stage, "/CadlinkResults")
         UsdGeom.Scope.Define(stage, "/CadlinkResults/Crossval")

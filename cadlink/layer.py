@@ -12,6 +12,8 @@ never written to. The layer holds
   time); the gprims of a solid that collides get a constant
   ``primvars:displayColor``: red at its colliding times and, at its other
   checked times, the colour the source gives them (grey when it has none);
+  with a safety margin, ``bool cadlink:near`` too, and orange at the times
+  the solid is near another (free, closer than the margin) without colliding;
 - ``/CadlinkResults``: per colliding pair a ``Scope`` holding a linear
   ``BasisCurves`` ``curves`` (the world intersection polylines) and a
   ``Points`` ``points`` (the world witness points), time-sampled (empty at
@@ -48,6 +50,7 @@ __all__ = ["USD_SUFFIXES", "colour_gprims", "finish_layer", "new_layer", "sublay
 USD_SUFFIXES = (".usda", ".usd", ".usdc")
 _RED = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 0.0)])
 _GREY = Vt.Vec3fArray([Gf.Vec3f(0.5, 0.5, 0.5)])
+_ORANGE = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.55, 0.0)])
 
 
 def validate_out(out_path: str | os.PathLike, source: str | os.PathLike | None = None,
@@ -137,9 +140,9 @@ def new_layer(scene: Scene) -> tuple[Sdf.Layer, Usd.Stage]:
     return layer, stage
 
 
-def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, at: set, colour) -> None:
-    """A constant ``displayColor`` on ``gprims``: ``colour`` at the times in
-    ``at``, the source's colour at the others (one default value when only
+def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, colours: dict) -> None:
+    """A constant ``displayColor`` on ``gprims``: ``colours[t]`` at the times
+    it names, the source's colour at the others (one default value when only
     one time was checked)."""
     sampled = len(times) > 1
     for g in gprims:
@@ -147,9 +150,9 @@ def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, at: set, colour
             "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant)
         if sampled:
             for t in times:
-                pv.Set(colour if t in at else _source_color(scene, g, t), _code(t))
+                pv.Set(colours.get(t, _source_color(scene, g, t)), _code(t))
         else:
-            pv.Set(colour)
+            pv.Set(colours.get(times[0], _source_color(scene, g, times[0])))
 
 
 def finish_layer(stage: Usd.Stage, layer: Sdf.Layer, times, sublayer: str | None,
@@ -197,6 +200,8 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
         # a time code; "none" without collision, "default" at the default time
         "firstCollisionTime": float(first) if first is not None
         else ("default" if pairs else "none"),
+        **({"margin": float(run.margin), "nearPairs": len(run.near_pairs())}
+           if run.margin is not None else {}),
     }}
     # colliding times per solid
     hit: dict[str, set] = {s.path: set() for s in scene.solids}
@@ -204,18 +209,28 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
         for t, _ in hits:
             hit.setdefault(a, set()).add(t)
             hit.setdefault(b, set()).add(t)
+    near: dict[str, set] = {s.path: set() for s in scene.solids}
+    for (a, b), hits in run.near_pairs().items():
+        for t, _ in hits:
+            near.setdefault(a, set()).add(t)
+            near.setdefault(b, set()).add(t)
     for s in scene.solids:
         prim = stage.OverridePrim(s.path)
-        attr = prim.CreateAttribute("cadlink:colliding", Sdf.ValueTypeNames.Bool, custom=True)
-        if sampled:
-            for t in times:
-                attr.Set(t in hit[s.path], _code(t))
-        else:
-            attr.Set(bool(hit[s.path]))
+        flags = [("cadlink:colliding", hit[s.path])]
+        if run.margin is not None:
+            flags.append(("cadlink:near", near[s.path] - hit[s.path]))
+        for name, at in flags:
+            attr = prim.CreateAttribute(name, Sdf.ValueTypeNames.Bool, custom=True)
+            if sampled:
+                for t in times:
+                    attr.Set(t in at, _code(t))
+            else:
+                attr.Set(bool(at))
         prim.CreateRelationship("cadlink:collidesWith", custom=True).SetTargets(
             [Sdf.Path(p) for p in partners.get(s.path, [])])
-        if hit[s.path]:
-            colour_gprims(stage, scene, s.gprims, times, hit[s.path], _RED)
+        if hit[s.path] or near[s.path]:
+            colours = dict.fromkeys(near[s.path], _ORANGE) | dict.fromkeys(hit[s.path], _RED)
+            colour_gprims(stage, scene, s.gprims, times, colours)
     width = float(run.scale) * 2e-3
     if pairs:
         UsdGeom.Scope.Define(stage, "/CadlinkResults")
@@ -277,6 +292,6 @@ def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
     rel = sublayer_path(scene, out)
     if run.scene is not scene:      # the layer annotates the scene given
         run = CheckRun(scene, run.tolerance, run.geometric, run.scale, run.frames,
-                       run.filtered)
+                       run.filtered, run.margin)
     export_atomic(_build(run, rel, transforms), out)
     return out

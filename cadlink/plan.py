@@ -22,7 +22,10 @@ pairs), a plan reports
   convex solids (native cubes, spheres, cylinders, cones, capsules) the
   smallest clearance over those steps is computed — certified GJK bounds
   ``[lower, upper]`` on the true distance, to 1e-6 relative — with the time
-  it occurs. For other pairs no distance is computed (``clearance`` is None):
+  it occurs. With a safety margin (``--margin``) every listed pair has its
+  exact distance (:mod:`detector.distance`) and the closest calls are the
+  least of them. Without one, for other pairs no distance is computed
+  (``clearance`` is None):
   they are ranked by how many steps they came within the broad phase (their
   hulls — k-DOPs of exact extents, :mod:`entities.hull` — were not
   separated) — a proximity count, not a distance.
@@ -36,7 +39,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from detector.kinematics import Kinematics
-from detector.trajectories import clearance, moving_bodies, plan_frames, step_pose
+from detector.trajectories import (
+    certify_motion,
+    clearance,
+    moving_bodies,
+    plan_frames,
+    step_pose,
+)
 
 from .check import CheckRun, FrameResult, _context
 from .report import report
@@ -103,12 +112,33 @@ class PlanRun(CheckRun):
         Pairs with a moving link listed free at some step, never colliding:
         convex pairs by
         clearance first, then the others by steps listed (decreasing).
+    segments : list of Segment or None
+        With ``continuous``: the motion between consecutive steps, certified
+        or with its first collision (:func:`detector.trajectories.certify_motion`).
+    resolution : float or None
+        The time resolution of the continuous check.
     """
 
     joints: list[str] = field(default_factory=list)
     values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     link_transforms: dict[str, np.ndarray] = field(default_factory=dict)
     closest: list[ClosestCall] = field(default_factory=list)
+    segments: list | None = None
+    resolution: float | None = None
+
+    @property
+    def first_contact_time(self) -> float | None:
+        """The first collision along the motion: at a step, or (continuous)
+        inside a segment, whichever is earlier."""
+        times = [t for t in [self.first_collision_time] if t is not None]
+        times += [s.first_collision for s in self.segments or () if s.first_collision is not None]
+        return min(times) if times else None
+
+    @property
+    def colliding(self) -> bool:
+        """A collision at a step or, with the continuous check, between steps."""
+        return any(f.colliding for f in self.frames) or any(
+            s.first_collision is not None for s in self.segments or ())
 
     def spans(self) -> list[PairSpan]:
         """Each colliding pair with its first and last colliding step time."""
@@ -138,7 +168,8 @@ def _ordered_values(trajectory: Trajectory, kin: Kinematics) -> np.ndarray:
 
 def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
          tolerance: float | None = None, progress: bool = True,
-         closest: bool = True) -> PlanRun:
+         closest: bool = True, margin: float | None = None,
+         continuous: bool = False, resolution: float | None = None) -> PlanRun:
     """Check a robot program: every step of ``trajectory`` (see the module docs).
 
     Parameters
@@ -154,6 +185,13 @@ def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
         Progress bar on standard error when there are more than ten steps.
     closest : bool
         Compute the closest calls' clearances.
+    margin : float, optional
+        Safety margin (stage units): listed pairs carry their exact distance
+        and free pairs closer than it are ``near``; the closest calls then
+        use these exact distances.
+    continuous : bool
+        Certify the motion between steps too (conservative advancement),
+        to the time ``resolution`` (default: the shortest step / 16).
 
     Returns
     -------
@@ -175,15 +213,28 @@ def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
             return tqdm(it, total=len(times), desc="cadlink plan", unit="step",
                         file=sys.stderr, leave=False)
 
-    results = plan_frames(solids, kin, times, Q, skip, ctx, progress=wrap)
+    results = plan_frames(solids, kin, times, Q, skip, ctx, progress=wrap, margin=margin)
     world = {b: W for b, W in kin.fk(Q).items() if b in solids} if times else {}
     moving = moving_bodies(world)
-    run = PlanRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered,
+    run = PlanRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered, margin=margin,
                   joints=list(kin.joint_names), values=Q,
                   link_transforms={b: world[b] for b in moving})
     for t, listed in zip(times, results, strict=True):
         run.frames.append(FrameResult(t, listed, unfiltered, unfiltered - len(listed)))
     run.closest = _closest_calls(run, solids, world) if closest else []
+    if continuous and len(times) > 1:
+        run.resolution = (float(resolution) if resolution is not None
+                          else float(np.min(np.diff(times))) / 16.0)
+        seg_wrap = None
+        if progress and len(times) > 10:
+            from tqdm import tqdm
+
+            def seg_wrap(it):
+                return tqdm(it, total=len(times) - 1, desc="cadlink plan --continuous",
+                            unit="segment", file=sys.stderr, leave=False)
+
+        run.segments = certify_motion(solids, kin, times, Q, skip, ctx, run.resolution,
+                                      progress=seg_wrap)
     return run
 
 
@@ -202,6 +253,13 @@ def _closest_calls(run: PlanRun, solids, world) -> list[ClosestCall]:
     out = []
     for (a, b), steps in seen.items():
         best = None
+        if run.margin is not None:
+            # exact distances of every listed step (detector.distance)
+            k = min(steps, key=lambda k: next(p.distance for p in run.frames[k].pairs
+                                               if (p.a, p.b) == (a, b)))
+            d = next(p.distance for p in run.frames[k].pairs if (p.a, p.b) == (a, b))
+            out.append(ClosestCall(a, b, d, None, None, run.frames[k].time, len(steps)))
+            continue
         if solids[a].convex is not None and solids[b].convex is not None:
             for k in steps:
                 bounds = clearance(solids[a], solids[b], pose(a, k), pose(b, k))
@@ -224,6 +282,13 @@ def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
     out = report(run)
     for f, q in zip(out["frames"], run.values, strict=True):
         f["joints"] = {j: float(v) for j, v in zip(run.joints, q, strict=True)}
+    if run.segments is not None:
+        # the motion from each step to the next one
+        for f, seg in zip(out["frames"], run.segments, strict=False):
+            f["segment"] = {"to": seg.t1, "certified": seg.certified,
+                            "first_collision": seg.first_collision,
+                            "pairs": [[a, b] for a, b in seg.pairs],
+                            "samples": seg.samples}
     out["plan"] = {
         "trajectory": trajectory_file,
         "joints": list(run.joints),
@@ -237,9 +302,22 @@ def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
             {"a": c.a, "b": c.b, "clearance": c.clearance, "clearance_lower": c.lower,
              "clearance_upper": c.upper, "time": c.time, "steps_listed": c.steps}
             for c in run.closest],
-        "closest_calls_note": "clearance: certified GJK distance bounds for convex pairs; "
-                              "null for other pairs, ranked by steps_listed (steps their "
-                              "hulls were not separated), which is not a distance",
+        "closest_calls_note": (
+            "clearance: the exact minimum distance over the listed steps (--margin)"
+            if run.margin is not None else
+            "clearance: certified GJK distance bounds for convex pairs; null for other "
+            "pairs, ranked by steps_listed (steps their hulls were not separated), which is "
+            "not a distance (use --margin for exact distances)"),
         "moving_links": sorted(run.link_transforms),
     }
+    if run.segments is not None:
+        segs = run.segments
+        out["plan"]["continuous"] = {
+            "resolution": run.resolution,
+            "segments": len(segs),
+            "certified": sum(s.certified for s in segs),
+            "with_collision": sum(s.first_collision is not None for s in segs),
+            "uncertified": sum(not s.certified and s.first_collision is None for s in segs),
+            "first_contact_time": run.first_contact_time,
+        }
     return out

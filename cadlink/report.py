@@ -1,7 +1,9 @@
 """The JSON report of ``cadlink check`` (scene contract, "JSON report").
 
 The keys of the contract are all present and named as there; a few extra
-fields are added where they help (``touching``, ``inside`` per pair;
+fields are added where they help (``touching``, ``inside`` per pair; with a
+safety margin, ``distance``, ``witness`` and ``near`` per pair and
+``margin``, ``near_pairs`` in the summary;
 ``geometric_tolerance`` and ``scale`` at the top; ``solids``). Times are
 time codes as floats, ``null`` for the default time; points are lists of
 three floats in world coordinates.
@@ -34,6 +36,9 @@ def pair_dict(r: SolidPairResult) -> dict:
         "points": _points(r.points),
         "touching": bool(r.touching) if r.colliding else False,
         "inside": r.inside,
+        **({"distance": float(r.distance), "near": bool(r.near),
+            "witness": _points(r.witness) if r.witness is not None else None}
+           if r.distance is not None else {}),
     }
 
 
@@ -52,6 +57,8 @@ def report(run: CheckRun) -> dict:
             "pairs_culled": run.pairs_culled,
             "colliding_pairs": len(run.colliding_pairs()),
             "first_collision_time": run.first_collision_time,
+            **({"margin": run.margin, "near_pairs": len(run.near_pairs())}
+               if run.margin is not None else {}),
         },
         "geometric_tolerance": run.geometric,
         "scale": run.scale,

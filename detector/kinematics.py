@@ -252,6 +252,43 @@ class Kinematics:
             return {b: Transform.from_matrix(_orthonormal(W[b][0])) for b in self.bodies}
         return {b: np.ascontiguousarray(W[b]) for b in self.bodies}
 
+    # motion bounds ---------------------------------------------------------------
+    def reach(self, body: str, points: np.ndarray) -> list[tuple[int, float]]:
+        """Coefficients bounding how far the ``points`` of ``body`` (in its own
+        frame; e.g. its hull's vertices) can move along a straight segment of
+        joint space: the displacement is at most ``sum(c * |Δq[i]|)`` over the
+        returned ``(i, c)``.
+
+        For a revolute joint upstream of the body, ``c`` is the largest
+        distance of the points from the joint's origin through the rigid
+        chain between them (link offsets summed, so it holds at every
+        configuration), in stage units per degree; for a prismatic joint,
+        1. Joints not on the body's chain to the root do not move it.
+        """
+        by_child = {j.body1: j for j in self.joints}
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        out: list[tuple[int, float]] = []
+        j = by_child.get(body)
+        if j is None:
+            return out
+        # distance from the current joint's origin to the farthest point
+        r = float(np.max(np.linalg.norm(pts - j.frame1.translation, axis=1))) if len(pts) \
+            else 0.0
+        while j is not None:
+            if j.moving:
+                coeff = r * np.pi / 180.0 if j.kind == "revolute" else 1.0
+                out.append((self._qindex[j.name], coeff))
+                if j.kind == "prismatic":
+                    # a slide lengthens the chain by at most its travel
+                    travel = [abs(x) for x in (j.lower, j.upper) if x is not None]
+                    r += max(travel) if len(travel) == 2 else np.inf
+            parent = by_child.get(j.body0) if j.body0 is not None else None
+            if parent is not None:
+                # from this joint's origin to the parent joint's, in the parent body
+                r += float(np.linalg.norm(j.frame0.translation - parent.frame1.translation))
+            j = parent
+        return out
+
     # limits and filters ----------------------------------------------------------
     def check_limits(self, q) -> list[tuple[str, float, float | None, float | None]]:
         """Limit violations of one configuration: (joint name, value, lower, upper)."""

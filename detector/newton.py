@@ -166,8 +166,16 @@ def closest_pair(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform,
     f, grad, H, J, g = state(y)
     eye = np.eye(4)
     for _ in range(iterations):
-        scale = np.trace(np.abs(H), axis1=1, axis2=2)[:, None, None] + 1e-300
-        step = -np.linalg.solve(H + (mu[:, None, None] * scale) * eye, grad[..., None])[..., 0]
+        # the full Hessian where it is positive definite, Gauss-Newton's
+        # elsewhere; Marquardt's diagonal damping, so that a degenerate
+        # direction (a pole of a parametrization) does not stall the others
+        JtJ = J.transpose(0, 2, 1) @ J
+        pd = np.all(np.linalg.eigvalsh(H) > 0, axis=1)
+        Hs = np.where(pd[:, None, None], H, JtJ)
+        diag = np.maximum(np.abs(np.diagonal(Hs, axis1=1, axis2=2)),
+                          1e-12 * np.abs(Hs).trace(axis1=1, axis2=2)[:, None] + 1e-300)
+        step = -np.linalg.solve(Hs + mu[:, None, None] * (diag[:, :, None] * eye),
+                                grad[..., None])[..., 0]
         step = np.where(np.isfinite(step), step, 0.0)
         y_new = np.clip(y + step, lo, hi)
         f_new, grad_new, H_new, J_new, g_new = state(y_new)
@@ -180,7 +188,11 @@ def closest_pair(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform,
     # stationarity: the gradient is normal to the active bounds, and small
     # relative to |g| |J| elsewhere
     free = (y > lo + 1e-12 * (hi - lo)) & (y < hi - 1e-12 * (hi - lo))
-    size = np.linalg.norm(g, axis=1)[:, None] * np.linalg.norm(J, axis=1) + 1e-300
+    # relative to the gap, with a floor for the round-off of the points
+    # themselves (a gap of 1e-8 leaves a gradient of round-off size)
+    reach = np.linalg.norm(wa.apply(sa.points(y[:, 0], y[:, 1])), axis=1)[:, None]
+    size = (np.linalg.norm(g, axis=1)[:, None] + 1e-5 * (1.0 + reach)) \
+        * np.linalg.norm(J, axis=(1, 2))[:, None] + 1e-300
     pinned = ~free & (np.sign(grad) == np.where(y <= lo + 1e-12 * (hi - lo), 1.0, -1.0))
     converged = np.all((np.abs(grad) <= rtol * size) | pinned, axis=1)
     return y, np.sqrt(2.0 * f), converged

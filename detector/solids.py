@@ -59,6 +59,10 @@ class SolidPairResult:
         or k-DOP planes), so no exact work was done.
     inside : str or None
         For containment, the name of the inner solid.
+    distance, witness, near
+        Filled in with a safety margin (:func:`detector.distance.annotate`):
+        the exact distance (0 when colliding), its witness points ``(2, 3)``
+        on a and b, and whether a free pair is closer than the margin.
     """
 
     a: str
@@ -71,6 +75,9 @@ class SolidPairResult:
     polylines: list[np.ndarray] = field(default_factory=list)
     culled: bool = False
     inside: str | None = None
+    distance: float | None = None
+    witness: np.ndarray | None = None
+    near: bool = False
 
 
 def context_for(solids: Iterable[Solid], poses: Iterable[Transform] | None = None,
@@ -142,13 +149,16 @@ def point_in_solid(point, solid: Solid, ctx: Context, pose: Transform | None = N
 
 def check_solids(a: Solid, b: Solid, ctx: Context | None = None,
                  pose_a: Transform | None = None, pose_b: Transform | None = None,
-                 first_only: bool = False) -> SolidPairResult:
+                 first_only: bool = False, margin: float = 0.0) -> SolidPairResult:
     """Exact verdict for two posed solids (their own poses by default).
 
     Parameters
     ----------
     first_only : bool
         Stop at the first interfering entity pair (verdict only).
+    margin : float
+        A pair is ``culled`` only when its hulls are farther apart than the
+        margin (the verdict does not depend on it).
     """
     if pose_a is not None and pose_a is not a.pose:
         a = a.posed(pose_a)
@@ -158,7 +168,7 @@ def check_solids(a: Solid, b: Solid, ctx: Context | None = None,
         ctx = context_for([a, b])
     pad = ctx.tol.geometric
     hull_a, hull_b = a.world_hull(), b.world_hull()
-    if hull_a.separated(hull_b, pad):
+    if hull_a.separated(hull_b, pad + margin):
         return SolidPairResult(a.name, b.name, False, culled=True)
     if a.convex is not None and b.convex is not None:
         # Solid-level closed form: GJK on the exact convex solids.
@@ -211,13 +221,15 @@ def _nested(box_i, box_o, pad: float, one_way: bool = False) -> bool:
 
 
 def check_scene(solids: Sequence[Solid], filtered: Iterable[tuple[str, str]] = (),
-                ctx: Context | None = None, first_only: bool = False) -> list[SolidPairResult]:
+                ctx: Context | None = None, first_only: bool = False,
+                margin: float = 0.0) -> list[SolidPairResult]:
     """Every unfiltered pair of solids at their poses: a sweep-and-prune broad
     phase on the world boxes of the solids' hulls, then :func:`check_solids`
     on the survivors.
 
     Surviving pairs that the hulls' planes separate come back with
-    ``culled = True``.
+    ``culled = True``. With a ``margin``, pairs are culled only when farther
+    apart than it.
     """
     solids = list(solids)
     if ctx is None:
@@ -227,7 +239,7 @@ def check_scene(solids: Sequence[Solid], filtered: Iterable[tuple[str, str]] = (
     hi = np.array([s.world_hull().hi for s in solids])
     order = np.argsort(lo[:, 0])
     out = []
-    pad = ctx.tol.geometric
+    pad = ctx.tol.geometric + margin
     for k, i in enumerate(order):
         for j in order[k + 1:]:
             if lo[j, 0] > hi[i, 0] + pad:
@@ -238,7 +250,7 @@ def check_scene(solids: Sequence[Solid], filtered: Iterable[tuple[str, str]] = (
             if np.any(hi[i] < lo[j] - pad) or np.any(hi[j] < lo[i] - pad):
                 continue
             x, y = (a, b) if a.name < b.name else (b, a)
-            out.append(check_solids(x, y, ctx, first_only=first_only))
+            out.append(check_solids(x, y, ctx, first_only=first_only, margin=margin))
     return sorted(out, key=lambda r: (r.a, r.b))
 
 

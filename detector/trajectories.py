@@ -33,16 +33,19 @@ link's world hulls once per step, whatever the number of pairs it is in.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from entities import GeometryError, Solid, Transform
 
 from .core import Context
+from .distance import annotate
 from .gjk import gjk_bounds
 from .solids import SolidPairResult, check_solids
 
-__all__ = ["clearance", "moving_bodies", "plan_frames", "step_pose"]
+__all__ = ["Segment", "certify_motion", "clearance", "moving_bodies", "plan_frames",
+           "step_pose"]
 
 Progress = Callable[[Iterable[int]], Iterable[int]]
 
@@ -67,7 +70,8 @@ def moving_bodies(world: Mapping[str, np.ndarray], atol: float = 0.0) -> list[st
 def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
                 filtered: Iterable[frozenset[str]], ctx: Context,
                 progress: Progress | None = None,
-                first_only: bool = False) -> list[list[SolidPairResult]]:
+                first_only: bool = False,
+                margin: float | None = None) -> list[list[SolidPairResult]]:
     """Decide every unfiltered pair of solids at every step of a trajectory.
 
     Parameters
@@ -89,6 +93,10 @@ def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
         Wraps the iterable of step indices (e.g. ``tqdm``).
     first_only : bool
         Verdicts only (stop at the first interfering entity pair).
+    margin : float, optional
+        Safety margin: pairs within it are listed with their exact distance
+        and witness points, free ones closer than it marked ``near``
+        (:func:`detector.distance.annotate`).
 
     Returns
     -------
@@ -128,12 +136,16 @@ def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
         lo, hi = np.array([h.lo for h in hulls]), np.array([h.hi for h in hulls])
         ia = np.array([index[a] for a, _ in pair_list], dtype=int)
         ib = np.array([index[b] for _, b in pair_list], dtype=int)
-        near = np.all((lo[ia] <= hi[ib] + pad) & (lo[ib] <= hi[ia] + pad), axis=1)
+        reach = pad + (margin or 0.0)
+        near = np.all((lo[ia] <= hi[ib] + reach) & (lo[ib] <= hi[ia] + reach), axis=1)
         res = []
         for k in np.flatnonzero(near):
             a, b = pair_list[k]
-            r = check_solids(posed[a], posed[b], ctx, first_only=first_only)
+            r = check_solids(posed[a], posed[b], ctx, first_only=first_only,
+                             margin=margin or 0.0)
             if not r.culled:
+                if margin is not None:
+                    annotate(r, posed[a], posed[b], ctx, margin)
                 res.append(r)
         return res
 
@@ -177,3 +189,161 @@ def clearance(a: Solid, b: Solid, pose_a: Transform | None = None,
             break                        # no progress
         lower, upper = nl, nu
     return float(lower), float(upper)
+
+
+@dataclass
+class Segment:
+    """The motion between two steps, certified by conservative advancement.
+
+    Attributes
+    ----------
+    t0, t1 : float
+        The steps' times.
+    certified : bool
+        Every unfiltered pair is proven apart over the whole segment (from
+        certified lower bounds on the distance and bounds on the motion).
+    first_collision : float or None
+        The first time found inside the segment at which a pair collides,
+        to the time resolution (an earlier sample was free, and the part of
+        the segment before it is certified or below the resolution).
+    pairs : list of (str, str)
+        The pairs that collide at ``first_collision``, or that could not be
+        proven apart down to the resolution.
+    samples : int
+        Intermediate configurations the search evaluated.
+    """
+
+    t0: float
+    t1: float
+    certified: bool
+    first_collision: float | None = None
+    pairs: list[tuple[str, str]] = field(default_factory=list)
+    samples: int = 0
+
+
+def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
+                   filtered: Iterable[frozenset[str]], ctx: Context,
+                   resolution: float | None = None,
+                   progress: Progress | None = None) -> list[Segment]:
+    """Certify the motion between consecutive steps (``cadlink plan --continuous``).
+
+    For a pair of solids and a segment of joint space, the points of one
+    move relative to the other by at most ``M = sum(c_i |Δq_i|)`` over the
+    joints on one body's chain but not the other's (:meth:`Kinematics.reach`
+    of its hull's vertices); with certified lower bounds ``d0, d1`` on the
+    pair's distance at the two ends, the distance stays above
+    ``(d0 + d1 - M) / 2 > 0`` over the whole segment when ``d0 + d1 > M``
+    (the distance is 1-Lipschitz in the motion). Bounds come from the hulls
+    first (:mod:`entities.hull`) and from :func:`detector.distance.solid_distance`
+    when the hulls are too close. A segment not proven so is split in two at
+    its middle configuration (checked exactly), recursively, down to
+    ``resolution`` in time (default: the shortest step / 16); the first
+    colliding sample found is the segment's first collision.
+    """
+    from .distance import _hull_gap, solid_distance
+
+    n = len(times)
+    if n < 2:
+        return []
+    Q = np.asarray(q, dtype=float).reshape(n, kin.dof)
+    T = np.asarray(times, dtype=float)
+    names = sorted(solids)
+    moving = set(moving_bodies({b: W for b, W in kin.fk(Q).items() if b in solids}))
+    skip = {frozenset(p) for p in filtered} | set(kin.adjacent_pairs())
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+             if frozenset((a, b)) not in skip and (a in moving or b in moving)]
+    if resolution is None:
+        resolution = float(np.min(np.diff(T))) / 16.0
+    coeffs = {b: kin.reach(b, solids[b].hull.vertices) for b in moving}
+    tol = ctx.tol.geometric
+    cache: dict[float, dict[str, Solid]] = {}
+    bounds: dict[tuple[float, str, str], tuple[float, bool, bool]] = {}
+
+    def posed(t: float, qt: np.ndarray) -> dict[str, Solid]:
+        if t not in cache:
+            world = kin.fk(qt)
+            cache[t] = {nm: solids[nm].posed(world[nm]) if nm in moving else solids[nm]
+                        for nm in names}
+        return cache[t]
+
+    def motion(a: str, b: str, dq: np.ndarray) -> float:
+        """How much the pair's relative placement can change: joints on both
+        bodies' chains move them together and do not count."""
+        ca, cb = dict(coeffs.get(a, ())), dict(coeffs.get(b, ()))
+        return float(sum(c * abs(dq[i]) for i, c in ca.items() if i not in cb)
+                     + sum(c * abs(dq[i]) for i, c in cb.items() if i not in ca))
+
+    def lower(t: float, qt: np.ndarray, a: str, b: str, need: float) -> tuple[float, bool]:
+        """A lower bound on the pair's distance at t (0 when colliding) and
+        whether it is certified: the hulls' gap when it reaches ``need``, else
+        :func:`solid_distance`'s certified ``lower`` (its exact distance,
+        uncertified, when the branch and bound could not certify)."""
+        key = (t, a, b)
+        hit = bounds.get(key)
+        if hit is not None and (hit[2] or hit[0] >= need):
+            return hit[0], hit[1]
+        p = posed(t, qt)
+        gap = _hull_gap(p[a].world_hull(), p[b].world_hull())
+        if gap >= need:
+            bounds[key] = (gap, True, False)
+            return gap, True
+        r = solid_distance(p[a], p[b], ctx)
+        ok = r.certified or r.colliding
+        bounds[key] = (r.lower if ok else r.distance, ok, True)
+        return bounds[key][0], ok
+
+    def search(t0, t1, q0, q1, todo, seg: Segment):
+        """The first colliding time in (t0, t1] or None; updates ``seg``."""
+        dq = q1 - q0
+        pending = []
+        for a, b in todo:
+            need = motion(a, b, dq) + 2 * tol
+            d0, c0 = lower(t0, q0, a, b, need)
+            d1, c1 = lower(t1, q1, a, b, need)
+            if d0 + d1 > need and d0 > tol and d1 > tol:
+                if not (c0 and c1) and (a, b) not in seg.pairs:
+                    seg.certified = False
+                    seg.pairs.append((a, b))
+                continue
+            pending.append((a, b))
+        if not pending:
+            return None
+        if t1 - t0 <= resolution:
+            p1 = posed(t1, q1)
+            hits = [(a, b) for a, b in pending
+                    if check_solids(p1[a], p1[b], ctx, first_only=True).colliding]
+            if hits:
+                seg.pairs = sorted(set(hits))
+                return t1
+            seg.certified = False
+            seg.pairs.extend(p for p in pending if p not in seg.pairs)
+            return None
+        tm, qm = 0.5 * (t0 + t1), 0.5 * (q0 + q1)
+        seg.samples += 1
+        pm = posed(tm, qm)
+        hits = [(a, b) for a, b in pending if check_solids(pm[a], pm[b], ctx,
+                                                          first_only=True).colliding]
+        first = search(t0, tm, q0, qm, pending, seg)
+        if first is not None:
+            return first
+        if hits:
+            seg.pairs = sorted(set(hits))
+            return tm
+        return search(tm, t1, qm, q1, pending, seg)
+
+    out = []
+    steps: Iterable[int] = range(n - 1)
+    if progress is not None:
+        steps = progress(steps)
+    for k in steps:
+        seg = Segment(float(T[k]), float(T[k + 1]), True)
+        p0 = posed(T[k], Q[k])
+        free = [(a, b) for a, b in pairs
+                if not check_solids(p0[a], p0[b], ctx, first_only=True).colliding]
+        first = search(T[k], T[k + 1], Q[k], Q[k + 1], free, seg)
+        if first is not None:
+            seg.first_collision = float(first)
+            seg.certified = False
+        out.append(seg)
+        cache.pop(T[k], None)
+    return out

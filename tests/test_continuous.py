@@ -1,0 +1,134 @@
+"""Continuous checking (``cadlink plan --continuous``): a thin plate that a
+coarse trajectory steps over is caught between the steps, at the contact
+time known in closed form; free motion is certified; and the motion bound
+of :meth:`Kinematics.reach` really bounds how far link points move."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
+
+from cadlink.cli import main
+from cadlink.plan import joint_specs, plan
+from cadlink.scene import load_scene
+from cadlink.trajectory import load_trajectory
+from cadlink.usd import author_solid
+from detector.kinematics import Kinematics
+from entities import Transform, box_solid
+
+R_LINK = 0.05                   # link: cylinder of radius R_LINK, length 1 along x
+PHI = 60.0                      # the plate lies along the ray at PHI degrees
+RHO0, RHO1, W = 0.6, 0.9, 0.004   # radial extent and thickness of the plate
+SPEED = 10.0                    # degrees per time unit
+SWEEP = "time,J1\n0,0\n9,90\n"  # two waypoints, both clear of the plate
+
+# The link's axis at angle θ first touches the plate at its near vertical edge
+# C = RHO0 u(PHI) + (W/2) n (n: the normal towards smaller angles); the edge's
+# distance to the axis, RHO0 sin(x) - (W/2) cos(x) with x = PHI - θ, equals
+# R_LINK when x = asin(R_LINK / hypot(RHO0, W/2)) + atan2(W/2, RHO0).
+X_HIT = math.asin(R_LINK / math.hypot(RHO0, W / 2)) + math.atan2(W / 2, RHO0)
+T_HIT = (PHI - math.degrees(X_HIT)) / SPEED
+
+
+def write_cell(path):
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.Xform.Define(stage, "/World")
+    UsdGeom.Cube.Define(stage, "/World/Base").CreateSizeAttr(0.2)
+    c = UsdGeom.Cylinder.Define(stage, "/World/Link")
+    c.CreateRadiusAttr(R_LINK)
+    c.CreateHeightAttr(1.0)
+    c.CreateAxisAttr("X")
+    c.AddTranslateOp().Set(Gf.Vec3d(0.5, 0, 0))
+    phi = math.radians(PHI)
+    mid = 0.5 * (RHO0 + RHO1)
+    pose = Transform.from_rotvec([0, 0, phi], [mid * math.cos(phi), mid * math.sin(phi), 0])
+    author_solid(stage, box_solid("/World/Plate", [RHO1 - RHO0, W, 0.2], pose=pose))
+    j = UsdPhysics.RevoluteJoint.Define(stage, "/World/J1")
+    j.CreateBody0Rel().SetTargets([Sdf.Path("/World/Base")])
+    j.CreateBody1Rel().SetTargets([Sdf.Path("/World/Link")])
+    j.CreateLocalPos0Attr(Gf.Vec3f(0, 0, 0))
+    j.CreateLocalPos1Attr(Gf.Vec3f(-0.5, 0, 0))
+    j.CreateAxisAttr("Z")
+    j.CreateLowerLimitAttr(-170.0)
+    j.CreateUpperLimitAttr(170.0)
+    stage.GetRootLayer().Save()
+    return path
+
+
+@pytest.fixture(scope="module")
+def cell(tmp_path_factory):
+    d = tmp_path_factory.mktemp("plate")
+    path = write_cell(d / "cell.usda")
+    (d / "cell.csv").write_text(SWEEP)
+    return path
+
+
+def _run(cell, csv, **kw):
+    scene = load_scene(str(cell))
+    kin = Kinematics.from_scene(scene)
+    p = cell.parent / "t.csv"
+    p.write_text(csv)
+    return plan(scene, load_trajectory(p, joint_specs(kin)), kin, progress=False, **kw)
+
+
+def test_coarse_steps_miss_the_plate(cell):
+    run = _run(cell, SWEEP)
+    assert not run.colliding and run.segments is None
+
+
+@pytest.mark.parametrize("resolution", [0.05, 0.01])
+def test_continuous_finds_the_first_contact(cell, resolution):
+    run = _run(cell, SWEEP, continuous=True, resolution=resolution)
+    assert run.colliding
+    (seg,) = run.segments
+    assert not seg.certified
+    assert seg.pairs == [("/World/Link", "/World/Plate")]
+    # the first colliding sample comes after the contact, within the resolution
+    assert T_HIT <= seg.first_collision <= T_HIT + resolution + 1e-9
+    assert run.first_contact_time == seg.first_collision
+
+
+def test_free_motion_is_certified(cell):
+    run = _run(cell, "time,J1\n0,0\n1,-30\n2,-60\n", continuous=True)
+    assert not run.colliding
+    assert [s.certified for s in run.segments] == [True, True]
+    assert all(s.first_collision is None for s in run.segments)
+
+
+def test_reach_bounds_the_motion_of_link_points(cell):
+    """Points of the link move at most sum(c |Δq|) between two configurations."""
+    scene = load_scene(str(cell))
+    kin = Kinematics.from_scene(scene)
+    link = next(s.solid for s in scene.solids if s.path == "/World/Link")
+    pts = link.hull.vertices
+    coeffs = kin.reach("/World/Link", pts)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q0, q1 = rng.uniform(-170, 170, (2, 1))
+        bound = sum(c * abs(q1[i] - q0[i]) for i, c in coeffs)
+        for s in np.linspace(0, 1, 11):
+            q = q0 + s * (q1 - q0)
+            m0 = kin.fk(q0)["/World/Link"].as_matrix()
+            m = kin.fk(q)["/World/Link"].as_matrix()
+            moved = np.linalg.norm(pts @ m[:3, :3].T + m[:3, 3] - (pts @ m0[:3, :3].T
+                                                                     + m0[:3, 3]), axis=1)
+            assert moved.max() <= bound * s + 1e-12
+
+
+def test_cli_continuous_json(cell, tmp_path):
+    out = tmp_path / "plan.json"
+    code = main(["plan", str(cell), "--continuous", "--resolution", "0.02", "--no-progress",
+                 "--json", str(out)])
+    assert code == 1
+    rep = json.loads(out.read_text())
+    cont = rep["plan"]["continuous"]
+    assert cont["segments"] == 1 and cont["with_collision"] == 1
+    assert T_HIT <= cont["first_contact_time"] <= T_HIT + 0.02 + 1e-9
+    seg = rep["frames"][0]["segment"]
+    assert seg["certified"] is False and seg["to"] == 9.0
+    assert "segment" not in rep["frames"][-1]
+    # without --continuous the same program passes: the plate is stepped over
+    assert main(["plan", str(cell), "--no-progress"]) == 0
