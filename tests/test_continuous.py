@@ -132,3 +132,14 @@ def test_cli_continuous_json(cell, tmp_path):
     assert "segment" not in rep["frames"][-1]
     # without --continuous the same program passes: the plate is stepped over
     assert main(["plan", str(cell), "--no-progress"]) == 0
+
+
+def test_plan_margin_gives_exact_step_distances(cell):
+    """At θ = 90° the link is past the plate: its distance to the plate's
+    near edge is RHO0 sin(30°) - (W/2) cos(30°) - R_LINK (closed form)."""
+    run = _run(cell, SWEEP, margin=0.3)
+    want = RHO0 * math.sin(math.radians(30)) - W / 2 * math.cos(math.radians(30)) - R_LINK
+    (call,) = [c for c in run.closest if c.b == "/World/Plate"]
+    assert call.time == 9.0 and call.clearance == pytest.approx(want, abs=1e-9)
+    (pair,) = [p for p in run.frames[1].pairs if p.b == "/World/Plate"]
+    assert pair.near and pair.distance == pytest.approx(want, abs=1e-9)
