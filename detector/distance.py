@@ -28,10 +28,11 @@ per entity pair and certified by bounds:
    ``rel`` of the solids' size (the true distance always lies in
    ``[lower, distance]``).
 
-Two convex solids (native primitives) are decided by GJK on their exact
-support mappings first (certified bounds, witnesses from its final simplex);
-only when GJK's bounds stay wider than the accuracy do they take the general
-path, whose ``lower`` GJK's bounds then tighten.
+Two convex solids (native primitives) also get GJK's certified bounds on
+their exact support mappings (:func:`detector.trajectories.clearance`),
+which tighten ``lower``. (GJK alone would be faster, but its witness points
+are only as accurate as the square root of its bounds' gap on curved
+surfaces; the Newton-refined ones are exact.)
 """
 
 from __future__ import annotations
@@ -419,15 +420,6 @@ def solid_distance(a: Solid, b: Solid, ctx: Context | None = None,
     wa, wb = a.world_hull(), b.world_hull()
     size = float(max(np.max(wa.hi - wa.lo), np.max(wb.hi - wb.lo)))
     eps = rel * size
-    if a.convex is not None and b.convex is not None:
-        # GJK on the exact support mappings: certified bounds and witnesses
-        from .gjk import _closest, gjk_bounds
-
-        lo, up, xa, W = gjk_bounds(a, a.pose, b, b.pose, 0.0, iterations=256)
-        if up - lo <= min(eps, 1e-10 * size):      # exact, not only certified
-            _, v = _closest(W)
-            return DistanceResult(a.name, b.name, float(up), float(min(lo, up)),
-                                  np.vstack([xa, xa - v]), False, False, None, True)
     ents_a = [(e, PosedEntity(e, a.pose, a.holes(e)), h)
               for e, h in zip(a.positives, a.entity_hulls(), strict=True)]
     ents_b = [(e, PosedEntity(e, b.pose, b.holes(e)), h)

@@ -233,10 +233,12 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     of its hull's vertices); with certified lower bounds ``d0, d1`` on the
     pair's distance at the two ends, the distance stays above
     ``(d0 + d1 - M) / 2 > 0`` over the whole segment when ``d0 + d1 > M``
-    (the distance is 1-Lipschitz in the motion). Bounds come from the hulls
-    first (:mod:`entities.hull`) and from :func:`detector.distance.solid_distance`
-    when the hulls are too close. A segment not proven so is split in two at
-    its middle configuration (checked exactly), recursively, down to
+    (the distance is 1-Lipschitz in the motion). Bounds come from the solids'
+    hulls first, then the least gap between their entities' hulls
+    (:mod:`entities.hull`), and from :func:`detector.distance.solid_distance`
+    (its certified lower bound) when the hulls are too close. A segment not
+    proven so is split in two at its middle configuration (checked
+    exactly), recursively, down to
     ``resolution`` in time (default: the shortest step / 16); the first
     colliding sample found is the segment's first collision.
     """
@@ -284,6 +286,12 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
             return hit[0], hit[1]
         p = posed(t, qt)
         gap = _hull_gap(p[a].world_hull(), p[b].world_hull())
+        if gap < need and p[a].convex is not None and p[b].convex is not None:
+            gap = max(gap, clearance(p[a], p[b])[0])      # GJK: certified, fast
+        elif gap < need:
+            # the entities' own hulls, pairwise: tighter, still cheap
+            gap = max(gap, min(_hull_gap(ha, hb) for ha in p[a].entity_hulls()
+                               for hb in p[b].entity_hulls()))
         if gap >= need:
             bounds[key] = (gap, True, False)
             return gap, True
