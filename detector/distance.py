@@ -50,7 +50,7 @@ from .newton import closest_pair
 from .solids import check_solids, context_for
 from .subdivision import paired_extent, split
 
-__all__ = ["DistanceResult", "annotate", "distances", "solid_distance"]
+__all__ = ["DistanceResult", "annotate", "distance_lower", "distances", "solid_distance"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -367,15 +367,16 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
     for level in range(_LEVELS):
         la, ha = sa.box(ra, wa)
         lb, hb = sb.box(rb, wb)
-        gap = np.linalg.norm(np.maximum(0.0, np.maximum(lb[PJ] - ha[PI], la[PI] - hb[PJ])),
-                             axis=1)
-        d = 0.5 * (lb[PJ] + hb[PJ]) - 0.5 * (la[PI] + ha[PI])
+        L = np.linalg.norm(np.maximum(0.0, np.maximum(lb[PJ] - ha[PI], la[PI] - hb[PJ])),
+                           axis=1)
+        # the exact extents along the centre line, only where the boxes fail
+        k = np.flatnonzero(L < upper - eps)
+        d = 0.5 * (lb[PJ[k]] + hb[PJ[k]]) - 0.5 * (la[PI[k]] + ha[PI[k]])
         n = np.linalg.norm(d, axis=1, keepdims=True)
         d = np.where(n > 0, d / np.where(n > 0, n, 1.0), [0.0, 0.0, 1.0])
-        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra[PI])
-        lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb[PJ])
-        sep = (lo_b + d @ wb.translation) - (hi_a + d @ wa.translation)
-        L = np.maximum(gap, sep)
+        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra[PI[k]])
+        lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb[PJ[k]])
+        L[k] = np.maximum(L[k], (lo_b + d @ wb.translation) - (hi_a + d @ wa.translation))
         keep = L < upper - eps
         if not keep.any():
             return upper
@@ -455,6 +456,25 @@ def solid_distance(a: Solid, b: Solid, ctx: Context | None = None,
     return DistanceResult(a.name, b.name, float(dist), float(max(lower, 0.0)),
                           np.vstack([xa, xb]), False, False, names,
                           bool(dist - lower <= eps + ctx.tol.geometric))
+
+
+def distance_lower(a: Solid, b: Solid, target: float, ctx: Context) -> float:
+    """A certified lower bound on the distance of two posed solids, aimed at
+    ``target``: it is at least ``target`` whenever the branch and bound can
+    prove the solids that far apart (0 when they collide). Cheaper than
+    :func:`solid_distance` — no value, no witnesses — for proofs such as
+    conservative advancement."""
+    if check_solids(a, b, ctx, first_only=True).colliding:
+        return 0.0
+    out = np.inf
+    for e1, h1 in zip(a.positives, a.entity_hulls(), strict=True):
+        for e2, h2 in zip(b.positives, b.entity_hulls(), strict=True):
+            gap = _hull_gap(h1, h2)
+            if gap < target:
+                gap = _lower(PosedEntity(e1, a.pose, a.holes(e1)),
+                             PosedEntity(e2, b.pose, b.holes(e2)), target, 0.0)
+            out = min(out, gap)
+    return float(out)
 
 
 def distances(a: Solid, b: Solid, poses_a: Sequence[Transform], poses_b: Sequence[Transform],

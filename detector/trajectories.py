@@ -233,16 +233,17 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     of its hull's vertices); with certified lower bounds ``d0, d1`` on the
     pair's distance at the two ends, the distance stays above
     ``(d0 + d1 - M) / 2 > 0`` over the whole segment when ``d0 + d1 > M``
-    (the distance is 1-Lipschitz in the motion). Bounds come from the solids'
-    hulls first, then the least gap between their entities' hulls
-    (:mod:`entities.hull`), and from :func:`detector.distance.solid_distance`
-    (its certified lower bound) when the hulls are too close. A segment not
+    (the distance is 1-Lipschitz in the motion). Every bound is certified:
+    the solids' hulls first, GJK for two convex solids, then the least gap
+    between their entities' hulls (:mod:`entities.hull`), then the branch
+    and bound of :func:`detector.distance.distance_lower`, aimed at the
+    bound needed. A segment not
     proven so is split in two at its middle configuration (checked
     exactly), recursively, down to
     ``resolution`` in time (default: the shortest step / 16); the first
     colliding sample found is the segment's first collision.
     """
-    from .distance import _hull_gap, solid_distance
+    from .distance import _hull_gap, distance_lower
 
     n = len(times)
     if n < 2:
@@ -259,7 +260,7 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     coeffs = {b: kin.reach(b, solids[b].hull.vertices) for b in moving}
     tol = ctx.tol.geometric
     cache: dict[float, dict[str, Solid]] = {}
-    bounds: dict[tuple[float, str, str], tuple[float, bool, bool]] = {}
+    bounds: dict[tuple[float, str, str], float] = {}
 
     def posed(t: float, qt: np.ndarray) -> dict[str, Solid]:
         if t not in cache:
@@ -275,30 +276,22 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
         return float(sum(c * abs(dq[i]) for i, c in ca.items() if i not in cb)
                      + sum(c * abs(dq[i]) for i, c in cb.items() if i not in ca))
 
-    def lower(t: float, qt: np.ndarray, a: str, b: str, need: float) -> tuple[float, bool]:
-        """A lower bound on the pair's distance at t (0 when colliding) and
-        whether it is certified: the hulls' gap when it reaches ``need``, else
-        :func:`solid_distance`'s certified ``lower`` (its exact distance,
-        uncertified, when the branch and bound could not certify)."""
+    def lower(t: float, qt: np.ndarray, a: str, b: str, target: float) -> float:
+        """A certified lower bound on the pair's distance at t (0 when
+        colliding), at least ``target`` when provable: the hulls' gap, GJK's
+        bound for two convex solids, the least gap between their entities'
+        hulls, then the branch and bound of :func:`distance_lower`."""
         key = (t, a, b)
-        hit = bounds.get(key)
-        if hit is not None and (hit[2] or hit[0] >= need):
-            return hit[0], hit[1]
+        if bounds.get(key, -1.0) >= target:
+            return bounds[key]
         p = posed(t, qt)
         gap = _hull_gap(p[a].world_hull(), p[b].world_hull())
-        if gap < need and p[a].convex is not None and p[b].convex is not None:
+        if gap < target and p[a].convex is not None and p[b].convex is not None:
             gap = max(gap, clearance(p[a], p[b])[0])      # GJK: certified, fast
-        elif gap < need:
-            # the entities' own hulls, pairwise: tighter, still cheap
-            gap = max(gap, min(_hull_gap(ha, hb) for ha in p[a].entity_hulls()
-                               for hb in p[b].entity_hulls()))
-        if gap >= need:
-            bounds[key] = (gap, True, False)
-            return gap, True
-        r = solid_distance(p[a], p[b], ctx)
-        ok = r.certified or r.colliding
-        bounds[key] = (r.lower if ok else r.distance, ok, True)
-        return bounds[key][0], ok
+        elif gap < target:
+            gap = max(gap, distance_lower(p[a], p[b], target, ctx))
+        bounds[key] = max(gap, bounds.get(key, 0.0))
+        return bounds[key]
 
     def search(t0, t1, q0, q1, todo, seg: Segment):
         """The first colliding time in (t0, t1] or None; updates ``seg``."""
@@ -306,12 +299,11 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
         pending = []
         for a, b in todo:
             need = motion(a, b, dq) + 2 * tol
-            d0, c0 = lower(t0, q0, a, b, need)
-            d1, c1 = lower(t1, q1, a, b, need)
+            # (d0 + d1 - need) / 2 > 0 bounds the distance over the segment
+            target = 0.5 * need + tol
+            d0 = lower(t0, q0, a, b, target)
+            d1 = lower(t1, q1, a, b, target) if d0 > tol else 0.0
             if d0 + d1 > need and d0 > tol and d1 > tol:
-                if not (c0 and c1) and (a, b) not in seg.pairs:
-                    seg.certified = False
-                    seg.pairs.append((a, b))
                 continue
             pending.append((a, b))
         if not pending:
