@@ -50,25 +50,15 @@ def overlapping_pairs(lo_a, hi_a, lo_b, hi_b, pad: float, limit: int = 4_000_000
 def paired_extent(surface: Surface, directions: np.ndarray, rects: np.ndarray,
                   chunk: int = 48) -> tuple[np.ndarray, np.ndarray]:
     """Exact bounds ``(n,)`` of ``d_i . x`` over rectangle i, for paired rows
-    ``directions (n, 3)`` and ``rects (n, 4)``.
-
-    :meth:`Surface.extent` bounds every direction over every rectangle; the
-    diagonal is taken in blocks so that the work stays linear in ``n``, and a
-    single shared direction (planes, a constant normal) takes one call.
-    """
+    ``directions (n, 3)`` and ``rects (n, 4)`` (:meth:`Surface.paired_extent`;
+    a single shared direction — planes, a constant normal — takes one call)."""
     n = len(rects)
-    lo, hi = np.empty(n), np.empty(n)
     if n == 0:
-        return lo, hi
+        return np.empty(0), np.empty(0)
     if np.all(directions == directions[0]):
         elo, ehi = surface.extent(directions[:1], rects)
         return elo[:, 0], ehi[:, 0]
-    for s in range(0, n, chunk):
-        e = min(n, s + chunk)
-        elo, ehi = surface.extent(directions[s:e], rects[s:e])
-        k = np.arange(e - s)
-        lo[s:e], hi[s:e] = elo[k, k], ehi[k, k]
-    return lo, hi
+    return surface.paired_extent(directions, rects, chunk)
 
 
 def centre_normals(surface: Surface, world: Transform, rects: np.ndarray) -> np.ndarray:

@@ -54,6 +54,13 @@ class Plane(Surface):
         av = d[None, :, 1] * r[:, 2:4, None]
         return au.min(1) + av.min(1), au.max(1) + av.max(1)
 
+    def paired_extent(self, directions, rects, chunk: int = 0):
+        d = np.asarray(directions, dtype=float)
+        r = np.asarray(rects, dtype=float)
+        au = d[:, 0, None] * r[:, 0:2]                 # (n, 2)
+        av = d[:, 1, None] * r[:, 2:4]
+        return au.min(1) + av.min(1), au.max(1) + av.max(1)
+
     def _key(self):
         return ()
 
@@ -79,6 +86,17 @@ class _Axisymmetric(Surface):
         dz = d[None, :, 2]
         lo1, hi1 = self._profile_range(cmin, dz, s0, s1)
         lo2, hi2 = self._profile_range(cmax, dz, s0, s1)
+        return np.minimum(lo1, lo2), np.maximum(hi1, hi2)
+
+    def paired_extent(self, directions, rects, chunk: int = 0):
+        # the same formulas row by row: every step is elementwise
+        d = np.asarray(directions, dtype=float)
+        r = np.asarray(rects, dtype=float)
+        a = 2 * self._angle
+        s = 2 - a
+        cmin, cmax = trig_range(d[:, 0], d[:, 1], r[:, a], r[:, a + 1])
+        lo1, hi1 = self._profile_range(cmin, d[:, 2], r[:, s], r[:, s + 1])
+        lo2, hi2 = self._profile_range(cmax, d[:, 2], r[:, s], r[:, s + 1])
         return np.minimum(lo1, lo2), np.maximum(hi1, hi2)
 
     @abstractmethod

@@ -172,6 +172,22 @@ class Surface(ABC):
             exact extrema for analytic surfaces, never smaller than the truth.
         """
 
+    def paired_extent(self, directions, rects, chunk: int = 48) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds ``(n,)`` of ``d_i . x`` over rectangle i, for paired rows
+        ``directions (n, 3)`` and ``rects (n, 4)`` (the diagonal of
+        :meth:`extent`). This generic version takes the diagonal in blocks;
+        surfaces whose extents are elementwise override it."""
+        d = np.asarray(directions, dtype=float)
+        r = as_rects(rects)
+        n = len(r)
+        lo, hi = np.empty(n), np.empty(n)
+        for s in range(0, n, chunk):
+            e = min(n, s + chunk)
+            elo, ehi = self.extent(d[s:e], r[s:e])
+            k = np.arange(e - s)
+            lo[s:e], hi[s:e] = elo[k, k], ehi[k, k]
+        return lo, hi
+
     def box(self, rects, transform=None) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned boxes ``(n, 3)`` of the image of each rectangle.
 

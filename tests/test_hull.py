@@ -95,3 +95,21 @@ def test_tilted_tube_beside_a_block():
         res = check_solids(block, tube, Context())
         assert res.culled is want_culled
         assert res.colliding is (gap < 0)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_paired_extent_is_the_diagonal_of_extent(kind):
+    """Surface.paired_extent (elementwise for the analytic surfaces) equals
+    the diagonal of Surface.extent, bit for bit."""
+    rng = np.random.default_rng(len(kind) + 7)
+    e = make(kind, rng)
+    u0, u1, v0, v1 = e.rect
+    n = 100
+    us = np.sort(rng.uniform(u0, u1, (n, 2)), axis=1)
+    vs = np.sort(rng.uniform(v0, v1, (n, 2)), axis=1)
+    rects, dirs = np.column_stack([us, vs]), rng.normal(size=(n, 3))
+    lo, hi = e.surface.paired_extent(dirs, rects)
+    elo, ehi = e.surface.extent(dirs, rects)
+    k = np.arange(n)
+    np.testing.assert_array_equal(lo, elo[k, k])
+    np.testing.assert_array_equal(hi, ehi[k, k])
