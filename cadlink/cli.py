@@ -516,6 +516,46 @@ def _import_step(args: argparse.Namespace) -> int:
     return 1 if imp.unmapped else 0
 
 
+def _batch(args: argparse.Namespace) -> int:
+    """Many programs at once; exit 2 when a job failed (bad input), else 1 when
+    some job collides, else 0."""
+    import json
+
+    from .batch import load_manifest, run_batch, stderr_bar
+
+    jobs = load_manifest(args.manifest)
+    out_dir = args.out_dir or "."
+    if args.json not in (None, "-"):
+        validate_out_json(args.json, args.manifest)
+    results = run_batch(jobs, out_dir, args.executor, args.workers, args.chunk, args.scheduler,
+                        args.resume, None if args.no_progress else stderr_bar)
+    out = sys.stderr if args.json == "-" else sys.stdout
+    print(f"cadlink {__version__}: batch {args.manifest}: {len(jobs)} jobs, executor "
+          f"{args.executor}", file=out)
+    head = ("job", "status", "frames", "first collision", "colliding pairs")
+    rows = [(r.job.name, r.status, str(r.frames),
+             _fmt_time(r.first_collision_time) if r.first_collision_time is not None else "-",
+             str(len(r.colliding_pairs))) for r in results]
+    w = [max(len(x[i]) for x in [*rows, head]) for i in range(5)]
+    for r in (head, *rows):
+        print("  " + "  ".join(x.ljust(w[i]) if i < 2 else x.rjust(w[i])
+                               for i, x in enumerate(r)), file=out)
+    for r in results:
+        if r.error:
+            print(f"  {r.job.name}: {r.error}", file=out)
+    if args.json is not None:
+        text = json.dumps({"manifest": args.manifest, "executor": args.executor,
+                           "jobs": [r.as_dict() for r in results]}, indent=2) + "\n"
+        if args.json == "-":
+            sys.stdout.write(text)
+        else:
+            _write_atomic(args.json, text)
+            print(f"wrote {args.json}", file=out)
+    if any(r.status == "error" for r in results):
+        return 2
+    return 1 if any(r.colliding_pairs for r in results) else 0
+
+
 def validate_out_json(path: str, source: str) -> None:
     """The JSON report may be written to ``path`` (its folder exists, it is
     not the scene, not a folder)."""
@@ -676,6 +716,29 @@ def build_parser() -> argparse.ArgumentParser:
                     help="metres: largest deviation of approximated curves and of the "
                          "tessellation (default 1e-4)")
     st.set_defaults(func=_import_step)
+    b = sub.add_parser(
+        "batch", help="check many robot programs (a manifest) on a process pool or a Dask "
+                      "cluster",
+        description="Run the jobs of a manifest (CSV: scene,trajectory[,dt][,margin][,name]; "
+                    "or TOML [[job]] tables) as cadlink plan would, split into chunks of "
+                    "frames over a process pool or a Dask cluster; each job's report and "
+                    "layer go to --out-dir. Exit status 0: no collision; 1: some job "
+                    "collides; 2: bad input (a failed job, or a bad manifest).")
+    b.add_argument("manifest", metavar="MANIFEST", help="the CSV or TOML manifest")
+    b.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local process pool (default) or dask.distributed")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a Dask scheduler (default: a LocalCluster started and stopped here)")
+    b.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all cores)")
+    b.add_argument("--chunk", type=int, default=50, metavar="FRAMES",
+                   help="frames per task (default 50)")
+    b.add_argument("--out-dir", metavar="DIR", help="where the reports and layers go (default .)")
+    b.add_argument("--json", metavar="FILE", help="the batch summary as JSON ('-': stdout)")
+    b.add_argument("--resume", action="store_true",
+                   help="keep the jobs whose report is already in --out-dir")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(func=_batch)
     return parser
 
 

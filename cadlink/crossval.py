@@ -577,6 +577,7 @@ def write_crossval_layer(scene: Scene, run: CrossvalRun, out_path, force: bool =
         colour_gprims,
         finish_layer,
         new_layer,
+        set_sublayer,
         sublayer_path,
         validate_out,
     )
@@ -660,7 +661,9 @@ def write_crossval_layer(scene: Scene, run: CrossvalRun, out_path, force: bool =
             attrs["classes"].Set(Vt.TokenArray(
                 [m.cls for m in p.mesh] if p is not None
                 else ["agree"] * len(run.tolerances)), code)
-    export_atomic(finish_layer(stage, layer, times, rel, transforms), out)
+    finish_layer(stage, times, transforms)
+    del stage
+    export_atomic(set_sublayer(layer, rel), out)
     return out
 
 

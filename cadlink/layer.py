@@ -44,8 +44,8 @@ from .check import CheckRun
 from .scene import Scene
 from .usd import export_atomic
 
-__all__ = ["USD_SUFFIXES", "colour_gprims", "finish_layer", "new_layer", "sublayer_path",
-           "validate_out", "write_layer"]
+__all__ = ["USD_SUFFIXES", "colour_gprims", "finish_layer", "new_layer", "set_sublayer",
+           "sublayer_path", "validate_out", "write_layer"]
 
 USD_SUFFIXES = (".usda", ".usd", ".usdc")
 _RED = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 0.0)])
@@ -155,16 +155,20 @@ def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, colours: dict) 
             pv.Set(colours.get(times[0], _source_color(scene, g, times[0])))
 
 
-def finish_layer(stage: Usd.Stage, layer: Sdf.Layer, times, sublayer: str | None,
-                 transforms=None) -> Sdf.Layer:
-    """Links' transforms, the time range, then the source as the sublayer."""
+def finish_layer(stage: Usd.Stage, times, transforms=None) -> None:
+    """Links' transforms and the time range. The caller then drops its stage
+    and sets the sublayer on the bare layer (:func:`set_sublayer`), so that
+    no stage recomposes against a path relative to an anonymous layer."""
     if transforms:
         _write_transforms(stage, times, transforms)
     codes = [t for t in times if t is not None]
     if len(times) > 1 and codes:
         stage.SetStartTimeCode(min(codes))
         stage.SetEndTimeCode(max(codes))
-    del stage                     # the sublayer is set on the bare layer (not composed here)
+
+
+def set_sublayer(layer: Sdf.Layer, sublayer: str | None) -> Sdf.Layer:
+    """The source as the layer's only sublayer (none for an inline scene)."""
     layer.subLayerPaths = [sublayer] if sublayer else []
     return layer
 
@@ -267,7 +271,9 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
             cnt_attr.Set(Vt.IntArray([len(p) for p in lines]), code)
             wp = np.asarray(r.points, float).reshape(-1, 3) if r else np.zeros((0, 3))
             wit_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in wp]), code)
-    return finish_layer(stage, layer, times, sublayer, transforms)
+    finish_layer(stage, times, transforms)
+    del stage                     # the sublayer is set on the bare layer (not composed here)
+    return set_sublayer(layer, sublayer)
 
 
 def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,

@@ -169,7 +169,8 @@ def _ordered_values(trajectory: Trajectory, kin: Kinematics) -> np.ndarray:
 def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
          tolerance: float | None = None, progress: bool = True,
          closest: bool = True, margin: float | None = None,
-         continuous: bool = False, resolution: float | None = None) -> PlanRun:
+         continuous: bool = False, resolution: float | None = None,
+         results: list | None = None) -> PlanRun:
     """Check a robot program: every step of ``trajectory`` (see the module docs).
 
     Parameters
@@ -192,6 +193,10 @@ def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
     continuous : bool
         Certify the motion between steps too (conservative advancement),
         to the time ``resolution`` (default: the shortest step / 16).
+    results : list, optional
+        The per-step pair results already computed (:func:`step_results`
+        on chunks of the steps, by ``cadlink batch``); the run is assembled
+        from them.
 
     Returns
     -------
@@ -213,7 +218,8 @@ def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
             return tqdm(it, total=len(times), desc="cadlink plan", unit="step",
                         file=sys.stderr, leave=False)
 
-    results = plan_frames(solids, kin, times, Q, skip, ctx, progress=wrap, margin=margin)
+    if results is None:
+        results = plan_frames(solids, kin, times, Q, skip, ctx, progress=wrap, margin=margin)
     world = {b: W for b, W in kin.fk(Q).items() if b in solids} if times else {}
     moving = moving_bodies(world)
     run = PlanRun(scene, rel, ctx.tol.geometric, scale, filtered=filtered, margin=margin,
@@ -236,6 +242,19 @@ def plan(scene: Scene, trajectory: Trajectory, kin: Kinematics,
         run.segments = certify_motion(solids, kin, times, Q, skip, ctx, run.resolution,
                                       progress=seg_wrap)
     return run
+
+
+def step_results(scene: Scene, trajectory: Trajectory, kin: Kinematics, start: int, stop: int,
+                 tolerance: float | None = None, margin: float | None = None) -> list:
+    """The pair results of steps ``start .. stop - 1`` of a program, as
+    :func:`plan` computes them (same context, filters and margin), for
+    splitting a long program into chunks."""
+    ctx, _, _ = _context(scene, tolerance)
+    skip = {frozenset(p) for p in scene.skipped_pairs(kin.adjacent_pairs())}
+    times = [float(t) for t in trajectory.times][start:stop]
+    Q = _ordered_values(trajectory, kin)[start:stop]
+    solids = {s.path: s.solid for s in scene.solids}
+    return plan_frames(solids, kin, times, Q, skip, ctx, margin=margin)
 
 
 def _closest_calls(run: PlanRun, solids, world) -> list[ClosestCall]:

@@ -1,0 +1,385 @@
+"""Batch checking (``cadlink batch``): many robot programs on a process pool
+or a Dask cluster, with the same answers wherever they run.
+
+A manifest lists jobs — a scene, a trajectory, optionally ``dt`` and
+``margin`` (CSV with those columns, or TOML with ``[[job]]`` tables; paths
+relative to the manifest). Each job is split into chunks of steps
+(``chunk`` frames) so that one long program does not leave workers idle;
+a worker loads a job's scene once and keeps it for all the chunks of that
+job it gets (:func:`_chunk`). Chunks are decided exactly as ``cadlink
+plan`` decides steps (:func:`cadlink.plan.step_results`), so the per-frame
+results are identical for any executor and chunk size; the parent puts
+each job's chunks back in order and writes its report and layer
+(:func:`cadlink.plan.plan_report`, :func:`cadlink.layer.write_layer`), each
+whole or not at all.
+
+Executors: ``local`` (a ``concurrent.futures`` process pool; a chunk whose
+worker dies is retried on a fresh pool, up to ``retries`` times) and
+``dask`` (``dask.distributed``: the cluster at ``scheduler``, or a
+LocalCluster of processes started and stopped here; Dask itself retries a
+task whose worker dies). A job whose input is bad is reported with its
+error and the others go on; ``resume`` skips the jobs whose report is
+already in the output folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import sys
+import tomllib
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from entities import CadlinkError, SceneError
+
+__all__ = ["Job", "JobResult", "check_configurations", "load_manifest", "run_batch"]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One robot program of a manifest."""
+
+    name: str
+    scene: str
+    trajectory: str
+    dt: float | None = None
+    margin: float | None = None
+
+
+@dataclass
+class JobResult:
+    """The outcome of one job."""
+
+    job: Job
+    status: str                       # "ok", "error" or "resumed"
+    frames: int = 0
+    first_collision_time: float | None = None
+    colliding_pairs: list[tuple[str, str]] = field(default_factory=list)
+    error: str | None = None
+    report: str | None = None
+    layer: str | None = None
+
+    def as_dict(self) -> dict:
+        return {"name": self.job.name, "scene": self.job.scene,
+                "trajectory": self.job.trajectory, "status": self.status,
+                "frames": self.frames, "first_collision_time": self.first_collision_time,
+                "colliding_pairs": [list(p) for p in self.colliding_pairs],
+                "error": self.error, "report": self.report, "layer": self.layer}
+
+
+# ---------------------------------------------------------------------------
+# manifests
+# ---------------------------------------------------------------------------
+def _number(value, what: str, file: str, row: int) -> float | None:
+    if value in (None, ""):
+        return None
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise SceneError(f"job {row}: {what} must be a number (got {value!r})", file,
+                         attribute=what) from None
+    if not np.isfinite(x) or x <= 0:
+        raise SceneError(f"job {row}: {what} must be > 0 (got {value!r})", file, attribute=what)
+    return x
+
+
+def load_manifest(path: str | os.PathLike) -> list[Job]:
+    """The jobs of a CSV (``scene,trajectory[,dt][,margin][,name]``) or TOML
+    (``[[job]]`` tables with those keys) manifest.
+
+    Raises
+    ------
+    SceneError
+        A missing or malformed manifest (file, job row and column named).
+        Jobs whose files are missing are not errors here: they fail alone.
+    """
+    file = os.fspath(path)
+    if not os.path.isfile(file):
+        raise SceneError("no such file", file)
+    base = Path(file).resolve().parent
+    try:
+        if file.lower().endswith(".toml"):
+            with open(file, "rb") as f:
+                rows = tomllib.load(f).get("job", [])
+            if not isinstance(rows, list):
+                raise SceneError("[[job]] must be an array of tables", file, attribute="job")
+        else:
+            with open(file, newline="") as f:
+                rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, csv.Error) as exc:
+        raise SceneError(f"not a readable manifest ({exc})", file) from None
+    jobs, names = [], set()
+    for i, row in enumerate(rows, start=1):
+        row = {str(k).strip().lower(): (v.strip() if isinstance(v, str) else v)
+               for k, v in row.items() if k is not None}
+        for key in ("scene", "trajectory"):
+            if not row.get(key):
+                raise SceneError(f"job {i}: no {key}", file, attribute=key)
+        name = str(row.get("name") or f"job{i:03d}_{Path(row['scene']).stem}")
+        if name in names:
+            raise SceneError(f"job {i}: the name {name!r} is used twice", file, attribute="name")
+        names.add(name)
+        jobs.append(Job(name, str(base / row["scene"]), str(base / row["trajectory"]),
+                        _number(row.get("dt"), "dt", file, i),
+                        _number(row.get("margin"), "margin", file, i)))
+    if not jobs:
+        raise SceneError("the manifest lists no job", file)
+    return jobs
+
+
+# ---------------------------------------------------------------------------
+# work on a worker
+# ---------------------------------------------------------------------------
+_LOADED: dict = {}          # per worker process: the jobs' scenes, loaded once
+
+
+def _load(job: Job):
+    key = (job.scene, job.trajectory, job.dt)
+    if key not in _LOADED:
+        from detector.kinematics import Kinematics
+
+        from .plan import joint_specs
+        from .scene import load_scene
+        from .trajectory import load_trajectory
+
+        scene = load_scene(job.scene)
+        kin = Kinematics.from_scene(scene)
+        if kin.dof == 0:
+            raise SceneError("the scene has no moving (revolute or prismatic) joint between "
+                             "solids", file=job.scene)
+        _LOADED[key] = (scene, kin, load_trajectory(job.trajectory, joint_specs(kin))
+                        .sample(job.dt))
+    return _LOADED[key]
+
+
+def _chunk(job: Job, start: int, stop: int, kill: str | None = None):
+    """Steps ``start .. stop - 1`` of a job (runs on a worker)."""
+    if kill is not None and not os.path.exists(kill):
+        # fault injection for tests: this worker dies once, mid-batch
+        Path(kill).write_text("killed")
+        os._exit(1)
+    from .plan import step_results
+
+    scene, kin, traj = _load(job)
+    return step_results(scene, traj, kin, start, stop, margin=job.margin)
+
+
+# ---------------------------------------------------------------------------
+# executors
+# ---------------------------------------------------------------------------
+Task = tuple[int, int, int]          # job index, start, stop
+
+
+def _run_local(jobs, tasks: list[Task], workers: int, on_done, retries: int, kill):
+    todo = list(tasks)
+    for _attempt in range(retries + 1):
+        failed = []
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_chunk, jobs[j], a, b, kill): (j, a, b) for j, a, b in todo}
+            for fut in as_completed(futures):
+                task = futures[fut]
+                try:
+                    on_done(task, fut.result())
+                except BrokenProcessPool:
+                    failed.append(task)          # its worker died: retry on a new pool
+                except CadlinkError as exc:
+                    on_done(task, exc)
+        if not failed:
+            return
+        todo, kill = failed, None
+    raise CadlinkError(f"{len(todo)} chunks failed after {retries} retries (workers died)")
+
+
+def _run_dask(jobs, tasks: list[Task], workers: int, scheduler: str | None, on_done,
+              retries: int, kill):
+    try:
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
+    except ImportError:
+        raise CadlinkError("--executor dask needs dask.distributed, an optional extra: "
+                           "pip install 'cadlink[dask]'") from None
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+    client = Client(scheduler if scheduler is not None else cluster)
+    try:
+        futures = {client.submit(_chunk, jobs[j], a, b, kill, pure=False, retries=retries):
+                   (j, a, b) for j, a, b in tasks}
+        for fut in dask_completed(list(futures)):
+            task = futures[fut]
+            try:
+                on_done(task, fut.result())
+            except CadlinkError as exc:
+                on_done(task, exc)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ---------------------------------------------------------------------------
+# the batch
+# ---------------------------------------------------------------------------
+def _steps(job: Job) -> int:
+    """The number of steps of a job (its inputs read and checked here)."""
+    from .scene import load_scene
+
+    key = (job.scene, job.trajectory, job.dt)
+    if key not in _LOADED:
+        load_scene(job.scene)                  # the scene's own errors first
+    return len(_load(job)[2].times)
+
+
+def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "local",
+              workers: int | None = None, chunk: int = 50, scheduler: str | None = None,
+              resume: bool = False, progress: Callable | None = None, retries: int = 2,
+              kill: str | None = None) -> list[JobResult]:
+    """Run every job; each job's report (``<name>.json``) and layer
+    (``<name>.usda``) go to ``out_dir``. Returns one :class:`JobResult` per
+    job, in manifest order.
+
+    Parameters
+    ----------
+    executor : {"local", "dask"}
+    workers : int, optional
+        Processes (default: all cores).
+    chunk : int
+        Steps per task.
+    resume : bool
+        Keep the jobs whose report is already in ``out_dir``.
+    progress : callable, optional
+        ``progress(total)`` returns an object with ``update(n)`` and
+        ``close()`` (a tqdm bar) over all frames of all jobs.
+    kill : str, optional
+        Tests only: the path of a marker file; the first chunk to run
+        without it kills its worker (and writes it).
+    """
+    from .layer import validate_out
+    from .plan import plan, plan_report
+
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise SceneError("no such folder", str(out))
+    if chunk < 1:
+        raise CadlinkError(f"--chunk must be >= 1 (got {chunk})")
+    workers = workers or os.cpu_count() or 1
+    results: list[JobResult] = []
+    tasks: list[Task] = []
+    steps: dict[int, int] = {}
+    for i, job in enumerate(jobs):
+        rep = out / f"{job.name}.json"
+        if resume and rep.is_file():
+            try:
+                data = json.loads(rep.read_text())
+                results.append(JobResult(job, "resumed", len(data["frames"]),
+                                         data["plan"]["first_collision_time"],
+                                         [tuple(p[k] for k in ("a", "b"))
+                                          for p in data["plan"]["colliding_pairs"]],
+                                         report=str(rep), layer=str(out / f"{job.name}.usda")))
+                continue
+            except (OSError, ValueError, KeyError, TypeError):
+                pass                                # unreadable: redo it
+        try:
+            n = _steps(job)
+            validate_out(out / f"{job.name}.usda", job.scene, force=True)
+        except CadlinkError as exc:
+            results.append(JobResult(job, "error", error=str(exc)))
+            continue
+        results.append(JobResult(job, "ok", n))
+        steps[i] = n
+        tasks += [(i, a, min(a + chunk, n)) for a in range(0, n, chunk)]
+    parts: dict[int, dict[int, list]] = {i: {} for i in steps}
+    errors: dict[int, str] = {}
+    bar = progress(sum(steps.values())) if progress is not None else None
+
+    def done(task: Task, value) -> None:
+        j, a, b = task
+        if isinstance(value, Exception):
+            errors[j] = str(value)
+        else:
+            parts[j][a] = value
+        if bar is not None:
+            bar.update(b - a)
+
+    try:
+        if executor == "local":
+            _run_local(jobs, tasks, workers, done, retries, kill)
+        elif executor == "dask":
+            _run_dask(jobs, tasks, workers, scheduler, done, retries, kill)
+        else:
+            raise CadlinkError(f"unknown executor {executor!r} (local or dask)")
+    finally:
+        if bar is not None:
+            bar.close()
+    for r in results:
+        i = jobs.index(r.job)
+        if r.status != "ok":
+            continue
+        if i in errors:
+            r.status, r.error = "error", errors[i]
+            continue
+        scene, kin, traj = _load(r.job)
+        frames = [res for a in sorted(parts[i]) for res in parts[i][a]]
+        run = plan(scene, traj, kin, progress=False, margin=r.job.margin, results=frames)
+        from .cli import _write_atomic
+        from .layer import write_layer
+
+        rep, lay = out / f"{r.job.name}.json", out / f"{r.job.name}.usda"
+        write_layer(scene, run, lay, force=True, transforms=run.link_transforms)
+        _write_atomic(str(rep), json.dumps(plan_report(run, r.job.trajectory), indent=2) + "\n")
+        r.first_collision_time = run.first_collision_time
+        r.colliding_pairs = list(run.colliding_pairs())
+        r.report, r.layer = str(rep), str(lay)
+    return results
+
+
+def check_configurations(scene, kin, q, tolerance: float | None = None,
+                         workers: int = 1) -> np.ndarray:
+    """Whether each configuration of a robot collides: ``q (n, dof)`` joint
+    vectors (``kin.joint_names`` order) -> bool ``(n,)``. The entry point for
+    sampling planners; ``workers > 1`` splits the array over a process pool
+    (same verdicts)."""
+    from detector.trajectories import plan_frames
+
+    from .check import _context
+
+    Q = np.atleast_2d(np.asarray(q, dtype=float))
+    if Q.shape[1] != kin.dof:
+        raise CadlinkError(f"q must have {kin.dof} columns (got {Q.shape[1]})")
+    if workers > 1 and len(Q) > 1:
+        # the workers load the scene from its file (a USD stage does not pickle)
+        parts = np.array_split(Q, workers)
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            outs = list(pool.map(_configurations, [scene.file] * len(parts), parts,
+                                 [tolerance] * len(parts)))
+        return np.concatenate(outs)
+    ctx, _, _ = _context(scene, tolerance)
+    ctx = type(ctx)(ctx.tol, ctx.resolution, curves=False)
+    skip = {frozenset(p) for p in scene.skipped_pairs(kin.adjacent_pairs())}
+    solids = {s.path: s.solid for s in scene.solids}
+    res = plan_frames(solids, kin, list(range(len(Q))), Q, skip, ctx, first_only=True)
+    return np.array([any(p.colliding for p in step) for step in res], dtype=bool)
+
+
+def _configurations(file: str, q: np.ndarray, tolerance: float | None) -> np.ndarray:
+    from detector.kinematics import Kinematics
+
+    from .scene import load_scene
+
+    scene = load_scene(file)
+    return check_configurations(scene, Kinematics.from_scene(scene), q, tolerance)
+
+
+def stderr_bar(total: int):
+    """A progress bar over ``total`` frames on standard error."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="cadlink batch", unit="frame", file=sys.stderr, leave=False)
