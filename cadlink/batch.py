@@ -117,11 +117,20 @@ def load_manifest(path: str | os.PathLike) -> list[Job]:
         raise SceneError(f"not a readable manifest ({exc})", file) from None
     jobs, names = [], set()
     for i, row in enumerate(rows, start=1):
+        if not isinstance(row, dict):
+            raise SceneError(f"job {i}: must be a table of keys (got {type(row).__name__})",
+                             file, attribute="job")
         row = {str(k).strip().lower(): (v.strip() if isinstance(v, str) else v)
                for k, v in row.items() if k is not None}
         for key in ("scene", "trajectory"):
             if not row.get(key):
                 raise SceneError(f"job {i}: no {key}", file, attribute=key)
+            if not isinstance(row[key], str):
+                raise SceneError(f"job {i}: {key} must be a path (got {row[key]!r})", file,
+                                 attribute=key)
+        if row.get("name") is not None and not isinstance(row["name"], str):
+            raise SceneError(f"job {i}: name must be text (got {row['name']!r})", file,
+                             attribute="name")
         name = str(row.get("name") or f"job{i:03d}_{Path(row['scene']).stem}")
         if name in names:
             raise SceneError(f"job {i}: the name {name!r} is used twice", file, attribute="name")
@@ -230,11 +239,6 @@ def _run_dask(jobs, tasks: list[Task], workers: int, scheduler: str | None, on_d
 # ---------------------------------------------------------------------------
 def _steps(job: Job) -> int:
     """The number of steps of a job (its inputs read and checked here)."""
-    from .scene import load_scene
-
-    key = (job.scene, job.trajectory, job.dt)
-    if key not in _LOADED:
-        load_scene(job.scene)                  # the scene's own errors first
     return len(_load(job)[2].times)
 
 
@@ -270,7 +274,11 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
         raise SceneError("no such folder", str(out))
     if chunk < 1:
         raise CadlinkError(f"--chunk must be >= 1 (got {chunk})")
+    if workers is not None and workers < 1:
+        raise CadlinkError(f"--workers must be >= 1 (got {workers})")
     workers = workers or os.cpu_count() or 1
+    # never write over an input: a job's outputs must not be any job's scene
+    inputs = {Path(p).resolve() for j in jobs for p in (j.scene, j.trajectory)}
     results: list[JobResult] = []
     tasks: list[Task] = []
     steps: dict[int, int] = {}
@@ -288,6 +296,11 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
             except (OSError, ValueError, KeyError, TypeError):
                 pass                                # unreadable: redo it
         try:
+            for target in (out / f"{job.name}.usda", out / f"{job.name}.json"):
+                if target.resolve() in inputs:
+                    raise SceneError("the job's output would replace a source file of the "
+                                     "batch, a scene or a trajectory (rename the job or use "
+                                     "another --out-dir)", str(target))
             n = _steps(job)
             validate_out(out / f"{job.name}.usda", job.scene, force=True)
         except CadlinkError as exc:

@@ -1,0 +1,469 @@
+"""``cadlink batch``: many programs on a process pool or a Dask cluster, with the
+same answers as ``cadlink plan`` frame for frame, whatever the executor and the
+chunk size; bad jobs fail alone, dead workers are retried, ``--resume``."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cadlink.batch import Job, check_configurations, load_manifest, run_batch
+from cadlink.cli import main
+from cadlink.plan import joint_specs, plan, plan_report
+from cadlink.scene import load_scene
+from cadlink.trajectory import load_trajectory
+from detector.kinematics import Kinematics
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "samples"
+
+# the bundled cell's program around its collision (t = 8), as three waypoints: a job
+# with a safety margin (exact distances: costly per step) kept short
+SHORT = """time,Joint1,Joint2,Joint3,Joint4,Joint5,Joint6
+6,0.0000,-67.9150,93.7090,-115.7940,-90.0000,0.0000
+8,21.3750,-75.9030,104.7190,-118.8160,-90.0000,0.0000
+10,0.0000,-109.9490,136.6670,-116.7180,-90.0000,0.0000
+"""
+
+MANIFEST = """scene,trajectory,dt,margin,name
+robot_cell.usda,robot_cell.csv,0.5,,fine
+robot_cell.usda,robot_cell.csv,1.0,,coarse
+robot_cell.usda,short.csv,,0.01,near
+"""
+
+MANIFEST_TOML = """[[job]]
+scene = "robot_cell.usda"
+trajectory = "robot_cell.csv"
+dt = 0.5
+name = "fine"
+
+[[job]]
+scene = "robot_cell.usda"
+trajectory = "robot_cell.csv"
+dt = 1.0
+name = "coarse"
+
+[[job]]
+scene = "robot_cell.usda"
+trajectory = "short.csv"
+margin = 0.01
+name = "near"
+"""
+
+
+def _cell(folder: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("robot_cell.usda", "robot_cell.csv"):
+        shutil.copy(SAMPLES / name, folder / name)
+    (folder / "short.csv").write_text(SHORT)
+    (folder / "jobs.csv").write_text(MANIFEST)
+    (folder / "jobs.toml").write_text(MANIFEST_TOML)
+    return folder
+
+
+def _reference(job: Job):
+    """``cadlink plan``'s run and report of a job (serial)."""
+    scene = load_scene(job.scene)
+    kin = Kinematics.from_scene(scene)
+    traj = load_trajectory(job.trajectory, joint_specs(kin)).sample(job.dt)
+    run = plan(scene, traj, kin, progress=False, margin=job.margin)
+    return run, json.loads(json.dumps(plan_report(run, job.trajectory)))
+
+
+@pytest.fixture(scope="module")
+def cell(tmp_path_factory):
+    """The bundled cell in a folder with the manifests, and the serial references."""
+    d = _cell(tmp_path_factory.mktemp("cell"))
+    jobs = load_manifest(d / "jobs.csv")
+    refs = {j.name: _reference(j) for j in jobs}
+    return d, jobs, refs
+
+
+def _out(tmp_path: Path, name: str) -> Path:
+    p = tmp_path / name
+    p.mkdir()
+    return p
+
+
+def _assert_same(results, jobs, refs, out: Path):
+    """Every job ok, its report equal to the serial one (frames and plan section)."""
+    assert [r.job for r in results] == list(jobs)
+    for r in results:
+        assert r.status == "ok", (r.job.name, r.error)
+        run, ref = refs[r.job.name]
+        assert r.frames == len(ref["frames"])
+        assert r.report == str(out / f"{r.job.name}.json")
+        assert Path(r.layer).is_file()
+        got = json.loads(Path(r.report).read_text())
+        assert len(got["frames"]) == len(ref["frames"])
+        for k, (a, b) in enumerate(zip(got["frames"], ref["frames"], strict=True)):
+            assert a == b, f"{r.job.name}: frame {k} (t = {b['time']}) differs"
+        assert got["plan"] == ref["plan"]
+        assert got["summary"] == ref["summary"]
+        assert r.first_collision_time == run.first_collision_time
+        assert r.colliding_pairs == list(run.colliding_pairs())
+
+
+# ---------------------------------------------------------------------------
+# 1. the same answers for every executor and chunk size
+# ---------------------------------------------------------------------------
+def test_references_are_meaningful(cell):
+    """The references exercise what is compared: collisions, several pairs per
+    frame, a margin job with distances."""
+    _, jobs, refs = cell
+    assert [len(refs[j.name][1]["frames"]) for j in jobs] == [21, 11, 3]
+    for j in jobs:
+        run, rep = refs[j.name]
+        assert run.first_collision_time == 8.0
+        assert rep["plan"]["colliding_pairs"]
+        assert sum(len(f["pairs"]) for f in rep["frames"]) > len(rep["frames"])
+    near = refs["near"][1]
+    assert near["plan"]["closest_calls"]
+    assert all(c["clearance"] is not None for c in near["plan"]["closest_calls"])
+
+
+@pytest.mark.parametrize("chunk", [1, 4, 50])
+def test_local_pool_equals_serial_plan(cell, tmp_path, chunk):
+    _, jobs, refs = cell
+    out = _out(tmp_path, "out")
+    results = run_batch(jobs, out, executor="local", workers=2, chunk=chunk)
+    _assert_same(results, jobs, refs, out)
+
+
+def test_dask_local_cluster_equals_serial_plan(cell, tmp_path):
+    pytest.importorskip("dask.distributed")
+    _, jobs, refs = cell
+    out = _out(tmp_path, "out")
+    results = run_batch(jobs, out, executor="dask", workers=2, chunk=3)
+    _assert_same(results, jobs, refs, out)
+
+
+def test_progress_counts_every_frame(cell, tmp_path):
+    _, jobs, refs = cell
+    seen = []
+
+    class Bar:
+        def __init__(self, total):
+            seen.append(("total", total))
+
+        def update(self, n):
+            seen.append(("update", n))
+
+        def close(self):
+            seen.append(("close", None))
+
+    run_batch(jobs[:2], _out(tmp_path, "out"), workers=2, chunk=4, progress=Bar)
+    total = sum(len(refs[j.name][1]["frames"]) for j in jobs[:2])
+    assert seen[0] == ("total", total)
+    assert sum(n for k, n in seen if k == "update") == total
+    assert seen[-1] == ("close", None)
+
+
+def test_cli_batch_exit_status_and_summary(cell, tmp_path, capsys):
+    d, jobs, refs = cell
+    out = _out(tmp_path, "out")
+    summary = tmp_path / "summary.json"
+    code = main(["batch", str(d / "jobs.csv"), "--workers", "2", "--chunk", "5",
+                 "--out-dir", str(out), "--json", str(summary), "--no-progress"])
+    assert code == 1                                   # the jobs collide
+    data = json.loads(summary.read_text())
+    assert [j["name"] for j in data["jobs"]] == [j.name for j in jobs]
+    for j in data["jobs"]:
+        run, ref = refs[j["name"]]
+        assert j["status"] == "ok" and j["error"] is None
+        assert j["frames"] == len(ref["frames"])
+        assert j["first_collision_time"] == run.first_collision_time
+        assert j["colliding_pairs"] == [list(p) for p in run.colliding_pairs()]
+        got = json.loads((out / f"{j['name']}.json").read_text())
+        assert got["frames"] == ref["frames"] and got["plan"] == ref["plan"]
+    text = capsys.readouterr().out
+    assert "fine" in text and "coarse" in text and "near" in text
+
+
+def test_cli_batch_exit_0_without_collision(tmp_path, capsys):
+    d = _cell(tmp_path / "cell")
+    (d / "free.csv").write_text("\n".join(SHORT.splitlines()[:2]) + "\n")   # t = 6 only
+    (d / "free_jobs.csv").write_text("scene,trajectory\nrobot_cell.usda,free.csv\n")
+    out = _out(tmp_path, "out")
+    code = main(["batch", str(d / "free_jobs.csv"), "--workers", "1", "--out-dir", str(out),
+                 "--no-progress"])
+    assert code == 0, capsys.readouterr()
+    rep = json.loads((out / "job001_robot_cell.json").read_text())
+    assert rep["plan"]["first_collision_time"] is None
+
+
+# ---------------------------------------------------------------------------
+# 2. bad jobs fail alone; bad manifests exit 2 with one message
+# ---------------------------------------------------------------------------
+BAD_JOINT = SHORT.replace("Joint6", "Joint9")
+
+
+def test_bad_jobs_fail_alone(cell, tmp_path, capsys):
+    d = _cell(tmp_path / "cell")
+    (d / "bad_joint.csv").write_text(BAD_JOINT)
+    (d / "mixed.csv").write_text(
+        "scene,trajectory,dt,name\n"
+        "robot_cell.usda,robot_cell.csv,1.0,good1\n"
+        "missing_cell.usda,robot_cell.csv,1.0,noscene\n"
+        "robot_cell.usda,bad_joint.csv,,badjoint\n"
+        "robot_cell.usda,robot_cell.csv,0.5,good2\n")
+    jobs = load_manifest(d / "mixed.csv")
+    out = _out(tmp_path, "out")
+    results = run_batch(jobs, out, workers=2, chunk=4)
+    by = {r.job.name: r for r in results}
+    assert [r.job.name for r in results] == ["good1", "noscene", "badjoint", "good2"]
+    assert by["noscene"].status == "error" and "missing_cell.usda" in by["noscene"].error
+    assert by["badjoint"].status == "error"
+    assert "bad_joint.csv" in by["badjoint"].error and "Joint9" in by["badjoint"].error
+    for name in ("noscene", "badjoint"):
+        assert by[name].report is None and not (out / f"{name}.json").exists()
+        assert not (out / f"{name}.usda").exists()
+    refs = cell[2]
+    for name, ref in (("good1", refs["coarse"][1]), ("good2", refs["fine"][1])):
+        r = by[name]
+        assert r.status == "ok" and r.error is None
+        got = json.loads((out / f"{name}.json").read_text())
+        assert got["frames"] == ref["frames"]
+        assert got["plan"] == {**ref["plan"], "trajectory": str(d / "robot_cell.csv")}
+        assert (out / f"{name}.usda").is_file()
+
+    out2 = _out(tmp_path, "out2")
+    code = main(["batch", str(d / "mixed.csv"), "--workers", "2", "--out-dir", str(out2),
+                 "--no-progress"])
+    cap = capsys.readouterr()
+    assert code == 2
+    assert "Traceback" not in cap.err + cap.out
+    assert "missing_cell.usda" in cap.out and "bad_joint.csv" in cap.out
+    assert (out2 / "good1.json").is_file() and (out2 / "good2.json").is_file()
+
+
+@pytest.mark.parametrize("name, text", [
+    ("nocol.csv", "scene,dt\nrobot_cell.usda,0.5\n"),
+    ("dup.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv,a\n"
+                "robot_cell.usda,robot_cell.csv,a\n"),
+    ("negdt.csv", "scene,trajectory,dt\nrobot_cell.usda,robot_cell.csv,-1\n"),
+    ("textdt.csv", "scene,trajectory,dt\nrobot_cell.usda,robot_cell.csv,fast\n"),
+    ("empty.csv", "scene,trajectory\n"),
+    ("broken.toml", "[[job]\nscene = 'robot_cell.usda'\n"),
+    ("negdt.toml", "[[job]]\nscene = 'robot_cell.usda'\ntrajectory = 'robot_cell.csv'\n"
+                   "dt = -1\n"),
+    ("dup.toml", "[[job]]\nscene = 'robot_cell.usda'\ntrajectory = 'robot_cell.csv'\n"
+                 "name = 'x'\n[[job]]\nscene = 'robot_cell.usda'\n"
+                 "trajectory = 'robot_cell.csv'\nname = 'x'\n"),
+    ("table.toml", "[job]\nscene = 'robot_cell.usda'\ntrajectory = 'robot_cell.csv'\n"),
+    ("binary.csv", b"\xff\xfe\x00\x81scene\n"),
+])
+def test_bad_manifest_exits_2_with_one_message(tmp_path, capsys, name, text):
+    d = _cell(tmp_path / "cell")
+    m = d / name
+    if isinstance(text, bytes):
+        m.write_bytes(text)
+    else:
+        m.write_text(text)
+    out = _out(tmp_path, "out")
+    code = main(["batch", str(m), "--out-dir", str(out), "--no-progress"])
+    cap = capsys.readouterr()
+    assert code == 2
+    assert "Traceback" not in cap.err
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cadlink: error: ") and name in lines[0]
+    assert list(out.iterdir()) == []
+
+
+def test_missing_manifest_exits_2(tmp_path, capsys):
+    code = main(["batch", str(tmp_path / "nope.csv"), "--out-dir", str(tmp_path),
+                 "--no-progress"])
+    cap = capsys.readouterr()
+    assert code == 2 and "nope.csv" in cap.err and "Traceback" not in cap.err
+
+
+@pytest.mark.parametrize("text", [
+    "[[job]]\nscene = 3\ntrajectory = 'robot_cell.csv'\n",
+    "job = [1, 2]\n",
+])
+def test_bad_toml_values_exit_2(tmp_path, capsys, text):
+    d = _cell(tmp_path / "cell")
+    (d / "typed.toml").write_text(text)
+    code = main(["batch", str(d / "typed.toml"), "--out-dir", str(tmp_path), "--no-progress"])
+    assert code == 2
+
+
+# ---------------------------------------------------------------------------
+# 3. a worker dies mid-batch: its chunk is retried
+# ---------------------------------------------------------------------------
+def test_killed_local_worker_is_retried(cell, tmp_path):
+    _, jobs, refs = cell
+    marker = tmp_path / "marker"
+    out = _out(tmp_path, "out")
+    results = run_batch(jobs, out, executor="local", workers=2, chunk=4, kill=str(marker))
+    assert marker.read_text() == "killed"              # the kill happened
+    _assert_same(results, jobs, refs, out)
+
+
+def test_killed_local_worker_without_retries_fails_loudly(cell, tmp_path):
+    """With no retry left the batch says so (never a silent partial report)."""
+    from entities import CadlinkError
+
+    _, jobs, _ = cell
+    out = _out(tmp_path, "out")
+    with pytest.raises(CadlinkError, match="retries"):
+        run_batch(jobs[:2], out, workers=2, chunk=4, retries=0, kill=str(tmp_path / "m"))
+    assert not list(out.glob("*.json"))
+
+
+def test_killed_dask_worker_is_retried(cell, tmp_path):
+    pytest.importorskip("dask.distributed")
+    _, jobs, refs = cell
+    marker = tmp_path / "marker"
+    out = _out(tmp_path, "out")
+    results = run_batch(jobs[:2], out, executor="dask", workers=2, chunk=4, kill=str(marker))
+    assert marker.read_text() == "killed"
+    _assert_same(results, jobs[:2], refs, out)
+
+
+# ---------------------------------------------------------------------------
+# 4. resume
+# ---------------------------------------------------------------------------
+def test_resume_keeps_reports_and_redoes_missing_or_corrupt(cell, tmp_path):
+    d, jobs, refs = cell
+    jobs = [*jobs[:2], Job("again", jobs[0].scene, jobs[0].trajectory, 2.0)]
+    out = _out(tmp_path, "out")
+    first = run_batch(jobs, out, workers=2, chunk=50)
+    assert [r.status for r in first] == ["ok"] * 3
+    text = {j.name: (out / f"{j.name}.json").read_text() for j in jobs}
+    kept = out / "fine.json"
+    stamp = kept.stat().st_mtime_ns
+    (out / "coarse.json").unlink()
+    (out / "again.json").write_text("{not json")
+    second = run_batch(jobs, out, workers=2, chunk=50, resume=True)
+    by = {r.job.name: r for r in second}
+    assert [r.job.name for r in second] == [j.name for j in jobs]
+    assert by["fine"].status == "resumed"
+    assert kept.stat().st_mtime_ns == stamp and kept.read_text() == text["fine"]
+    assert by["coarse"].status == "ok" and by["again"].status == "ok"
+    for name in ("coarse", "again"):
+        assert (out / f"{name}.json").read_text() == text[name]
+    for a, b in zip(first, second, strict=True):
+        assert (a.frames, a.first_collision_time, a.colliding_pairs, a.report, a.layer) == \
+               (b.frames, b.first_collision_time, b.colliding_pairs, b.report, b.layer)
+
+    # the CLI's --resume: everything is kept now, nothing rewritten
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    code = main(["batch", str(d / "jobs.csv"), "--out-dir", str(out), "--resume",
+                 "--workers", "1", "--no-progress", "--chunk", "50"])
+    assert code == 1
+    assert json.loads((out / "near.json").read_text())["plan"] == refs["near"][1]["plan"]
+    for name in ("fine.json", "coarse.json", "fine.usda", "coarse.usda"):
+        assert (out / name).stat().st_mtime_ns == stamps[name]
+
+
+def test_without_resume_reports_are_recomputed(cell, tmp_path):
+    _, jobs, refs = cell
+    out = _out(tmp_path, "out")
+    (out / "coarse.json").write_text("{not json")
+    results = run_batch(jobs[1:2], out, workers=1)
+    assert results[0].status == "ok"
+    assert json.loads((out / "coarse.json").read_text())["frames"] == refs["coarse"][1]["frames"]
+
+
+# ---------------------------------------------------------------------------
+# 5. check_configurations
+# ---------------------------------------------------------------------------
+def test_check_configurations_equals_plan_verdicts(cell):
+    _, jobs, refs = cell
+    job = jobs[0]
+    run, _ = refs[job.name]
+    scene = load_scene(job.scene)
+    kin = Kinematics.from_scene(scene)
+    expected = np.array([bool(f.colliding) for f in run.frames])
+    assert expected.any() and not expected.all()
+    Q = np.asarray(run.values)
+    assert Q.shape == (len(run.frames), kin.dof)
+    got = check_configurations(scene, kin, Q)
+    assert got.dtype == bool and got.shape == expected.shape
+    assert np.array_equal(got, expected)
+    assert np.array_equal(check_configurations(scene, kin, Q, workers=2), expected)
+    # one joint vector: an array of one verdict
+    k = int(np.argmax(expected))
+    assert check_configurations(scene, kin, Q[k]).tolist() == [True]
+
+
+def test_check_configurations_rejects_wrong_width(cell):
+    from entities import CadlinkError
+
+    _, jobs, _ = cell
+    scene = load_scene(jobs[0].scene)
+    kin = Kinematics.from_scene(scene)
+    with pytest.raises(CadlinkError, match="columns"):
+        check_configurations(scene, kin, np.zeros((2, kin.dof + 1)))
+
+
+# ---------------------------------------------------------------------------
+# 6. TOML manifests
+# ---------------------------------------------------------------------------
+def test_toml_manifest_equals_csv(cell, tmp_path):
+    d, jobs, refs = cell
+    assert load_manifest(d / "jobs.toml") == jobs
+    # relative to the manifest, not to the working directory
+    assert all(Path(j.scene) == d / "robot_cell.usda" for j in jobs)
+    out = _out(tmp_path, "out")
+    results = run_batch(load_manifest(d / "jobs.toml")[:2], out, workers=2, chunk=7)
+    _assert_same(results, jobs[:2], refs, out)
+
+
+def test_default_names(tmp_path):
+    d = _cell(tmp_path / "cell")
+    (d / "n.csv").write_text("scene,trajectory\nrobot_cell.usda,robot_cell.csv\n"
+                             "robot_cell.usda,short.csv\n")
+    (d / "n.toml").write_text("[[job]]\nscene = 'robot_cell.usda'\n"
+                              "trajectory = 'robot_cell.csv'\n[[job]]\n"
+                              "scene = 'robot_cell.usda'\ntrajectory = 'short.csv'\n")
+    names = [j.name for j in load_manifest(d / "n.csv")]
+    assert names == ["job001_robot_cell", "job002_robot_cell"]
+    assert load_manifest(d / "n.toml") == load_manifest(d / "n.csv")
+
+
+# ---------------------------------------------------------------------------
+# the sources are never written to
+# ---------------------------------------------------------------------------
+def test_a_job_named_like_its_scene_does_not_overwrite_it(tmp_path):
+    d = _cell(tmp_path / "cell")
+    (d / "self.csv").write_text("scene,trajectory,name\nrobot_cell.usda,short.csv,robot_cell\n")
+    before = (d / "robot_cell.usda").read_bytes()
+    results = run_batch(load_manifest(d / "self.csv"), d, workers=1)
+    assert results[0].status == "error" and "source" in results[0].error
+    assert (d / "robot_cell.usda").read_bytes() == before
+
+
+def test_a_job_named_like_another_jobs_scene_does_not_overwrite_it(tmp_path):
+    d = _cell(tmp_path / "cell")
+    shutil.copy(d / "robot_cell.usda", d / "other_cell.usda")
+    (d / "cross.csv").write_text("scene,trajectory,name\n"
+                                 "other_cell.usda,short.csv,robot_cell\n"
+                                 "robot_cell.usda,short.csv,b\n")
+    before = (d / "robot_cell.usda").read_bytes()
+    run_batch(load_manifest(d / "cross.csv"), d, workers=1)
+    assert (d / "robot_cell.usda").read_bytes() == before
+
+
+# ---------------------------------------------------------------------------
+# usage errors
+# ---------------------------------------------------------------------------
+def test_chunk_0_exits_2(cell, tmp_path, capsys):
+    d, _, _ = cell
+    code = main(["batch", str(d / "jobs.csv"), "--chunk", "0", "--out-dir", str(tmp_path),
+                 "--no-progress"])
+    cap = capsys.readouterr()
+    assert code == 2 and "--chunk" in cap.err and "Traceback" not in cap.err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_negative_workers_exits_2(cell, tmp_path, capsys):
+    d, _, _ = cell
+    code = main(["batch", str(d / "jobs.csv"), "--workers", "-1", "--out-dir", str(tmp_path),
+                 "--no-progress"])
+    assert code == 2
