@@ -16,11 +16,9 @@ Each mesh verdict is classed ``agree``, ``mesh_false_positive`` (the meshes
 overlap, the exact solids do not: an outward or coarse mesh, a near miss)
 or ``mesh_false_negative`` (the exact solids interpenetrate, the meshes do
 not: a penetration shallower than the chordal sagitta). A disagreement is
-explained: for an exact-free pair by the clearance of the exact solids and
-its witness points (certified GJK bounds for two convex solids; otherwise
-the closest pair of dense samples of both materials refined by Newton on
-the closest-point conditions, an upper bound that is the exact clearance
-when the refined points lie inside both materials); for an exact-colliding
+explained: for an exact-free pair by the exact distance of the solids, its
+certified lower bound and witness points (:mod:`detector.distance`); for an
+exact-colliding
 pair by its witness point and the gap that remains between the two meshes
 (manifold3d's ``min_gap``), which is what the sagitta hid.
 
@@ -46,10 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
-from detector import Context, PosedEntity, check_solids
-from detector.newton import closest_pair
+from detector import Context, check_solids
+from detector.distance import solid_distance
 from detector.solids import SolidPairResult
-from detector.trajectories import clearance as convex_clearance
 from detector.trajectories import step_pose
 from entities import CadlinkError, Solid, Transform
 
@@ -64,7 +61,6 @@ __all__ = ["CLASSES", "CrossFrame", "CrossPair", "CrossvalRun", "MeshVerdict",
 
 CLASSES = ("agree", "mesh_false_positive", "mesh_false_negative")
 _VOLUME_EPS = 1e-12          # of the scene size cubed
-_SAMPLES = 24                # per direction and entity, for clearances
 
 
 @dataclass
@@ -215,61 +211,15 @@ def _placed(m, pose: Transform):
 # ---------------------------------------------------------------------------
 # explanations
 # ---------------------------------------------------------------------------
-def _grid(solid: Solid, n: int):
-    """Parameter samples of each positive entity's material: a list of
-    ``(entity, holes, uv (k, 2), world points (k, 3))``."""
-    out = []
-    for e in solid.positives:
-        u0, u1, v0, v1 = e.rect
-        g = (np.arange(n) + 0.5) / n
-        uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
-        uv = np.column_stack([uu.ravel(), vv.ravel()])
-        uv = uv[e.material(uv, solid.holes(e)).astype(bool)]
-        if len(uv):
-            out.append((e, solid.holes(e), uv, e.points(uv[:, 0], uv[:, 1], solid.pose)))
-    return out
-
-
 def exact_clearance(a: Solid, b: Solid) -> dict:
-    """The clearance of two free posed solids and its witness points.
-
-    Two convex solids: certified GJK bounds (``certified: true``). Others:
-    the closest pair of dense material samples, refined by full Newton on
-    the closest-point conditions of that entity pair
-    (:func:`detector.newton.closest_pair`); the result is an upper bound on
-    the clearance, and a local minimum of the distance (the segment normal to
-    both surfaces) inside both materials when ``refined: true`` — the exact
-    clearance when the samples found the right basin.
-    """
-    if a.convex is not None and b.convex is not None:
-        lo, up = convex_clearance(a, b)
-        return {"clearance": 0.5 * (lo + up), "lower": lo, "upper": up, "certified": True}
-    from scipy.spatial import cKDTree
-
-    ga, gb = _grid(a, _SAMPLES), _grid(b, _SAMPLES)
-    best = (np.inf, None)
-    for ea, ha, uva, pa in ga:
-        tree = cKDTree(pa)
-        for eb, hb, uvb, pb in gb:
-            d, i = tree.query(pb)
-            j = int(np.argmin(d))
-            if d[j] < best[0]:
-                best = (float(d[j]), (ea, ha, uva[i[j]], pa[i[j]], eb, hb, uvb[j], pb[j]))
-    if best[1] is None:
-        return {"clearance": None, "certified": False}
-    dist, (ea, ha, ua, xa, eb, hb, ub, xb) = best
-    wa, wb = a.pose @ ea.frame, b.pose @ eb.frame
-    y, d, ok = closest_pair(ea.surface, wa, ea.rect, eb.surface, wb, eb.rect,
-                            np.concatenate([ua, ub])[None])
-    refined = bool(ok[0] and d[0] <= dist
-                   and PosedEntity(ea, a.pose, ha).material(y[:, :2])[0]
-                   and PosedEntity(eb, b.pose, hb).material(y[:, 2:])[0])
-    if refined:
-        dist = float(d[0])
-        xa = wa.apply(ea.surface.points(y[:, 0], y[:, 1]))[0]
-        xb = wb.apply(eb.surface.points(y[:, 2], y[:, 3]))[0]
-    return {"clearance": dist, "certified": False, "refined": refined,
-            "witness": [xa.tolist(), xb.tolist()], "entities": [ea.name, eb.name]}
+    """The clearance of two free posed solids (:func:`detector.distance.solid_distance`):
+    the exact distance, its certified lower bound, whether the two are within
+    1e-6 of the size (``certified``, also ``refined``), the witness points and
+    their entities."""
+    r = solid_distance(a, b)
+    return {"clearance": r.distance, "lower": r.lower, "upper": r.distance,
+            "certified": r.certified, "refined": r.certified,
+            "witness": r.points.tolist(), "entities": list(r.entities) if r.entities else None}
 
 
 def _explain(a: Solid, b: Solid, exact: SolidPairResult) -> dict:

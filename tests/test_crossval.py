@@ -207,9 +207,10 @@ def test_outward_mesh_near_miss_is_a_mesh_false_positive(tmp_path):
     m = _verdict(pair, t)
     assert m.colliding and m.cls == "mesh_false_positive" and m.volume > 0
     ex = pair.explain
-    assert ex["certified"] is False            # a cadlink:role solid has no support map
-    # The clearance is an upper bound in general (close samples, then Newton).
-    assert g - 1e-9 <= ex["clearance"] <= g + 2e-3
+    # the exact distance (detector.distance), certified by its branch and bound
+    assert ex["certified"] is True
+    assert ex["lower"] <= g + 1e-12
+    assert ex["clearance"] == pytest.approx(g, abs=1e-9)
     assert run.counts()[t]["mesh_false_positive"] == 1 and not run.agrees
 
 
