@@ -315,14 +315,6 @@ def _curve_curve(ca: EntityBoundary, ta: float, cb: EntityBoundary, tb: float, h
 # ---------------------------------------------------------------------------
 # bounds
 # ---------------------------------------------------------------------------
-def _hull_gap(ha, hb) -> float:
-    """A lower bound on the distance of two posed hulls: the widest gap along
-    one of their directions (0 when none separates them)."""
-    ga = np.max((hb.vertices @ ha.directions.T).min(axis=0) - ha.offsets)
-    gb = np.max((ha.vertices @ hb.directions.T).min(axis=0) - hb.offsets)
-    return max(float(ga), float(gb), 0.0)
-
-
 def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
     """Sub-patches wholly outside the material: the centre is not material
     and no boundary piece's (u, v) box meets the rect (periodic images
@@ -425,7 +417,7 @@ def solid_distance(a: Solid, b: Solid, ctx: Context | None = None,
               for e, h in zip(a.positives, a.entity_hulls(), strict=True)]
     ents_b = [(e, PosedEntity(e, b.pose, b.holes(e)), h)
               for e, h in zip(b.positives, b.entity_hulls(), strict=True)]
-    pairs = sorted(((_hull_gap(h1, h2), k1, k2) for k1, (_, _, h1) in enumerate(ents_a)
+    pairs = sorted(((h1.gap(h2), k1, k2) for k1, (_, _, h1) in enumerate(ents_a)
                     for k2, (_, _, h2) in enumerate(ents_b)), key=lambda x: x[0])
     samples: dict = {}
 
@@ -469,7 +461,7 @@ def distance_lower(a: Solid, b: Solid, target: float, ctx: Context) -> float:
     out = np.inf
     for e1, h1 in zip(a.positives, a.entity_hulls(), strict=True):
         for e2, h2 in zip(b.positives, b.entity_hulls(), strict=True):
-            gap = _hull_gap(h1, h2)
+            gap = h1.gap(h2)
             if gap < target:
                 gap = _lower(PosedEntity(e1, a.pose, a.holes(e1)),
                              PosedEntity(e2, b.pose, b.holes(e2)), target, 0.0)

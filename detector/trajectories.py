@@ -243,7 +243,7 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     ``resolution`` in time (default: the shortest step / 16); the first
     colliding sample found is the segment's first collision.
     """
-    from .distance import _hull_gap, distance_lower
+    from .distance import distance_lower
 
     n = len(times)
     if n < 2:
@@ -285,7 +285,7 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
         if bounds.get(key, -1.0) >= target:
             return bounds[key]
         p = posed(t, qt)
-        gap = _hull_gap(p[a].world_hull(), p[b].world_hull())
+        gap = p[a].world_hull().gap(p[b].world_hull())
         if gap < target and p[a].convex is not None and p[b].convex is not None:
             gap = max(gap, clearance(p[a], p[b])[0])      # GJK: certified, fast
         elif gap < target:

@@ -85,6 +85,13 @@ class PosedHull:
         """Whether the world boxes of the two hulls are more than ``pad`` apart."""
         return bool(np.any(self.hi < other.lo - pad) or np.any(other.hi < self.lo - pad))
 
+    def gap(self, other: PosedHull) -> float:
+        """A lower bound on the distance between the two hulls: the widest gap
+        along one of their directions (0 when none separates them)."""
+        ga = np.max((other.vertices @ self.directions.T).min(axis=0) - self.offsets)
+        gb = np.max((self.vertices @ other.directions.T).min(axis=0) - other.offsets)
+        return max(float(ga), float(gb), 0.0)
+
     def separated(self, other: PosedHull, pad: float) -> bool:
         """Whether the world axes or a plane normal to one of the hulls'
         directions separates them by more than ``pad`` (sufficient for
