@@ -32,7 +32,7 @@ import tomllib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -342,12 +342,12 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
         scene, kin, traj = _load(r.job)
         frames = [res for a in sorted(parts[i]) for res in parts[i][a]]
         run = plan(scene, traj, kin, progress=False, margin=r.job.margin, results=frames)
-        from .cli import _write_atomic
         from .layer import write_layer
+        from .report import write_atomic
 
         rep, lay = out / f"{r.job.name}.json", out / f"{r.job.name}.usda"
         write_layer(scene, run, lay, force=True, transforms=run.link_transforms)
-        _write_atomic(str(rep), json.dumps(plan_report(run, r.job.trajectory), indent=2) + "\n")
+        write_atomic(str(rep), json.dumps(plan_report(run, r.job.trajectory), indent=2) + "\n")
         r.first_collision_time = run.first_collision_time
         r.colliding_pairs = list(run.colliding_pairs())
         r.report, r.layer = str(rep), str(lay)
@@ -375,7 +375,7 @@ def check_configurations(scene, kin, q, tolerance: float | None = None,
                                  [tolerance] * len(parts)))
         return np.concatenate(outs)
     ctx, _, _ = _context(scene, tolerance)
-    ctx = type(ctx)(ctx.tol, ctx.resolution, curves=False)
+    ctx = replace(ctx, curves=False)
     skip = {frozenset(p) for p in scene.skipped_pairs(kin.adjacent_pairs())}
     solids = {s.path: s.solid for s in scene.solids}
     res = plan_frames(solids, kin, list(range(len(Q))), Q, skip, ctx, first_only=True)

@@ -177,7 +177,9 @@ def _finish(run, args: argparse.Namespace, text: str | None, summary) -> int:
             sys.stdout.write(text)
             sys.stdout.flush()
         else:
-            _write_atomic(args.json, text)
+            from .report import write_atomic
+
+            write_atomic(args.json, text)
             print(f"wrote {args.json}", file=out)
     return 1 if run.colliding else 0
 
@@ -483,7 +485,9 @@ def _crossval(args: argparse.Namespace) -> int:
             sys.stdout.write(text)
             sys.stdout.flush()
         else:
-            _write_atomic(args.json, text)
+            from .report import write_atomic
+
+            write_atomic(args.json, text)
             print(f"wrote {args.json}", file=out)
     return 0 if run.agrees else 1
 
@@ -549,7 +553,9 @@ def _batch(args: argparse.Namespace) -> int:
         if args.json == "-":
             sys.stdout.write(text)
         else:
-            _write_atomic(args.json, text)
+            from .report import write_atomic
+
+            write_atomic(args.json, text)
             print(f"wrote {args.json}", file=out)
     if any(r.status == "error" for r in results):
         return 2
@@ -568,25 +574,6 @@ def validate_out_json(path: str, source: str) -> None:
         raise SceneError(f"no such folder: {p.parent}", file=path)
     if p.exists() and p.resolve() == Path(source).resolve():
         raise SceneError("is the source scene; the source is never written to", file=path)
-
-
-def _write_atomic(path: str, text: str) -> None:
-    import os
-    import tempfile
-
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)        # mkstemp makes it private; a report is not
-        os.replace(tmp, path)
-    except OSError as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise SceneError(f"could not write the report: {exc}", file=path) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import sys
 import time as _time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -264,7 +264,7 @@ def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | 
     if not tolerances or any(not np.isfinite(t) or t <= 0 for t in tolerances):
         raise CadlinkError(f"tolerances must be numbers > 0 (got {tolerances})")
     ctx, rel, scale = _context(scene, tolerance)
-    ctx = Context(ctx.tol, ctx.resolution, curves=False)
+    ctx = replace(ctx, curves=False)
     paths = [s.path for s in scene.solids]
     run = CrossvalRun(scene, tolerances, rel, ctx.tol.geometric, scale,
                       filtered=scene.skipped_pairs(filtered))

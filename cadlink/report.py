@@ -12,13 +12,16 @@ three floats in world coordinates.
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 
 from detector.solids import SolidPairResult
+from entities import SceneError
 
 from . import __version__
 from .check import CheckRun
 
-__all__ = ["pair_dict", "report", "report_json"]
+__all__ = ["pair_dict", "report", "report_json", "write_atomic"]
 
 
 def _points(points) -> list[list[float]]:
@@ -69,3 +72,21 @@ def report(run: CheckRun) -> dict:
 def report_json(run: CheckRun) -> str:
     """The report as JSON text (indented, ending with a newline)."""
     return json.dumps(report(run), indent=2) + "\n"
+
+
+def write_atomic(path: str, text: str) -> None:
+    """Write a text report whole or not at all: a temporary file beside it,
+    then a rename (with the user's umask, not mkstemp's private mode)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise SceneError(f"could not write the report: {exc}", file=path) from None
