@@ -273,10 +273,9 @@ def _closest_calls(run: PlanRun, solids, world) -> list[ClosestCall]:
     for (a, b), steps in seen.items():
         best = None
         if run.margin is not None:
-            # exact distances of every listed step (detector.distance)
-            k = min(steps, key=lambda k: next(p.distance for p in run.frames[k].pairs
-                                               if (p.a, p.b) == (a, b)))
-            d = next(p.distance for p in run.frames[k].pairs if (p.a, p.b) == (a, b))
+            # the least exact distance over the listed steps (detector.distance)
+            d, k = min((p.distance, k) for k in steps for p in run.frames[k].pairs
+                       if (p.a, p.b) == (a, b))
             out.append(ClosestCall(a, b, d, None, None, run.frames[k].time, len(steps)))
             continue
         if solids[a].convex is not None and solids[b].convex is not None:

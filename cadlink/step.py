@@ -343,7 +343,8 @@ def _pnt(p) -> np.ndarray:
 
 
 def _surface(face, tol: float):
-    """``(surface, frame, to_uv, similarity, deviation, kind)`` of a face."""
+    """``(surface, frame, to_uv, similar, deviation)`` of a face: ``similar``
+    when ``to_uv`` keeps circles circles (arcs stay exact edges)."""
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_SurfaceType as T
 
