@@ -66,18 +66,24 @@ def point_in_solid(point, solid: Solid, ctx: Context, pose: Transform | None = N
     Rays leave the point along fixed skew directions; each crossing of the
     solid's material is found exactly (:func:`ray_crossings`).
     The parity of the first ray whose crossings are all clean (not grazing an
-    edge) decides; the majority of three rays otherwise.
+    edge) decides; the majority of three rays otherwise. A union of shells
+    (a rigid body of several shapes) holds the point when any shell does.
     """
     pose = solid.pose if pose is None else pose
-    lo, hi = solid.bounds(pose)
     p = np.asarray(point, dtype=float)
+    return any(_in_shell(p, solid, k, pose, ctx) for k in range(len(solid.shells)))
+
+
+def _in_shell(p: np.ndarray, solid: Solid, shell: int, pose: Transform, ctx: Context) -> bool:
+    """Ray parity of one shell of ``solid`` at the world point ``p``."""
+    lo, hi = solid.shell_bounds(shell, pose)
     if np.any(p < lo - ctx.tol.geometric) or np.any(p > hi + ctx.tol.geometric):
         return False
     length = 2.0 * float(np.linalg.norm(hi - lo)) + float(np.linalg.norm(p - 0.5 * (lo + hi)))
     votes = []
     for d in _RAYS:
         taus = []
-        for e in solid.positives:
+        for e in solid.shells[shell]:
             t, _ = ray_crossings(p, d, length, PosedEntity(e, pose, solid.holes(e)), ctx)
             taus.append(np.asarray(t) * length)
         t = np.sort(np.concatenate(taus)) if taus else np.zeros(0)

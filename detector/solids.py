@@ -58,9 +58,10 @@ def _candidates(solid: Solid, hull: PosedHull,
             if not h.separated(hull, pad)]
 
 
-def _material_point(solid: Solid, pose: Transform) -> np.ndarray:
-    """A world point of the solid's skin (inside its material)."""
-    for e in solid.positives:
+def _material_point(solid: Solid, pose: Transform, shell: int = 0) -> np.ndarray:
+    """A world point of the skin of one of the solid's shells (inside its
+    material)."""
+    for e in solid.shells[shell]:
         u0, u1, v0, v1 = e.rect
         g = np.linspace(0.1, 0.9, 9)
         uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
@@ -128,14 +129,17 @@ def _verdict(a: Solid, b: Solid, ctx: Context, first_only: bool,
         res.touching = touching and not shares_volume(a, b, res.points, ctx)
         return res
     if a.closed and b.closed:
-        box_a, box_b = a.bounds(), b.bounds()
-        for inner, outer, box_i, box_o in ((a, b, box_a, box_b), (b, a, box_b, box_a)):
-            if _nested(box_i, box_o, pad, one_way=True):
-                p = _material_point(inner, inner.pose)
-                if point_in_solid(p, outer, ctx):
-                    res.colliding, res.kind, res.inside = True, "containment", inner.name
-                    res.points = p[None]
-                    return res
+        # no surfaces meet: a shell of one lies wholly inside the other or
+        # outside it, as one of its points does
+        for inner, outer in ((a, b), (b, a)):
+            box_o = outer.bounds()
+            for k in range(len(inner.shells)):
+                if _nested(inner.shell_bounds(k), box_o, pad, one_way=True):
+                    p = _material_point(inner, inner.pose, k)
+                    if point_in_solid(p, outer, ctx):
+                        res.colliding, res.kind, res.inside = True, "containment", inner.name
+                        res.points = p[None]
+                        return res
     return res
 
 

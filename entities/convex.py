@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 __all__ = ["BoxSupport", "CapsuleSupport", "ConeSupport", "ConvexSupport", "CylinderSupport",
-           "SphereSupport"]
+           "PlacedSupport", "SphereSupport"]
 
 
 class ConvexSupport:
@@ -94,3 +94,18 @@ class CapsuleSupport(ConvexSupport):
         n = math.sqrt(d @ d)
         ball = d * (self.radius / n) if n > 1e-300 else np.zeros(3)
         return ball + self.axis * (self.half if d @ self.axis >= 0 else -self.half)
+
+
+class PlacedSupport(ConvexSupport):
+    """Another support mapping seen through a rigid placement ``(R, t)``
+    (a convex shape placed in its body's frame)."""
+
+    def __init__(self, inner: ConvexSupport, rotation: np.ndarray, translation: np.ndarray):
+        self.inner = inner
+        self.R = np.asarray(rotation, dtype=float)
+        self.t = np.asarray(translation, dtype=float)
+        self.centre = self.R @ inner.centre + self.t
+        self.symmetric = inner.symmetric
+
+    def support(self, d):
+        return self.R @ self.inner.support(self.R.T @ d) + self.t

@@ -248,6 +248,18 @@ class Entity:
         lo, hi = self.surface.box(r, self._to(transform))
         return (lo[0], hi[0]) if single else (lo, hi)
 
+    def placed(self, frame: Transform, host: Entity | None = None) -> Entity:
+        """The same entity with its frame moved by ``frame`` (a shape placed
+        in a compound solid, :meth:`entities.Solid.union`); a negative entity
+        takes ``host``, its host's placed copy."""
+        if self.is_negative and host is None:
+            raise GeometryError("a placed negative entity needs its placed host", "host")
+        other = object.__new__(Entity)
+        other.__dict__.update({k: v for k, v in self.__dict__.items() if k != "hull"})
+        other.frame = frame @ self.frame
+        other.host = host if self.is_negative else None
+        return other
+
     @cached_property
     def hull(self) -> Hull:
         """A k-DOP containing the entity's rect, in the solid frame (built once;

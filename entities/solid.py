@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from itertools import pairwise
 
 import numpy as np
 
-from .convex import ConvexSupport
+from .convex import ConvexSupport, PlacedSupport
 from .entity import Entity
 from .errors import GeometryError
 from .hull import Hull, PosedHull, hull_of
@@ -33,13 +34,29 @@ class Solid:
     convex : ConvexSupport, optional
         The support mapping of the solid (solid frame) when it is known to
         be convex; the detector then decides it by GJK first.
+    shells : sequence of int, optional
+        The number of entities of each closed shell, in entity order, for a
+        rigid body made of several shapes (:meth:`union`): the solid is the
+        union of the shells (a point is inside when it is inside any one);
+        one shell of every entity when omitted.
     """
 
     def __init__(self, name: str, entities: Iterable[Entity], pose: Transform | None = None,
-                 closed: bool = True, convex: ConvexSupport | None = None):
+                 closed: bool = True, convex: ConvexSupport | None = None,
+                 shells: Sequence[int] | None = None):
         self.name = name
         self.convex = convex
         self.entities: tuple[Entity, ...] = tuple(entities)
+        counts = [len(self.entities)] if shells is None else [int(n) for n in shells]
+        if sum(counts) != len(self.entities) or min(counts, default=0) < 1:
+            raise GeometryError(f"shells {counts} do not partition the {len(self.entities)} "
+                                f"entities of solid {name!r}", "shells")
+        ends = np.cumsum([0, *counts])
+        #: The positive entities of each shell (one shell unless a union).
+        self.shells: tuple[tuple[Entity, ...], ...] = tuple(
+            tuple(e for e in self.entities[a:b] if not e.is_negative)
+            for a, b in pairwise(ends))
+        self._counts = tuple(counts)
         self.pose = Transform() if pose is None else pose
         self.closed = bool(closed)
         if not self.entities:
@@ -56,6 +73,40 @@ class Solid:
         self._holes = {k: tuple(v) for k, v in holes.items()}
         self._cache: dict = {}           # shared by every posed copy
         self._at_pose: dict = {}         # this copy's pose only
+
+    @classmethod
+    def union(cls, name: str, parts: Sequence[tuple[Solid, Transform]],
+              pose: Transform | None = None) -> Solid:
+        """One rigid body of several shapes (the collision shapes of a
+        UsdPhysics rigid body): each part's entities placed by its frame (part
+        frame -> body frame), each part one shell. The union is closed when
+        every part is; a single convex part keeps its support mapping."""
+        if not parts:
+            raise GeometryError(f"solid {name!r} has no shapes", "entities")
+        entities: list[Entity] = []
+        counts: list[int] = []
+        for part, frame in parts:
+            placed: dict[int, Entity] = {}
+            for e in sorted(part.entities, key=lambda e: e.is_negative):  # hosts first
+                placed[id(e)] = e.placed(frame, placed.get(id(e.host)))
+            entities.extend(placed[id(e)] for e in part.entities)
+            counts.extend(part._counts)
+        convex = None
+        if len(parts) == 1 and parts[0][0].convex is not None:
+            frame = parts[0][1]
+            convex = PlacedSupport(parts[0][0].convex, frame.matrix3, frame.translation)
+        return cls(name, entities, pose, closed=all(p.closed for p, _ in parts),
+                   convex=convex, shells=counts)
+
+    def shell_bounds(self, shell: int, pose: Transform | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """World axis-aligned box of one shell's entities (the solid's box
+        when it has one shell)."""
+        if len(self.shells) == 1:
+            return self.bounds(pose)
+        pose = self.pose if pose is None else pose
+        boxes = [e.bounds(pose) for e in self.shells[shell]]
+        return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
     @property
     def hull(self) -> Hull:

@@ -400,15 +400,20 @@ def tessellate_solid(solid, tolerance: float, pose: Transform | None = None) -> 
     vertices within ``tolerance`` of another boundary edge are inserted in
     it), welded, cleared of degenerate faces and, when the result is
     watertight, oriented outward. Check ``mesh.is_watertight``: it is True
-    exactly when the entities close up.
+    exactly when the entities close up. The shells of a union
+    (:meth:`entities.Solid.union`) are meshed each on its own and
+    concatenated (they may overlap).
     """
     pose = solid.pose if pose is None else pose
-    parts = [tessellate_entity(e, tolerance, solid.holes(e), pose) for e in solid.positives]
-    verts, faces = _stitch([p.vertices for p in parts], [p.faces for p in parts], tolerance)
-    mesh = trimesh.Trimesh(verts, faces, process=False)
-    if mesh.is_watertight:
-        trimesh.repair.fix_normals(mesh)
-    return mesh
+    meshes = []
+    for shell in solid.shells:  # a union's shells are stitched each on its own
+        parts = [tessellate_entity(e, tolerance, solid.holes(e), pose) for e in shell]
+        verts, faces = _stitch([p.vertices for p in parts], [p.faces for p in parts], tolerance)
+        mesh = trimesh.Trimesh(verts, faces, process=False)
+        if mesh.is_watertight:
+            trimesh.repair.fix_normals(mesh)
+        meshes.append(mesh)
+    return meshes[0] if len(meshes) == 1 else trimesh.util.concatenate(meshes)
 
 
 def _boundary_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
