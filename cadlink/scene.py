@@ -52,6 +52,7 @@ _ROLES = ("solid", "mesh")
 _SIGNS = ("positive", "negative")
 _PREDICATE = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 _RIGID_TOL = 1e-9
+_SCALE_TOL = 1e-6  # float (quatf, float3) transforms: scale within this is none
 
 
 @dataclass
@@ -71,13 +72,19 @@ class SceneSolid:
         meshes and gprim descendants).
     mesh : (vertices (n, 3), faces (m, 3)) or None
         The ``cadlink:role = "mesh"`` mesh in the solid's frame, if any
-        (several such meshes are concatenated; polygons fan-triangulated).
+        (several such meshes are concatenated; polygons fan-triangulated;
+        a rigid body has one when each of its shapes has).
+    stretch : (3, 3) ndarray
+        The scale of the solid prim's world transform (``world = pose @
+        stretch``, polar decomposition), carried exactly by the shapes; it
+        must not change over time.
     """
 
     path: str
     solid: Solid
     gprims: list[str] = field(default_factory=list)
     mesh: tuple[np.ndarray, np.ndarray] | None = None
+    stretch: np.ndarray = field(default_factory=lambda: np.eye(3))
 
 
 @dataclass
@@ -104,6 +111,11 @@ class Scene:
     incomplete : list of Incomplete
         What could not be read (``load_scene(..., allow_incomplete=True)``):
         the solids named there are checked on what was read of them.
+    filter_reasons : dict
+        Per filtered pair, why (sorted): ``joint``, ``filteredPairs``,
+        ``group``.
+    disabled : list of str
+        Collision shapes left out by ``physics:collisionEnabled = false``.
 
     Poses are in stage units and stage axes, as USD gives them.
     """
@@ -116,6 +128,8 @@ class Scene:
     up_axis: str = "Z"
     inline: bool = False
     incomplete: list[Incomplete] = field(default_factory=list)
+    filter_reasons: dict[frozenset[str], list[str]] = field(default_factory=dict)
+    disabled: list[str] = field(default_factory=list)
     _caches: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _cache(self, time: float | None) -> UsdGeom.XformCache:
@@ -139,17 +153,29 @@ class Scene:
 
     def poses(self, time: float | None = None) -> dict[str, Transform]:
         """World pose of every solid at a time code (default: the stage's
-        default time), from ``UsdGeom.XformCache``.
+        default time), from ``UsdGeom.XformCache``: the rigid part of the
+        solid prim's world transform (its scale is in the shapes).
 
         Raises
         ------
         SceneError
-            When a solid's world transform is not rigid (scale or shear),
-            naming the prim whose ``xformOpOrder`` makes it so.
+            When a solid's world transform is singular or mirrored, or its
+            scale at ``time`` is not the one its shapes were built with.
         """
         cache = self._cache(time)
-        return {s.path: _world_pose(self.file, self._prim(s.path), cache, time)
-                for s in self.solids}
+        out = {}
+        for s in self.solids:
+            prim = self._prim(s.path)
+            pose, K = _polar(self.file, _matrix(cache.GetLocalToWorldTransform(prim)), prim,
+                             time)
+            if not np.allclose(K, s.stretch, rtol=0, atol=_SCALE_TOL * np.abs(s.stretch).max()):
+                raise SceneError(
+                    f"the scale of the solid changes over time (singular values "
+                    f"{np.round(np.linalg.svd(K)[1], 9).tolist()} at time {time}, "
+                    f"{np.round(np.linalg.svd(s.stretch)[1], 9).tolist()} at the default "
+                    "time); solids are rigid bodies", self.file, s.path, "xformOpOrder")
+            out[s.path] = pose
+        return out
 
     def kinematics(self, time: float | None = None) -> Kinematics:
         """The kinematic tree of the scene's UsdPhysics joints, reproducing
@@ -227,15 +253,15 @@ def _is_rigid(M: np.ndarray) -> bool:
                 and np.linalg.det(R) > 0)
 
 
-def _culprit(prim: Usd.Prim, stop: Usd.Prim | None, time) -> Usd.Prim:
+def _culprit(prim: Usd.Prim, stop: Usd.Prim | None, time, ok) -> Usd.Prim:
     """The first prim from ``prim`` up (to ``stop``, excluded) whose own
-    transform is not rigid; ``prim`` when none is alone."""
+    transform fails ``ok``; ``prim`` when none is alone."""
     code = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
     p = prim
     while p and not p.IsPseudoRoot() and (stop is None or p != stop):
         if p.IsA(UsdGeom.Xformable):
             local = UsdGeom.Xformable(p).GetLocalTransformation(code)
-            if not _is_rigid(_matrix(local)):
+            if not ok(_matrix(local)):
                 return p
         p = p.GetParent()
     return prim
@@ -244,12 +270,12 @@ def _culprit(prim: Usd.Prim, stop: Usd.Prim | None, time) -> Usd.Prim:
 def _rigid(file: str, M: np.ndarray, prim: Usd.Prim, stop: Usd.Prim | None, time,
            what: str) -> Transform:
     if not _is_rigid(M):
-        bad = _culprit(prim, stop, time)
+        bad = _culprit(prim, stop, time, _is_rigid)
         R = M[:3, :3]
         scale = np.linalg.norm(R, axis=0) if np.all(np.isfinite(R)) else R[0]
         raise SceneError(
             f"{what} is not rigid (scale {np.round(scale, 12).tolist()} or shear); "
-            "cadlink solids are rigid bodies: remove scale from the xformOps",
+            "entity prims are placed rigidly in their solid: remove scale from the xformOps",
             file, str(bad.GetPath()), "xformOpOrder")
     try:
         return Transform.from_matrix(M)
@@ -257,9 +283,40 @@ def _rigid(file: str, M: np.ndarray, prim: Usd.Prim, stop: Usd.Prim | None, time
         raise SceneError(exc.message, file, str(prim.GetPath()), "xformOpOrder") from None
 
 
-def _world_pose(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, time) -> Transform:
-    M = _matrix(cache.GetLocalToWorldTransform(prim))
-    return _rigid(file, M, prim, None, time, "the world transform")
+def _affine(M: np.ndarray) -> bool:
+    """Whether a 4x4 matrix is a finite, non-singular, orientation-keeping
+    affine map (rigid motion with any scale or shear)."""
+    return bool(np.all(np.isfinite(M)) and np.allclose(M[3], [0, 0, 0, 1], rtol=0, atol=_RIGID_TOL)
+                and np.linalg.det(M[:3, :3]) > 1e-300)
+
+
+def _polar(file: str, M: np.ndarray, prim: Usd.Prim, time) -> tuple[Transform, np.ndarray]:
+    """A world transform split as rigid pose x stretch: ``M = [R t] @ K``
+    with ``K`` symmetric positive definite (the polar decomposition), ``K``
+    snapped to the identity within ``_SCALE_TOL`` (float quaternions)."""
+    if not _affine(M):
+        bad = _culprit(prim, None, time, _affine)
+        raise SceneError("the world transform is singular, mirrored or not affine "
+                         "(a zero or negative scale, or a projective row)", file,
+                         str(bad.GetPath()), "xformOpOrder")
+    U, S, Vt = np.linalg.svd(M[:3, :3])
+    R = U @ Vt
+    K = (Vt.T * S) @ Vt
+    if np.allclose(K, np.eye(3), rtol=0, atol=_SCALE_TOL):
+        K = np.eye(3)
+    return Transform(R, M[:3, 3]), K
+
+
+def _scales(B: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``B = Q @ diag(s)`` with ``Q`` a rotation (scale along the shape's own
+    axes), as ``(Q, s)``; None when ``B`` shears them."""
+    s = np.linalg.norm(B, axis=0)
+    Q = B / s
+    if not np.allclose(Q.T @ Q, np.eye(3), rtol=0, atol=_SCALE_TOL) or np.linalg.det(Q) <= 0:
+        return None
+    s = np.where(np.abs(s - 1.0) <= _SCALE_TOL, 1.0, s)
+    U, _, Vt = np.linalg.svd(Q)
+    return U @ Vt, s
 
 
 def _role(file: str, prim: Usd.Prim) -> str | None:
@@ -271,16 +328,6 @@ def _role(file: str, prim: Usd.Prim) -> str | None:
         raise SceneError(f"unknown role {value!r}; expected one of {list(_ROLES)}",
                          file, str(prim.GetPath()), "cadlink:role")
     return str(value)
-
-
-def _has_role_above(prim: Usd.Prim) -> bool:
-    p = prim
-    while p and not p.IsPseudoRoot():
-        attr = p.GetAttribute("cadlink:role")
-        if attr and attr.HasAuthoredValue():
-            return True
-        p = p.GetParent()
-    return False
 
 
 def _cadlink_attributes(prim: Usd.Prim) -> dict:
@@ -323,7 +370,10 @@ def _geometry_error(file: str, prim: str, exc: GeometryError) -> SceneError:
     return SceneError(exc.message, file, prim, attr)
 
 
-def _cadlink_solid(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache) -> SceneSolid:
+def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache
+                   ) -> tuple[Solid, list[str], tuple | None]:
+    """A ``cadlink:role = "solid"`` prim as a solid in its own frame, with
+    its gprims and its ``cadlink:role = "mesh"`` mesh (solid frame)."""
     path = str(prim.GetPath())
     if not prim.IsA(UsdGeom.Xformable):
         raise SceneError("a solid must be an Xformable prim", file, path, "cadlink:role")
@@ -392,10 +442,10 @@ def _cadlink_solid(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache) -> Scen
 
     entities = [built[str(p.GetPath())] for p in entity_prims]
     try:
-        solid = Solid(path, entities, _world_pose(file, prim, cache, None), closed=closed)
+        solid = Solid(path, entities, closed=closed)
     except GeometryError as exc:
         raise _geometry_error(file, exc.entity or path, exc) from None
-    return SceneSolid(path, solid, gprims, _mesh(file, meshes, prim, cache))
+    return solid, gprims, _mesh(file, meshes, prim, cache)
 
 
 def _entity(file: str, path: str, attrs: dict, host, frame):
@@ -459,68 +509,253 @@ def _mesh(file: str, meshes, solid_prim: Usd.Prim, cache) -> tuple | None:
 # native gprims
 # ---------------------------------------------------------------------------
 _NATIVE = (UsdGeom.Cube, UsdGeom.Sphere, UsdGeom.Cylinder, UsdGeom.Cone, UsdGeom.Capsule)
+_DISPLAY_PURPOSES = (UsdGeom.Tokens.render, UsdGeom.Tokens.proxy)
 
 
-def _native_solid(file: str, prim: Usd.Prim, cache) -> SceneSolid:
-    path = str(prim.GetPath())
-    pose = _world_pose(file, prim, cache, None)
+def _native_shape(file: str, prim: Usd.Prim, B: np.ndarray) -> tuple[Solid, np.ndarray]:
+    """A native gprim as a solid in its own frame, its authored size scaled
+    by ``B`` (the linear part of prim frame -> solid frame) wherever the
+    scaled shape is still exactly of its kind; with the rotation of the
+    shape's frame in the solid.
+
+    A Cube takes any scale along its axes; a Cylinder or Cone any scale
+    along its axis and an equal one across it; a Sphere and a Capsule a
+    uniform scale only (caps and balls must stay round)."""
+    path, kind = str(prim.GetPath()), str(prim.GetTypeName())
+    split = _scales(B)
+    if split is None:
+        raise SceneError(f"the {kind} is sheared in its solid (a non-uniform scale above a "
+                         "rotation); no cadlink entity is a sheared " + kind.lower(),
+                         file, path, "xformOpOrder")
+    Q, sc = split
 
     def val(name):
         return prim.GetAttribute(name).Get()
 
+    def refuse_scale(why: str):
+        raise SceneError(f"scale {np.round(sc, 9).tolist()} in its solid: {why}", file, path,
+                         "xformOp:scale")
+
+    uniform = bool(np.allclose(sc, sc[0], rtol=_SCALE_TOL, atol=0))
     try:
         if prim.IsA(UsdGeom.Cube):
-            s = val("size")
-            solid = box_solid(path, (s, s, s), pose)
-        elif prim.IsA(UsdGeom.Sphere):
-            solid = sphere_solid(path, val("radius"), pose)
+            solid = box_solid(path, val("size") * sc)
+        elif prim.IsA(UsdGeom.Sphere) or prim.IsA(UsdGeom.Capsule):
+            if not uniform:
+                refuse_scale(f"a {kind} stays a {kind.lower()} only under a uniform scale")
+            if prim.IsA(UsdGeom.Sphere):
+                solid = sphere_solid(path, val("radius") * sc[0])
+            else:
+                solid = capsule_solid(path, val("radius") * sc[0], val("height") * sc[0],
+                                      str(val("axis")))
         else:
-            build = {UsdGeom.Cylinder: cylinder_solid, UsdGeom.Cone: cone_solid,
-                     UsdGeom.Capsule: capsule_solid}
-            fn = next(f for t, f in build.items() if prim.IsA(t))
-            solid = fn(path, val("radius"), val("height"), str(val("axis")), pose)
+            axis = str(val("axis"))
+            k = "XYZ".index(axis) if axis in ("X", "Y", "Z") else 2
+            across = np.delete(sc, k)
+            if not np.isclose(across[0], across[1], rtol=_SCALE_TOL, atol=0):
+                refuse_scale(f"a {kind} stays circular only under an equal scale across its "
+                             f"axis ({axis})")
+            fn = cylinder_solid if prim.IsA(UsdGeom.Cylinder) else cone_solid
+            solid = fn(path, val("radius") * across[0], val("height") * sc[k], axis)
     except GeometryError as exc:
         raise SceneError(exc.message, file, path, exc.parameter) from None
-    return SceneSolid(path, solid, [path])
+    return solid, Q
+
+
+# ---------------------------------------------------------------------------
+# collision semantics (UsdPhysics) and bodies
+# ---------------------------------------------------------------------------
+def _display_only(prim: Usd.Prim, collision_api: bool) -> str | None:
+    """Why a native gprim or mesh is not collision geometry (None when it
+    is): on a stage using ``PhysicsCollisionAPI`` that API alone decides
+    (``"no CollisionAPI"``, ``"disabled"`` for ``physics:collisionEnabled =
+    false``); elsewhere ``purpose = "render"``/``"proxy"`` prims are display
+    only."""
+    if collision_api:
+        if not prim.HasAPI(UsdPhysics.CollisionAPI):
+            return "no CollisionAPI"
+        if UsdPhysics.CollisionAPI(prim).GetCollisionEnabledAttr().Get() is False:
+            return "disabled"
+        return None
+    purpose = UsdGeom.Imageable(prim).ComputePurpose()
+    return "display purpose" if purpose in _DISPLAY_PURPOSES else None
+
+
+def _owner(prim: Usd.Prim, bodies: set[str]) -> str | None:
+    """The rigid body holding ``prim`` (itself included), None outside bodies."""
+    p = prim
+    while p and not p.IsPseudoRoot():
+        if str(p.GetPath()) in bodies:
+            return str(p.GetPath())
+        p = p.GetParent()
+    return None
+
+
+@dataclass
+class _Shapes:
+    """What a stage's traversal found: collision shapes per solid (a rigid
+    body's path, or the shape's own), every gprim per body, what was left
+    out."""
+
+    owners: dict[str, list[tuple[str, Usd.Prim]]] = field(default_factory=dict)
+    body_gprims: dict[str, list[str]] = field(default_factory=dict)
+    disabled: list[str] = field(default_factory=list)
+    incomplete: list[Incomplete] = field(default_factory=list)
+
+
+def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) -> _Shapes:
+    out = _Shapes()
+    it = iter(Usd.PrimRange(stage.GetPseudoRoot(), _PREDICATE))
+    next(it)
+    for prim in it:
+        path = str(prim.GetPath())
+        body = _owner(prim, bodies)
+        if body is not None and prim.IsA(UsdGeom.Gprim):
+            out.body_gprims.setdefault(body, []).append(path)
+        role = _role(file, prim)
+        if role == "solid":  # nested solids are solids of their own
+            out.owners.setdefault(body or path, []).append(("solid", prim))
+        if role is not None:
+            continue
+        mesh = prim.IsA(UsdGeom.Mesh)
+        if not (mesh or any(prim.IsA(t) for t in _NATIVE)) or _under_role(prim):
+            continue
+        why = _display_only(prim, collision_api)
+        if why == "disabled":
+            out.disabled.append(path)
+        if why is not None:
+            continue
+        if mesh:
+            out.incomplete.append(Incomplete(
+                body or path, f"collision Mesh {path}",
+                "cadlink cannot check triangle meshes exactly yet (give the link native "
+                "gprims or cadlink entities, or mark display meshes purpose = \"render\")"))
+            continue
+        out.owners.setdefault(body or path, []).append(("native", prim))
+    return out
+
+
+def _under_role(prim: Usd.Prim) -> bool:
+    """Whether an ancestor has a ``cadlink:role`` (its gprims are its own)."""
+    p = prim.GetParent()
+    while p and not p.IsPseudoRoot():
+        attr = p.GetAttribute("cadlink:role")
+        if attr and attr.HasAuthoredValue():
+            return True
+        p = p.GetParent()
+    return False
+
+
+def _placed_mesh(mesh: tuple | None, frame: Transform) -> tuple | None:
+    return None if mesh is None else (frame.apply(mesh[0]), mesh[1])
+
+
+def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
+                 gprims: list[str]) -> SceneSolid:
+    """The solid of one owner: a rigid body (every collision shape below it,
+    each one shell) or a shape alone; its pose is the rigid part of the
+    owner's world transform, its shapes carry the rest (scale) exactly."""
+    prim = stage.GetPrimAtPath(owner)
+    pose, K = _polar(file, _matrix(cache.GetLocalToWorldTransform(prim)), prim, None)
+    to_solid = pose.inverse().as_matrix()
+    parts, meshes = [], []
+    for kind, shape in items:
+        sp = str(shape.GetPath())
+        if shape == prim:  # a shape alone: its solid frame is its rigid frame
+            L = np.eye(4)
+            L[:3, :3] = K
+        else:
+            L = to_solid @ _matrix(cache.GetLocalToWorldTransform(shape))
+        if kind == "solid":
+            solid, own, mesh = _cadlink_shape(file, shape, cache)
+            split = _scales(L[:3, :3])
+            if split is None or np.any(split[1] != 1.0):
+                scale = np.round(np.linalg.norm(L[:3, :3], axis=0), 9).tolist()
+                raise SceneError(f"scale {scale} on a cadlink solid; its entities are placed "
+                                 "rigidly (scale native gprims, or author the entities at "
+                                 "their size)", file, sp, "xformOpOrder")
+            Q = split[0]
+        else:
+            (solid, Q), own, mesh = _native_shape(file, shape, L[:3, :3]), [sp], None
+        frame = Transform(Q, L[:3, 3])
+        parts.append((solid, frame))
+        meshes.append(_placed_mesh(mesh, frame))
+        gprims.extend(g for g in own if g not in gprims)
+    if len(parts) == 1 and parts[0][0].name == owner and parts[0][1].isclose(Transform(), 1e-12):
+        solid = parts[0][0].posed(pose)
+    else:
+        try:
+            solid = Solid.union(owner, parts, pose)
+        except GeometryError as exc:
+            raise _geometry_error(file, exc.entity or owner, exc) from None
+    mesh = None
+    if all(m is not None for m in meshes):
+        counts = np.cumsum([0] + [len(m[0]) for m in meshes])
+        mesh = (np.vstack([m[0] for m in meshes]),
+                np.vstack([m[1] + o for m, o in zip(meshes, counts[:-1], strict=True)]))
+    return SceneSolid(owner, solid, gprims, mesh, K)
 
 
 # ---------------------------------------------------------------------------
 # filters
 # ---------------------------------------------------------------------------
-def _solid_of(path: str, solid_paths: list[str]) -> set[str]:
-    """The innermost solid holding ``path``, else every solid below it."""
+def _solid_of(path: str, solid_paths: list[str], below: bool) -> set[str]:
+    """The innermost solid holding ``path``, else (``below``) every solid
+    below it."""
     p = Sdf.Path(path)
     holders = [s for s in solid_paths if p.HasPrefix(Sdf.Path(s))]
     if holders:
         return {max(holders, key=len)}
-    return {s for s in solid_paths if Sdf.Path(s).HasPrefix(p)}
+    return {s for s in solid_paths if Sdf.Path(s).HasPrefix(p)} if below else set()
 
 
 def _pairs(a: set[str], b: set[str]) -> set[frozenset[str]]:
     return {frozenset((x, y)) for x in a for y in b if x != y}
 
 
-def _filters(prims, solid_paths: list[str]) -> set[frozenset[str]]:
-    """Filtered pairs. A relationship target (or the prim holding
-    ``physics:filteredPairs``) inside a solid stands for that solid; one
-    above solids (a rigid-body Xform) for every solid below it."""
-    out: set[frozenset[str]] = set()
+def _filters(stage: Usd.Stage, prims, solids: list[SceneSolid], bodies: bool,
+             shapes: dict[str, list[str]]) -> dict[frozenset[str], set[str]]:
+    """Filtered pairs with their reasons: ``joint`` (a joint without
+    ``physics:collisionEnabled = true`` between them), ``filteredPairs``
+    (``UsdPhysicsFilteredPairsAPI``), ``group`` (``UsdPhysics.CollisionGroup``
+    filtering, every shape pair of the two). A relationship target (or the
+    prim holding ``physics:filteredPairs``) inside a solid stands for that
+    solid; on stages without rigid bodies one above solids for every solid
+    below it."""
+    paths = [s.path for s in solids]
+    out: dict[frozenset[str], set[str]] = {}
+
+    def add(pairs, reason):
+        for pair in pairs:
+            out.setdefault(pair, set()).add(reason)
+
     for prim in prims:
         path = str(prim.GetPath())
         if prim.IsA(UsdPhysics.Joint):
             joint = UsdPhysics.Joint(prim)
-            if joint.GetCollisionEnabledAttr().Get():
-                continue
-            b0 = [str(t) for t in joint.GetBody0Rel().GetTargets()]
-            b1 = [str(t) for t in joint.GetBody1Rel().GetTargets()]
-            s0 = set().union(*(_solid_of(t, solid_paths) for t in b0))
-            s1 = set().union(*(_solid_of(t, solid_paths) for t in b1))
-            out |= _pairs(s0, s1)
+            if not joint.GetCollisionEnabledAttr().Get():
+                ends = [set().union(*(_solid_of(str(t), paths, not bodies)
+                                      for t in rel.GetTargets()))
+                        for rel in (joint.GetBody0Rel(), joint.GetBody1Rel())]
+                add(_pairs(*ends), "joint")
         rel = prim.GetRelationship("physics:filteredPairs")
         if rel:
-            mine = _solid_of(path, solid_paths)
+            mine = _solid_of(path, paths, True)
             for t in rel.GetTargets():
-                out |= _pairs(mine, _solid_of(str(t), solid_paths))
+                add(_pairs(mine, _solid_of(str(t), paths, True)), "filteredPairs")
+    table = UsdPhysics.CollisionGroup.ComputeCollisionGroupTable(stage)
+    groups = [str(g) for g in table.GetGroups()]
+    if groups:
+        queries = [UsdPhysics.CollisionGroup.Get(stage, g).GetCollidersCollectionAPI()
+                   .ComputeMembershipQuery() for g in groups]
+        member = {sp: [i for i, q in enumerate(queries) if q.IsPathIncluded(sp)]
+                  for s in paths for sp in shapes[s]}
+
+        def apart(x: str, y: str) -> bool:
+            return any(not table.IsCollisionEnabled(i, j) for i in member[x] for j in member[y])
+
+        add({frozenset((a, b)) for k, a in enumerate(paths) for b in paths[k + 1:]
+             if all(apart(x, y) for x in shapes[a] for y in shapes[b])}, "group")
     return out
 
 
@@ -531,15 +766,23 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
     """Open a USD file and read its solids per the scene contract (a STEP
     file, ``.step``/``.stp``, is imported in memory first: :mod:`cadlink.step`).
 
-    Solids are the ``cadlink:role = "solid"`` Xformables (entities: their
-    descendant prims with ``cadlink:surface``, not entering nested solids)
-    and the native Cube, Sphere, Cylinder, Cone and Capsule gprims with no
-    ``cadlink:role`` on them or above them. Poses and geometry are in stage
-    units and axes, unconverted.
+    Solids are the UsdPhysics rigid bodies (``PhysicsRigidBodyAPI``), each
+    the union of the collision shapes below it down to the next body, and
+    outside bodies each collision shape on its own. Collision shapes are the
+    ``cadlink:role = "solid"`` Xformables (entities: their descendant prims
+    with ``cadlink:surface``, not entering nested solids) and the native
+    Cube, Sphere, Cylinder, Cone and Capsule gprims with no ``cadlink:role``
+    on them or above them that are collision geometry: on a stage using
+    ``PhysicsCollisionAPI`` those with it (and ``physics:collisionEnabled``
+    not false), elsewhere those whose purpose is not render or proxy.
+    Scale on native gprims is exact where the shape keeps its kind (see
+    ``docs/scene.md``). Poses are the rigid part of the world transforms,
+    in stage units and axes, unconverted.
 
     Input that cannot be read completely (a STEP face with no cadlink
-    surface) is bad input unless ``allow_incomplete``: then the scene lists
-    it in :attr:`Scene.incomplete` (:mod:`cadlink.incomplete`).
+    surface, a collision Mesh) is bad input unless ``allow_incomplete``:
+    then the scene lists it in :attr:`Scene.incomplete`
+    (:mod:`cadlink.incomplete`).
 
     Raises
     ------
@@ -555,9 +798,9 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
         imp = import_step(file)
         if not allow_incomplete:
             refuse(file, imp.unmapped)
-        scene = _read(step_stage(imp), file)
+        scene = _read(step_stage(imp), file, allow_incomplete)
         scene.inline = True
-        scene.incomplete = list(imp.unmapped)
+        scene.incomplete = list(imp.unmapped) + scene.incomplete
         return scene
     try:
         layer = Sdf.Layer.Find(file)
@@ -569,23 +812,27 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
         raise SceneError(f"not a readable USD file ({text})", file) from None
     if stage is None:
         raise SceneError("not a readable USD file", file)
-    return _read(stage, file)
+    return _read(stage, file, allow_incomplete)
 
 
-def _read(stage: Usd.Stage, file: str) -> Scene:
+def _read(stage: Usd.Stage, file: str, allow_incomplete: bool = False) -> Scene:
     cache = UsdGeom.XformCache(Usd.TimeCode.Default())
     prims = list(Usd.PrimRange(stage.GetPseudoRoot(), _PREDICATE))[1:]
-    solids: list[SceneSolid] = []
-    for prim in prims:
-        role = _role(file, prim)
-        if role == "solid":
-            solids.append(_cadlink_solid(file, prim, cache))
-        elif role is None and any(prim.IsA(t) for t in _NATIVE) and not _has_role_above(prim):
-            solids.append(_native_solid(file, prim, cache))
+    collision_api = any(p.HasAPI(UsdPhysics.CollisionAPI) for p in prims)
+    bodies = {str(p.GetPath()) for p in prims if p.HasAPI(UsdPhysics.RigidBodyAPI)}
+    found = _shapes(file, stage, bodies, collision_api)
+    if not allow_incomplete:
+        refuse(file, found.incomplete)
+    solids = [_scene_solid(file, stage, owner, items, cache,
+                           list(found.body_gprims.get(owner, [])))
+              for owner, items in found.owners.items()]
     solids.sort(key=lambda s: s.path)
-    paths = [s.path for s in solids]
-    scene = Scene(file, stage, solids, _filters(prims, paths),
+    shapes = {o: [str(p.GetPath()) for _, p in items] for o, items in found.owners.items()}
+    reasons = _filters(stage, prims, solids, bool(bodies), shapes)
+    scene = Scene(file, stage, solids, set(reasons),
                   float(UsdGeom.GetStageMetersPerUnit(stage)),
-                  str(UsdGeom.GetStageUpAxis(stage)))
+                  str(UsdGeom.GetStageUpAxis(stage)), incomplete=found.incomplete,
+                  filter_reasons={p: sorted(r) for p, r in reasons.items()},
+                  disabled=found.disabled)
     scene._caches[None] = cache
     return scene

@@ -253,7 +253,6 @@ def test_gprims_under_a_role_are_not_native_solids(tmp_path):
     x = UsdGeom.Xform.Define(stage, "/M").GetPrim()
     x.CreateAttribute("cadlink:role", Sdf.ValueTypeNames.Token).Set("mesh")
     UsdGeom.Cube.Define(stage, "/M/Cube")
-    UsdGeom.Mesh.Define(stage, "/Loose")                 # meshes are never native solids
     assert load_scene(_save(stage, tmp_path)).solids == []
 
 
@@ -337,13 +336,13 @@ def test_units_and_up_axis(tmp_path, mpu, up):
     assert scene.meters_per_unit == mpu and scene.up_axis == up
 
 
-def test_scaled_solid_is_rejected(tmp_path):
+def test_uniform_scale_above_a_sphere_is_exact(tmp_path):
     stage = new_stage()
     UsdGeom.Xform.Define(stage, "/W").AddScaleOp().Set(Gf.Vec3f(2, 2, 2))
     UsdGeom.Sphere.Define(stage, "/W/S")
-    with pytest.raises(SceneError) as info:
-        load_scene(_save(stage, tmp_path))
-    assert (info.value.prim, info.value.attribute) == ("/W", "xformOpOrder")
+    [s] = load_scene(_save(stage, tmp_path)).solids
+    assert s.solid.entities[0].surface.radius == pytest.approx(2.0, rel=1e-7)
+    assert s.solid.pose.is_identity
 
 
 def test_scale_animated_in_later_is_rejected_at_that_time(tmp_path):
