@@ -61,7 +61,7 @@ from .layer import (
     sublayer_path,
     time_code,
 )
-from .report import pair_dict, with_incomplete
+from .report import pair_dict, scene_fields, with_incomplete
 from .scene import Scene
 
 __all__ = ["CLASSES", "CrossFrame", "CrossPair", "CrossvalRun", "MeshVerdict",
@@ -410,6 +410,7 @@ def crossval_report(run: CrossvalRun) -> dict:
         "tolerances": run.tolerances,
         "frames": frames,
         "filtered": [[a, b] for a, b in run.filtered],
+        **scene_fields(run.scene, run.filtered),
         "skipped": run.skipped,
         "summary": {
             "frames": len(run.frames),

@@ -21,8 +21,8 @@ from .checking import CheckRun
 from .scene import Scene
 from .schema import report_schema, validate_report
 
-__all__ = ["pair_dict", "report", "report_json", "report_schema", "validate_report",
-           "with_incomplete"]
+__all__ = ["pair_dict", "report", "report_json", "report_schema", "scene_fields",
+           "validate_report", "with_incomplete"]
 
 
 def _points(points) -> list[list[float]]:
@@ -61,6 +61,22 @@ def with_incomplete(out: dict, scene: Scene) -> dict:
     return out
 
 
+def scene_fields(scene: Scene, filtered) -> dict:
+    """What every scene report says of its scene beyond the verdicts: why
+    each filtered pair is filtered (``filter_reasons``: ``joint``,
+    ``filteredPairs``, ``group``), the collision shapes left out by
+    ``physics:collisionEnabled = false`` (``disabled``) and the stage's
+    ``units`` (lengths in reports are in stage units; ``meters_per_unit``
+    converts them)."""
+    return {
+        "filter_reasons": [{"pair": [a, b],
+                            "reasons": scene.filter_reasons.get(frozenset((a, b)), ["joint"])}
+                           for a, b in filtered],
+        "disabled": list(scene.disabled),
+        "units": {"meters_per_unit": scene.meters_per_unit, "up_axis": scene.up_axis},
+    }
+
+
 def report(run: CheckRun) -> dict:
     """The report as a JSON-ready dictionary."""
     return with_incomplete({
@@ -71,6 +87,7 @@ def report(run: CheckRun) -> dict:
         "frames": [{"time": f.time, "pairs": [pair_dict(p) for p in f.pairs]}
                    for f in run.frames],
         "filtered": [[a, b] for a, b in run.filtered],
+        **scene_fields(run.scene, run.filtered),
         "summary": {
             "frames": len(run.frames),
             "pairs_checked": run.pairs_checked,
