@@ -37,6 +37,7 @@ from .program import load_program
 from .report import report
 from .scene import load_scene
 from .step import import_step, write_usd
+from .trajectory import ANGLES
 from .usd import EXACT_VOLUME
 
 
@@ -257,14 +258,16 @@ def _finish(args: argparse.Namespace, written: Outputs, text: str | None, summar
     return status
 
 
-def _plan_summary(run, scene_label: str, traj_label: str, out) -> None:
+def _plan_summary(run, scene_label: str, prog, out) -> None:
     """The readable summary of a plan run."""
     _incomplete_summary(run.scene, out)
     times = run.times
+    source = ("the scene's time samples" if prog.source == prog.scene.file
+              else prog.source)
+    joints = ", ".join(f"{j.rsplit('/', 1)[-1]} [{prog.units[j]}]" for j in run.joints)
     print(f"cadlink {__version__}: {scene_label}", file=out)
-    print(f"trajectory {traj_label}: {len(times)} steps, times {_fmt_time(times[0])} .. "
-          f"{_fmt_time(times[-1])}; joints {', '.join(j.rsplit('/', 1)[-1] for j in run.joints)}",
-          file=out)
+    print(f"trajectory {source}: {len(times)} steps, times {_fmt_time(times[0])} .. "
+          f"{_fmt_time(times[-1])} s; joints {joints}", file=out)
     print(f"{len(run.scene.solids)} solids ({len(run.link_transforms)} moving links), "
           f"{len(run.filtered)} filtered pairs; tolerance {run.tolerance:g} (x scene size "
           f"{run.scale:g} = {run.geometric:.3g})", file=out)
@@ -327,23 +330,17 @@ def _robot_input(args: argparse.Namespace, doing: str) -> tuple[str, str | None,
 def _plan(args: argparse.Namespace) -> int:
     """Check a robot program step by step; exit 0 free, 1 colliding, 2 bad input."""
     path, traj, label = _robot_input(args, "planning")
-    if traj is None:
-        guess = Path(path).with_suffix(".csv")
-        if not guess.is_file():
-            raise SceneError(f"no trajectory given and no {guess.name} next to the scene; "
-                             "use --trajectory CSV", file=path)
-        traj = str(guess)
-    _outputs(args, [path, traj])
+    _outputs(args, [path, traj, Path(path).with_suffix(".csv")])
     prog = load_program(load_scene(path, allow_incomplete=args.allow_incomplete), traj,
-                        args.dt)
+                        args.dt, args.angles)
     run = plan(prog, _request(args), progress=_progress(args), continuous=args.continuous,
                resolution=args.resolution)
     with Outputs() as written:
         if args.out is not None:
             written.layer(args.out, annotated_layer(prog.scene, run, args.out,
                                                     run.link_transforms))
-        text = _json_output(args, written, plan_report(run, traj))
-    return _finish(args, written, text, lambda out: _plan_summary(run, label, traj, out),
+        text = _json_output(args, written, plan_report(run, prog.source))
+    return _finish(args, written, text, lambda out: _plan_summary(run, label, prog, out),
                    1 if run.colliding else 0)
 
 
@@ -455,7 +452,7 @@ def _crossval(args: argparse.Namespace) -> int:
         raise SceneError("no solid to cross-validate", file=path)
     poses, filtered, transforms = None, (), None
     if traj is not None:
-        prog = load_program(scene, traj, args.dt)
+        prog = load_program(scene, traj, args.dt, args.angles)
         times = prog.times
         poses = trajectory_poses(scene, prog.kinematics, prog.values)
         filtered = [tuple(p) for p in prog.kinematics.adjacent_pairs()]
@@ -587,9 +584,16 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
                              "distance and witness points; free pairs closer than M are "
                              "reported as near")
     program = group()
-    program.add_argument("--trajectory", metavar="CSV",
-                         help="the robot program: a trajectory CSV of the scene's UsdPhysics "
-                              "joints, one frame per step")
+    program.add_argument("--trajectory", metavar="FILE",
+                         help="the robot program of the scene's UsdPhysics joints: a CSV "
+                              "(time in seconds, then one column per joint, e.g. "
+                              "shoulder_pan_joint[rad]), a ROS/MoveIt JointTrajectory (.json, "
+                              ".yaml, .yml; radians, metres), or the scene file itself for the "
+                              "joint values time-sampled in it (drive:angular:physics:"
+                              "targetPosition, state:angular:physics:position, and :linear:)")
+    program.add_argument("--angles", choices=ANGLES, default=None,
+                         help="the unit of the CSV's revolute columns without a unit suffix "
+                              "(default deg; a [deg]/[rad] suffix overrides it)")
     program.add_argument("--dt", type=_positive, default=None, metavar="DT",
                          help="resample the trajectory every DT (waypoints kept; default: "
                               "the waypoints only)")
@@ -644,8 +648,10 @@ def build_parser() -> argparse.ArgumentParser:
                          g["margin"], g["program"]],
         help="check a robot program along its trajectory (exit 0 free, 1 colliding, "
              "2 bad input)",
-        description="Move the robot of a USD scene (UsdPhysics joints) along a trajectory "
-                    "CSV (default: SCENE with the suffix .csv) and check every step: links "
+        description="Move the robot of a USD scene (UsdPhysics joints) along its program "
+                    "(--trajectory: a CSV, a JointTrajectory JSON/YAML, or the scene itself; "
+                    "default: SCENE with the suffix .csv when there is one, else the joint "
+                    "values time-sampled in the scene) and check every step: links "
                     "against the cell and against non-adjacent links. Exit status 0: no "
                     "collision; 1: a collision was found; 2: bad input or usage; 3: "
                     "internal error.")

@@ -110,6 +110,10 @@ class PlanRun(CheckRun):
         or with its first collision (:func:`detector.trajectories.certify_motion`).
     resolution : float or None
         The time resolution of the continuous check.
+    angles, units
+        The program's :attr:`~cadlink.program.Program.angles` and
+        :attr:`~cadlink.program.Program.units` (the values are in degrees
+        and stage units whatever they were).
     """
 
     joints: list[str] = field(default_factory=list)
@@ -118,6 +122,8 @@ class PlanRun(CheckRun):
     closest: list[ClosestCall] = field(default_factory=list)
     segments: list | None = None
     resolution: float | None = None
+    angles: str | None = None
+    units: dict[str, str] = field(default_factory=dict)
 
     @property
     def first_contact_time(self) -> float | None:
@@ -201,7 +207,8 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
     moving = moving_bodies(world)
     run = PlanRun(scene, request.relative, ctx.tol.geometric,
                   ctx.tol.geometric / request.relative, filtered=filtered, margin=request.margin,
-                  joints=list(kin.joint_names), values=Q,
+                  joints=list(kin.joint_names), values=Q, angles=program.angles,
+                  units=dict(program.units),
                   link_transforms={b: world[b] for b in moving})
     for t, listed in zip(times, results, strict=True):
         run.frames.append(FrameResult(t, listed, unfiltered, unfiltered - len(listed)))
@@ -287,6 +294,8 @@ def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
     out["plan"] = {
         "trajectory": trajectory_file,
         "joints": list(run.joints),
+        "angles": run.angles,
+        "units": dict(run.units),
         "steps": len(run.frames),
         "first_collision_time": run.first_collision_time,
         "colliding_pairs": [

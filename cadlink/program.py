@@ -4,6 +4,9 @@ a cross-validation along the motion::
 
     prog = load_program(load_scene("cell.usda"), "cell.csv", dt=0.05)
     prog.values.shape == (len(prog.times), prog.kinematics.dof)
+    load_program(scene, "moveit.yaml")          # a JointTrajectory, radians
+    load_program(scene, "cell_rad.csv", angles="rad")
+    load_program(scene)                         # cell.csv beside it, else its time samples
 
 It replaces the copies of scene -> kinematics -> trajectory -> samples that
 the command line and the batch runner each had.
@@ -12,15 +15,25 @@ the command line and the batch runner each had.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from cadlink.detector.kinematics import Kinematics
 from cadlink.entities import SceneError
 
+from .io import USD_SUFFIXES
 from .scene import Scene
-from .trajectory import JointSpec, Trajectory, load_trajectory
+from .trajectory import (
+    ANGLES,
+    STAGE,
+    USD_ATTRIBUTES,
+    JointSpec,
+    Trajectory,
+    load_trajectory,
+    usd_trajectory,
+)
 
 __all__ = ["Program", "joint_specs", "joint_values", "load_program"]
 
@@ -37,12 +50,18 @@ class Program:
     trajectory : Trajectory
         The trajectory as sampled (every ``dt``, waypoints kept).
     times : list of float
-        The step times.
+        The step times (seconds).
     values : numpy.ndarray
-        ``(steps, dof)`` joint values in ``kinematics.joint_names`` order
-        (joints the trajectory does not name keep their rest value).
+        ``(steps, dof)`` joint values in ``kinematics.joint_names`` order,
+        degrees and stage units whatever the program's units (joints the
+        trajectory does not name keep their rest value).
     source : str or None
-        The trajectory file, when it was read from one.
+        The file the program was read from (the scene's own file for time
+        samples authored in it), None for a :class:`Trajectory` given.
+    units : dict of str -> str
+        Per moving joint (prim path), the unit the program gave its values
+        in: ``"deg"``, ``"rad"``, ``"stage"`` (stage units), ``"m"``,
+        ``"cm"``, ``"mm"``.
     """
 
     scene: Scene
@@ -51,11 +70,22 @@ class Program:
     times: list[float]
     values: np.ndarray
     source: str | None = None
+    units: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def angles(self) -> str | None:
+        """The unit of the program's revolute values: ``"deg"``, ``"rad"``,
+        ``"mixed"`` (CSV unit suffixes that differ), None without a
+        revolute joint."""
+        used = {u for u in self.units.values() if u in ANGLES}
+        if len(used) > 1:
+            return "mixed"
+        return used.pop() if used else None
 
 
 def joint_specs(kin: Kinematics) -> list[JointSpec]:
-    """The trajectory columns a robot needs: its moving joints and limits."""
-    return [JointSpec(j.name, j.lower, j.upper)
+    """The trajectory columns a robot needs: its moving joints, kinds and limits."""
+    return [JointSpec(j.name, j.lower, j.upper, j.kind)
             for j in (kin.joint(n) for n in kin.joint_names)]
 
 
@@ -71,26 +101,66 @@ def joint_values(trajectory: Trajectory, kin: Kinematics) -> np.ndarray:
     return Q
 
 
-def load_program(scene: Scene, trajectory: str | os.PathLike | Trajectory,
-                 dt: float | None = None) -> Program:
-    """The robot of ``scene`` along ``trajectory`` (a CSV path, read against
-    the robot's joints and limits, or a :class:`Trajectory` already loaded),
-    resampled every ``dt`` (None: the waypoints only).
+def load_program(scene: Scene, trajectory: str | os.PathLike | Trajectory | None = None,
+                 dt: float | None = None, angles: str | None = None) -> Program:
+    """The robot of ``scene`` along ``trajectory``, resampled every ``dt``
+    (None: the waypoints only).
+
+    ``trajectory`` is a CSV or a JointTrajectory JSON/YAML file, read
+    against the robot's joints and limits (:func:`cadlink.trajectory.load_trajectory`;
+    ``angles``, ``"deg"`` or ``"rad"``, is the unit of the CSV's revolute
+    columns without a unit suffix, degrees by default); the scene's own
+    file, for the joint values time-sampled in it
+    (:func:`cadlink.trajectory.usd_trajectory`); None for the CSV beside the
+    scene (its suffix ``.csv``) when there is one, else the scene's time
+    samples; or a :class:`Trajectory` already loaded (degrees, stage units).
 
     Raises
     ------
     SceneError
-        When the scene has no moving joint between solids, or the
-        trajectory is unreadable or does not fit the robot.
+        When the scene has no moving joint between solids, when there is no
+        program, or the trajectory is unreadable or does not fit the robot.
     """
     kin = scene.kinematics()
     if kin.dof == 0:
         raise SceneError("the scene has no moving (revolute or prismatic) joint between "
                          "solids", file=scene.file)
-    source = None
-    if not isinstance(trajectory, Trajectory):
-        source = os.fspath(trajectory)
-        trajectory = load_trajectory(source, joint_specs(kin))
+    trajectory, source = _read(scene, trajectory, joint_specs(kin), angles)
+    given = {kin.index(n): u for n, u in zip(trajectory.joints, trajectory.units, strict=False)}
+    units = {j.name: given.get(i, "deg" if j.kind == "revolute" else STAGE)
+             for i, j in enumerate(kin.joint(n) for n in kin.joint_names)}
     sampled = trajectory.sample(dt)
     return Program(scene, kin, sampled, [float(t) for t in sampled.times],
-                   joint_values(sampled, kin), source)
+                   joint_values(sampled, kin), source, units)
+
+
+def _read(scene: Scene, trajectory: str | os.PathLike | Trajectory | None,
+          specs: list[JointSpec], angles: str | None) -> tuple[Trajectory, str | None]:
+    """The program of :func:`load_program` and the file it came from."""
+    if isinstance(trajectory, Trajectory):
+        if angles == "rad":
+            raise SceneError("angles 'rad' applies to a trajectory file; a Trajectory holds "
+                             "degrees", file=scene.file)
+        return trajectory, None
+    source = None if trajectory is None else os.fspath(trajectory)
+    beside = Path(scene.file or "SCENE").with_suffix(".csv")
+    if source is None and scene.file and beside.is_file():
+        source = str(beside)
+    if source is not None and Path(source).suffix.lower() not in USD_SUFFIXES:
+        return load_trajectory(source, specs, angles, scene.meters_per_unit), source
+    if source is not None and (not scene.file or
+                               Path(source).resolve() != Path(scene.file).resolve()):
+        raise SceneError("a USD file is a robot program only as the scene itself (its "
+                         "joints' time samples); give the scene's own file, or a CSV, "
+                         "JSON or YAML trajectory", file=source)
+    if angles == "rad":
+        raise SceneError("angles 'rad' does not apply to the scene's time samples: "
+                         "UsdPhysics joint values are degrees", file=scene.file)
+    samples = usd_trajectory(scene.stage, specs, scene.file)
+    if samples is None:
+        attrs = ", ".join(a for names in USD_ATTRIBUTES.values() for a in names)
+        what = ("no" if source is not None else
+                f"no trajectory given, no {beside.name} next to the scene and no")
+        raise SceneError(f"{what} time-sampled joint values on its joints ({attrs}); use "
+                         "--trajectory FILE", file=scene.file)
+    return samples, scene.file or None
