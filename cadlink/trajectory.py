@@ -365,7 +365,7 @@ def _seconds(value, file: str, key: str) -> float:
             if sec in value and set(value) <= {sec, nsec}:
                 parts = (value[sec], value.get(nsec, 0))
                 if all(_is_number(x) for x in parts):
-                    return float(parts[0]) + 1e-9 * float(parts[1])
+                    return float(parts[0]) + float(parts[1]) / 1e9
     raise SceneError(f"must be seconds, {{sec, nanosec}} or {{secs, nsecs}} (got {value!r})",
                      file, key)
 
