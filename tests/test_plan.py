@@ -11,12 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
+from cadlink.cli import main
 from cadlink.detector.gjk import clearance
 from cadlink.detector.solids import context_for
 from cadlink.detector.trajectories import plan_frames
-from cadlink.entities import Transform, cylinder_solid
+from cadlink.entities import SceneError, Transform, cylinder_solid
 from cadlink.planning import plan, plan_report
 from cadlink.program import joint_specs, load_program
 from cadlink.scene import load_scene
@@ -249,3 +251,156 @@ def test_cli_missing_trajectory_and_bundled_cell(tmp_path, arm):
     else:                      # the bundled cell and its robot_cell.csv are picked up
         assert r.returncode in (0, 1), r.stderr
         assert "robot_cell.usda" in r.stdout and "robot_cell.csv" in r.stdout
+
+
+# --- robot programs as users write them: the bundled cell in other units and formats ----
+
+CELL, CELL_CSV = ROOT / "samples" / "robot_cell.usda", ROOT / "samples" / "robot_cell.csv"
+
+
+def _cell_program():
+    """The bundled program: its times and joint names and values (degrees)."""
+    rows = CELL_CSV.read_text().split()
+    names = rows[0].split(",")[1:]
+    data = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
+    return names, data[:, 0], data[:, 1:]
+
+
+def _verdicts(run):
+    """Per step, the colliding pairs and their kinds."""
+    return [sorted((p.a, p.b, p.kind) for p in f.colliding) for f in run.frames]
+
+
+@pytest.fixture(scope="module")
+def cell():
+    scene = load_scene(str(CELL))
+    base = plan(load_program(scene, CELL_CSV), progress=False, closest=False)
+    assert any(_verdicts(base)), "the bundled program collides"
+    return scene, base
+
+
+def _same_run(run, base, times=None):
+    assert _verdicts(run) == _verdicts(base)
+    np.testing.assert_allclose(run.times, base.times if times is None else times)
+    np.testing.assert_allclose(run.values, base.values, atol=1e-9)
+
+
+def _write_csv(path, header, times, values):
+    lines = [",".join(header)] + [",".join(repr(float(x)) for x in (t, *row))
+                                  for t, row in zip(times, values, strict=True)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_radians_program_with_angles_rad_is_its_degrees_twin(cell, tmp_path):
+    scene, base = cell
+    names, times, deg = _cell_program()
+    twin = _write_csv(tmp_path / "rad.csv", ["time", *names], times, np.radians(deg))
+    prog = load_program(scene, twin, angles="rad")
+    assert prog.angles == "rad" and set(prog.units.values()) == {"rad"}
+    _same_run(plan(prog, progress=False, closest=False), base)
+    # read as degrees (the default) it is another program: the silent wrong answer
+    assert _verdicts(plan(load_program(scene, twin), progress=False,
+                          closest=False)) != _verdicts(base)
+    # header suffixes override --angles, column by column
+    mixed = _write_csv(tmp_path / "mixed.csv",
+                       ["time", *(f"{n}[rad]" for n in names[:3]), *names[3:]], times,
+                       np.column_stack([np.radians(deg[:, :3]), deg[:, 3:]]))
+    prog = load_program(scene, mixed, angles="deg")
+    assert prog.angles == "mixed"
+    _same_run(plan(prog, progress=False, closest=False), base)
+    suffixed = _write_csv(tmp_path / "suffixed.csv", ["time", *(f"{n}[deg]" for n in names)],
+                          times, deg)
+    _same_run(plan(load_program(scene, suffixed, angles="rad"), progress=False,
+                   closest=False), base)
+
+
+def _ros_stamp(seconds: float, ros: int) -> dict:
+    sec, nsec = ("sec", "nanosec") if ros == 2 else ("secs", "nsecs")
+    return {sec: int(seconds), nsec: round((seconds % 1) * 1e9)}
+
+
+@pytest.mark.parametrize("suffix, ros", [(".json", 2), (".yaml", 1), (".yml", 2),
+                                         (".json", 0)])
+def test_joint_trajectory_export_is_its_csv_twin(cell, tmp_path, suffix, ros):
+    scene, base = cell
+    names, times, deg = _cell_program()
+    quarter = times / 4                     # 0, 0.5, 1, ...: the nanoseconds matter
+    msg = {"header": {"frame_id": "world"}, "joint_names": names[::-1],
+           "points": [{"positions": [float(x) for x in np.radians(row)[::-1]],
+                       "velocities": [], "time_from_start": _ros_stamp(t, ros) if ros else t}
+                      for t, row in zip(quarter, deg, strict=True)]}
+    doc = {"joint_trajectory": msg} if ros else msg
+    p = tmp_path / f"moveit{suffix}"
+    p.write_text(json.dumps(doc) if suffix == ".json" else yaml.safe_dump(doc))
+    prog = load_program(scene, p)
+    assert prog.source == str(p) and prog.angles == "rad"
+    _same_run(plan(prog, progress=False, closest=False), base, quarter)
+
+
+def _author_targets(path: Path, times, values, names, per_second=48.0, state=()) -> Path:
+    """The bundled cell with its program authored as joint time samples (degrees)."""
+    path.write_text(CELL.read_text())
+    stage = Usd.Stage.Open(str(path))
+    stage.SetTimeCodesPerSecond(per_second)
+    joints = {p.GetName(): p for p in stage.Traverse() if p.IsA(UsdPhysics.RevoluteJoint)}
+    for k, name in enumerate(names):
+        prim = joints[name]
+        if name in state:
+            attr = prim.CreateAttribute("state:angular:physics:position", Sdf.ValueTypeNames.Float)
+        else:
+            attr = UsdPhysics.DriveAPI.Apply(prim, "angular").CreateTargetPositionAttr()
+        for t, v in zip(times, values[:, k], strict=True):
+            attr.Set(float(v), Usd.TimeCode(t * per_second))
+    stage.GetRootLayer().Save()
+    return path
+
+
+def test_usd_time_sampled_joint_values_are_the_csv_twin(cell, tmp_path):
+    scene, base = cell
+    names, times, deg = _cell_program()
+    # float time samples: the twin is the CSV rounded to single precision
+    twin = _write_csv(tmp_path / "f32.csv", ["time", *names], times, deg.astype(np.float32))
+    want = plan(load_program(scene, twin), progress=False, closest=False)
+    assert _verdicts(want) == _verdicts(base)
+    usd = _author_targets(tmp_path / "cell.usda", times, deg, names, state=("Joint3",))
+    authored = load_scene(str(usd))
+    for source in (None, usd):                   # no trajectory, or the scene itself
+        prog = load_program(authored, source, dt=None)
+        assert prog.source == str(usd) and prog.angles == "deg"
+        _same_run(plan(prog, progress=False, closest=False), want)
+    # a CSV beside the scene comes first; the scene itself still reads its samples
+    _write_csv(tmp_path / "cell.csv", ["time", *names], times * 2, deg)
+    assert load_program(authored).source == str(tmp_path / "cell.csv")
+    assert load_program(authored, usd).times == list(times)
+    with pytest.raises(SceneError, match="degrees"):
+        load_program(authored, usd, angles="rad")
+    with pytest.raises(SceneError, match="only as the scene itself"):
+        load_program(authored, CELL)
+
+
+def test_cli_angles_units_in_the_report_and_wrong_suffix(cell, tmp_path, capsys):
+    _, base = cell
+    names, times, deg = _cell_program()
+    rad = _write_csv(tmp_path / "rad.csv", ["time", *names], times, np.radians(deg))
+    rep = tmp_path / "rep.json"
+    assert main(["plan", str(CELL), "--trajectory", str(rad), "--angles", "rad", "-q",
+                 "--json", str(rep)]) == 1
+    data = json.loads(rep.read_text())
+    assert data["plan"]["angles"] == "rad" and data["plan"]["trajectory"] == str(rad)
+    assert set(data["plan"]["units"].values()) == {"rad"}
+    assert [f["joints"][base.joints[1]] for f in data["frames"]] == \
+        pytest.approx(list(base.values[:, 1]))          # frame values stay in degrees
+    bad = _write_csv(tmp_path / "bad.csv", ["time", "Joint1[mm]", *names[1:]], times, deg)
+    assert main(["plan", str(CELL), "--trajectory", str(bad), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "'Joint1[mm]'" in err and "revolute" in err
+    assert "Traceback" not in err
+    # the scene's own time samples, by default and by --trajectory SCENE
+    usd = _author_targets(tmp_path / "own.usda", times, deg, names)
+    assert main(["plan", str(usd), "-q", "--json", str(rep)]) == 1
+    data = json.loads(rep.read_text())
+    assert data["plan"]["trajectory"] == str(usd) and data["plan"]["angles"] == "deg"
+    assert [f["time"] for f in data["frames"]] == pytest.approx(list(times))
+    assert main(["plan", str(usd), "--trajectory", str(usd), "--angles", "rad", "-q"]) == 2
+    assert "UsdPhysics joint values are degrees" in capsys.readouterr().err
