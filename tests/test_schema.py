@@ -81,6 +81,8 @@ def test_each_kind_of_report_validates(check_report, plan_reports, crossval_repo
     # the fields the samples exercise are really there
     assert any("distance" in p for f in check_report["frames"] for p in f["pairs"])
     assert plan_reports["plan"]["colliding_pairs"]
+    assert plan_reports["plan"]["angles"] == "deg"
+    assert set(plan_reports["plan"]["units"]) == set(plan_reports["plan"]["joints"])
     assert [j["status"] for j in batch["jobs"]] == ["ok", "error"]
     # each job's own report is a plan report
     validate_report(json.loads((out / "cell.json").read_text()))
@@ -133,6 +135,9 @@ def test_a_broken_check_report_is_rejected_naming_the_path(check_report, name):
     lambda r: r["plan"].pop("closest_calls"),
     lambda r: r["frames"][0].pop("joints"),
     lambda r: r["plan"]["colliding_pairs"][0].__setitem__("kinds", ["grazing"]),
+    lambda r: r["plan"].pop("angles"),
+    lambda r: r["plan"].__setitem__("angles", "degrees"),
+    lambda r: r["plan"]["units"].__setitem__("/World/Robot/Joints/Joint1", "inch"),
 ])
 def test_a_broken_plan_report_is_rejected(plan_reports, change):
     broken = copy.deepcopy(plan_reports)
