@@ -33,7 +33,7 @@ from .crossvalidation import (
 from .io import Outputs, validate_outputs
 from .layer import annotated_layer
 from .planning import plan, plan_report
-from .program import load_program
+from .program import Program, load_program
 from .report import report
 from .scene import load_scene
 from .step import import_step, write_usd
@@ -258,7 +258,7 @@ def _finish(args: argparse.Namespace, written: Outputs, text: str | None, summar
     return status
 
 
-def _plan_summary(run, scene_label: str, prog, out) -> None:
+def _plan_summary(run, scene_label: str, prog: Program, out) -> None:
     """The readable summary of a plan run."""
     _incomplete_summary(run.scene, out)
     times = run.times
@@ -595,7 +595,7 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
                          help="the unit of the CSV's revolute columns without a unit suffix "
                               "(default deg; a [deg]/[rad] suffix overrides it)")
     program.add_argument("--dt", type=_positive, default=None, metavar="DT",
-                         help="resample the trajectory every DT (waypoints kept; default: "
+                         help="resample the trajectory every DT seconds (waypoints kept; default: "
                               "the waypoints only)")
     return {"common": common, "progress": progress, "reads": reads, "outputs": outputs,
             "geometric": geometric, "margin": margin, "program": program}

@@ -42,8 +42,8 @@ from pxr import Usd
 
 from cadlink.entities import SceneError
 
-__all__ = ["ANGLES", "JOINT_TRAJECTORY_SUFFIXES", "LENGTHS", "USD_ATTRIBUTES", "JointSpec",
-           "Trajectory", "load_trajectory", "usd_trajectory"]
+__all__ = ["ANGLES", "JOINT_TRAJECTORY_SUFFIXES", "LENGTHS", "STAGE", "USD_ATTRIBUTES",
+           "JointSpec", "Trajectory", "load_trajectory", "usd_trajectory"]
 
 #: the angle units of revolute values (``--angles``, CSV header suffixes)
 ANGLES = ("deg", "rad")
