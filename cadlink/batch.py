@@ -2,8 +2,8 @@
 or a Dask cluster, with the same answers wherever they run.
 
 A manifest lists jobs — a scene, a trajectory, optionally ``dt`` and
-``margin`` (CSV with those columns, or TOML with ``[[job]]`` tables; paths
-relative to the manifest). Each job is split into chunks of steps
+``margin`` (metres, as ``--margin``; CSV with those columns, or TOML with
+``[[job]]`` tables; paths relative to the manifest). Each job is split into chunks of steps
 (``chunk`` frames) so that one long program does not leave workers idle;
 a worker loads a job's scene once and keeps it for all the chunks of that
 job it gets (:func:`_chunk`). Chunks are decided exactly as ``cadlink
@@ -194,7 +194,8 @@ def _chunk(job: Job, start: int, stop: int, kill: str | None = None):
         Path(kill).write_text("killed")
         os._exit(1)
     prog = _load(job)
-    return step_results(prog, start, stop, CollisionRequest(margin=job.margin))
+    return step_results(prog, start, stop,
+                        CollisionRequest(margin=prog.scene.stage_length(job.margin)))
 
 
 # ---------------------------------------------------------------------------
@@ -357,7 +358,8 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
             continue
         prog = _load(r.job)
         frames = [res for a in sorted(parts[i]) for res in parts[i][a]]
-        run = plan(prog, CollisionRequest(margin=r.job.margin), progress=False, results=frames)
+        run = plan(prog, CollisionRequest(margin=prog.scene.stage_length(r.job.margin)),
+                   progress=False, results=frames)
         rep, lay = out / f"{r.job.name}.json", out / f"{r.job.name}.usda"
         with Outputs() as written:            # the job's layer and report, both or neither
             written.layer(lay, annotated_layer(prog.scene, run, lay, run.link_transforms))

@@ -35,7 +35,7 @@ from .layer import annotated_layer
 from .planning import plan, plan_report
 from .program import Program, load_program
 from .report import report
-from .scene import load_scene
+from .scene import Scene, load_scene
 from .step import import_step, write_usd
 from .trajectory import ANGLES
 from .usd import EXACT_VOLUME
@@ -105,9 +105,11 @@ def _stream(args: argparse.Namespace):
     return sys.stderr if getattr(args, "json", None) == "-" else sys.stdout
 
 
-def _request(args: argparse.Namespace) -> CollisionRequest:
-    """The collision request of ``--tolerance`` and ``--margin``."""
-    return CollisionRequest(tolerance=args.tolerance, margin=getattr(args, "margin", None))
+def _request(args: argparse.Namespace, scene: Scene) -> CollisionRequest:
+    """The collision request of ``--tolerance`` and ``--margin`` (metres,
+    in the scene's stage units)."""
+    return CollisionRequest(tolerance=args.tolerance,
+                            margin=scene.stage_length(getattr(args, "margin", None)))
 
 
 def _progress(args: argparse.Namespace) -> bool:
@@ -224,7 +226,7 @@ def _check(args: argparse.Namespace) -> int:
         times = [args.time]
     else:
         times = [None]
-    run = check(scene, times, _request(args), progress=_progress(args))
+    run = check(scene, times, _request(args, scene), progress=_progress(args))
     with Outputs() as written:
         if args.out is not None:
             written.layer(args.out, annotated_layer(scene, run, args.out))
@@ -333,8 +335,8 @@ def _plan(args: argparse.Namespace) -> int:
     _outputs(args, [path, traj, Path(path).with_suffix(".csv")])
     prog = load_program(load_scene(path, allow_incomplete=args.allow_incomplete), traj,
                         args.dt, args.angles)
-    run = plan(prog, _request(args), progress=_progress(args), continuous=args.continuous,
-               resolution=args.resolution)
+    run = plan(prog, _request(args, prog.scene), progress=_progress(args),
+               continuous=args.continuous, resolution=args.resolution)
     with Outputs() as written:
         if args.out is not None:
             written.layer(args.out, annotated_layer(prog.scene, run, args.out,
@@ -580,7 +582,8 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
                                 "1e-9), scaled by the scene size")
     margin = group()
     margin.add_argument("--margin", type=_positive, default=None, metavar="M",
-                        help="safety margin (stage units): listed pairs get their exact "
+                        help="safety margin in metres (metersPerUnit converts it to stage "
+                             "units): listed pairs get their exact "
                              "distance and witness points; free pairs closer than M are "
                              "reported as near")
     program = group()

@@ -77,9 +77,22 @@ def scene_fields(scene: Scene, filtered) -> dict:
     }
 
 
+def _in_metres(out: dict, meters_per_unit: float) -> dict:
+    """``distance_m`` beside every pair's ``distance`` and ``margin_m``
+    beside the summary's ``margin``: the lengths in metres, stage units
+    alongside. Returns ``out``, completed in place."""
+    for frame in out["frames"]:
+        for pair in frame["pairs"]:
+            if "distance" in pair:
+                pair["distance_m"] = pair["distance"] * meters_per_unit
+    if "margin" in out["summary"]:
+        out["summary"]["margin_m"] = out["summary"]["margin"] * meters_per_unit
+    return out
+
+
 def report(run: CheckRun) -> dict:
     """The report as a JSON-ready dictionary."""
-    return with_incomplete({
+    return _in_metres(with_incomplete({
         "command": "check",
         "scene": run.scene.file,
         "tool": {"name": "cadlink", "version": __version__},
@@ -100,7 +113,7 @@ def report(run: CheckRun) -> dict:
         "geometric_tolerance": run.geometric,
         "scale": run.scale,
         "solids": [s.path for s in run.scene.solids],
-    }, run.scene)
+    }, run.scene), run.scene.meters_per_unit)
 
 
 def report_json(run: CheckRun) -> str:

@@ -177,6 +177,10 @@ class Scene:
             out[s.path] = pose
         return out
 
+    def stage_length(self, metres: float | None) -> float | None:
+        """A length given in metres (``--margin``) in stage units."""
+        return None if metres is None else float(metres) / self.meters_per_unit
+
     def kinematics(self, time: float | None = None) -> Kinematics:
         """The kinematic tree of the scene's UsdPhysics joints, reproducing
         the authored poses at ``time`` (:func:`cadlink.physics.kinematics_from_scene`)."""
