@@ -88,3 +88,29 @@ def test_cli_margin_json_summary_and_layer(scene, tmp_path, capsys):
     # without a margin there are no distances in the report
     assert main(["check", str(scene), "--json", str(out)]) == 0
     assert all("distance" not in p for p in json.loads(out.read_text())["frames"][0]["pairs"])
+
+
+def test_margin_is_in_metres_on_a_centimetre_stage(tmp_path):
+    """metersPerUnit = 0.01: two balls 1 cm (1 stage unit) apart are near a
+    2 cm margin (--margin 0.02) and free of a 5 mm one; the report gives
+    both units."""
+    stage = new_stage(meters_per_unit=0.01)
+    for name, x in (("A", 0.0), ("B", 11.0)):
+        s = UsdGeom.Sphere.Define(stage, f"/{name}")
+        s.GetRadiusAttr().Set(5.0)
+        s.AddTranslateOp().Set((x, 0.0, 0.0))
+    scene = tmp_path / "cm.usda"
+    stage.GetRootLayer().Export(str(scene))
+    for margin, near in ((0.02, True), (0.005, False)):
+        out = tmp_path / f"{margin}.json"
+        assert main(["check", str(scene), "--margin", str(margin), "--json", str(out),
+                     "-q"]) == 0
+        rep = json.loads(out.read_text())
+        assert rep["units"] == {"meters_per_unit": 0.01, "up_axis": "Z"}
+        assert rep["summary"]["margin"] == pytest.approx(margin / 0.01)
+        assert rep["summary"]["margin_m"] == pytest.approx(margin)
+        assert rep["summary"]["near_pairs"] == int(near)
+        if near:
+            [pair] = rep["frames"][0]["pairs"]
+            assert pair["distance"] == pytest.approx(1.0, abs=1e-9)
+            assert pair["distance_m"] == pytest.approx(0.01, abs=1e-11)
