@@ -10,14 +10,19 @@ independently from the MJCF source.
 
 from __future__ import annotations
 
+import json
+import re
+import shlex
+import shutil
 from pathlib import Path
 
 import mujoco
 import numpy as np
-from pxr import Gf, UsdGeom, UsdPhysics
+from pxr import Gf, Usd, UsdGeom, UsdPhysics
 from scipy.spatial.transform import Rotation
 
 from cadlink import load_program, load_scene, plan
+from cadlink.cli import main
 from cadlink.usd import new_stage
 
 ROBOTS = Path(__file__).parent / "assets" / "robots"
@@ -198,3 +203,29 @@ def test_the_converted_urdf_arm_plans(tmp_path):
     run = plan(load_program(scene, str(csv)), progress=False)
     hit = [f.time for f in run.frames if any("Pillar" in (p.a + p.b) for p in f.colliding)]
     assert hit == _pillar_hits_2d(angles) and hit
+
+
+def _readme_section(heading: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    start = text.index(heading)
+    return text[start:text.index("\n## ", start + 1)]
+
+
+def test_the_readme_workflow_runs_as_written(tmp_path, monkeypatch):
+    """convert (the committed MJCF conversion) -> place (the README's
+    cell.usda) -> plan (its program and command) -> the layer opens."""
+    section = _readme_section("## Robots from MJCF and URDF")
+    block = {lang: re.findall(rf"```{lang}\n(.*?)```", section, re.S)
+             for lang in ("usda", "csv", "bash")}
+    shutil.copytree(MJCF_USD.parent, tmp_path / "arm")
+    (tmp_path / "cell.usda").write_text(block["usda"][0])
+    (tmp_path / "program.csv").write_text(block["csv"][0])
+    [command] = [line for b in block["bash"] for line in b.splitlines()
+                 if line.startswith("cadlink plan")]
+    monkeypatch.chdir(tmp_path)
+    assert main([*shlex.split(command)[1:], "-q"]) == 1
+    rep = json.loads((tmp_path / "plan.json").read_text())
+    assert any("Pillar" in p["a"] + p["b"] for f in rep["frames"] for p in f["pairs"]
+               if p["colliding"])
+    layer = Usd.Stage.Open(str(tmp_path / "cell_plan.usda"))
+    assert layer.GetPrimAtPath("/World/Robot/Geometry/base/shoulder/upper/fore")
