@@ -12,7 +12,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdPhysics
 from scipy.spatial.transform import Rotation
 
-from cadlink.detector.kinematics import AXES, Joint, Kinematics, authored_value, orthonormal
+from cadlink.detector.kinematics import AXES, Joint, Kinematics, authored_value
 from cadlink.entities import GeometryError, SceneError, Transform
 
 __all__ = ["kinematics_from_scene"]
@@ -46,20 +46,28 @@ def kinematics_from_scene(scene, time: float | None = None, tol: float = 1e-5) -
     kinds = ((UsdPhysics.RevoluteJoint, "revolute"),
              (UsdPhysics.PrismaticJoint, "prismatic"), (UsdPhysics.FixedJoint, "fixed"))
 
-    def world_pose(body: str | None, jp: str, attr: str) -> Transform:
+    stretch = {s.path: s.stretch for s in scene.solids}
+
+    def placed(body: str | None, jp: str, attr: str) -> tuple[Transform, np.ndarray]:
+        """A joint body's world pose (rigid part) and its stretch: a body's
+        scale scales the joint's local positions (UsdPhysics: they are in
+        the body's local space)."""
         if body is None:
-            return Transform()
+            return Transform(), np.eye(3)
         if body in poses:
-            return poses[body]
+            return poses[body], stretch[body]
         prim = stage.GetPrimAtPath(body)
         if not prim or not prim.IsA(UsdGeom.Xformable):
             raise SceneError(f"target {body!r} is not an Xformable prim", file, jp, attr)
         M = np.array(cache.GetLocalToWorldTransform(prim), dtype=float).T
         try:
-            return Transform.from_matrix(orthonormal(M, strict=True))
+            return Transform.polar(M)
         except GeometryError:
-            raise SceneError("the world transform of the body is not rigid", file,
+            raise SceneError("the world transform of the body is singular or mirrored", file,
                              body, "xformOpOrder") from None
+
+    def world_pose(body: str | None, jp: str, attr: str) -> Transform:
+        return placed(body, jp, attr)[0]
 
     raw: list[tuple] = []
     for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
@@ -74,8 +82,8 @@ def kinematics_from_scene(scene, time: float | None = None, tol: float = 1e-5) -
         if b1 not in poses:
             continue
         b0 = _target(joint.GetBody0Rel(), file, jp, "physics:body0")
-        f0 = _frame(joint, 0, file, jp)
-        f1 = _frame(joint, 1, file, jp)
+        f0 = _frame(joint, 0, file, jp, placed(b0, jp, "physics:body0")[1])
+        f1 = _frame(joint, 1, file, jp, stretch[b1])
         axis, lower, upper = "X", None, None
         if kind != "fixed":
             typed = (UsdPhysics.RevoluteJoint if kind == "revolute"
@@ -113,7 +121,9 @@ def _target(rel, file, jp: str, attr: str) -> str | None:
 
 
 
-def _frame(joint, i: int, file, jp: str) -> Transform:
+def _frame(joint, i: int, file, jp: str, stretch: np.ndarray) -> Transform:
+    """Joint frame ``i`` in its body's (rigid) frame: ``localPos`` through
+    the body's ``stretch``, ``localRot``."""
     pos = (joint.GetLocalPos0Attr() if i == 0 else joint.GetLocalPos1Attr()).Get()
     rot = (joint.GetLocalRot0Attr() if i == 0 else joint.GetLocalRot1Attr()).Get()
     t = np.zeros(3) if pos is None else np.array(list(pos), dtype=float)
@@ -128,7 +138,7 @@ def _frame(joint, i: int, file, jp: str) -> Transform:
         R = Rotation.from_quat(np.roll(wxyz / norm, -1)).as_matrix()
     if not np.all(np.isfinite(t)):
         raise SceneError("localPos must be finite", file, jp, f"physics:localPos{i}")
-    return Transform(R, t)
+    return Transform(R, stretch @ t)
 
 
 

@@ -39,6 +39,7 @@ from cadlink.entities import (
     cone_solid,
     cylinder_solid,
     make_entity,
+    scaled_attributes,
     sphere_solid,
 )
 
@@ -295,20 +296,15 @@ def _affine(M: np.ndarray) -> bool:
 
 
 def _polar(file: str, M: np.ndarray, prim: Usd.Prim, time) -> tuple[Transform, np.ndarray]:
-    """A world transform split as rigid pose x stretch: ``M = [R t] @ K``
-    with ``K`` symmetric positive definite (the polar decomposition), ``K``
-    snapped to the identity within ``_SCALE_TOL`` (float quaternions)."""
-    if not _affine(M):
+    """A world transform split as rigid pose x stretch (:meth:`Transform.polar`),
+    the prim whose own transform is singular or mirrored named otherwise."""
+    try:
+        return Transform.polar(M, _SCALE_TOL)
+    except GeometryError:
         bad = _culprit(prim, None, time, _affine)
         raise SceneError("the world transform is singular, mirrored or not affine "
                          "(a zero or negative scale, or a projective row)", file,
-                         str(bad.GetPath()), "xformOpOrder")
-    U, S, Vt = np.linalg.svd(M[:3, :3])
-    R = U @ Vt
-    K = (Vt.T * S) @ Vt
-    if np.allclose(K, np.eye(3), rtol=0, atol=_SCALE_TOL):
-        K = np.eye(3)
-    return Transform(R, M[:3, 3]), K
+                         str(bad.GetPath()), "xformOpOrder") from None
 
 
 def _scales(B: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -374,10 +370,11 @@ def _geometry_error(file: str, prim: str, exc: GeometryError) -> SceneError:
     return SceneError(exc.message, file, prim, attr)
 
 
-def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache
+def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, scale: float = 1.0
                    ) -> tuple[Solid, list[str], tuple | None]:
-    """A ``cadlink:role = "solid"`` prim as a solid in its own frame, with
-    its gprims and its ``cadlink:role = "mesh"`` mesh (solid frame)."""
+    """A ``cadlink:role = "solid"`` prim as a solid in its own frame,
+    uniformly scaled by ``scale`` (exactly: :func:`entities.scaled_attributes`),
+    with its gprims and its ``cadlink:role = "mesh"`` mesh (solid frame)."""
     path = str(prim.GetPath())
     if not prim.IsA(UsdGeom.Xformable):
         raise SceneError("a solid must be an Xformable prim", file, path, "cadlink:role")
@@ -426,7 +423,10 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache
                              "\"negative\")", file, ep, "cadlink:host")
         M = _matrix(cache.ComputeRelativeTransform(p, prim)[0])
         frame = _rigid(file, M, p, prim, None, "the entity's transform in its solid")
-        built[ep] = _entity(file, ep, attrs[ep], None, frame)
+        if scale != 1.0:
+            frame = Transform(frame.matrix3, frame.translation * scale)
+        built[ep] = _entity(file, ep, _scaled(file, ep, attrs[ep], attrs[ep].get("surface"),
+                                              scale), None, frame)
     for p in entity_prims:
         ep = str(p.GetPath())
         if signs[ep] != "negative":
@@ -442,6 +442,8 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache
             own = [name for name, _, _ in SURFACES[kind][1] if name in a]
             if not own:  # only the token: the host's surface is meant
                 del a["surface"]
+        if host is not None:
+            a = _scaled(file, ep, a, host.surface.kind, scale)
         built[ep] = _entity(file, ep, a, host, None)
 
     entities = [built[str(p.GetPath())] for p in entity_prims]
@@ -449,7 +451,19 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache
         solid = Solid(path, entities, closed=closed)
     except GeometryError as exc:
         raise _geometry_error(file, exc.entity or path, exc) from None
-    return solid, gprims, _mesh(file, meshes, prim, cache)
+    mesh = _mesh(file, meshes, prim, cache)
+    return solid, gprims, None if mesh is None else (mesh[0] * scale, mesh[1])
+
+
+def _scaled(file: str, path: str, attrs: dict, kind, scale: float) -> dict:
+    """An entity prim's attributes under a uniform scale of its solid."""
+    if scale == 1.0 or kind not in SURFACES:
+        return attrs  # an unknown kind is make_entity's error to report
+    try:
+        return scaled_attributes(kind, attrs, scale)
+    except GeometryError as exc:
+        raise SceneError(f"scale {scale:g} on its solid: {exc.message}", file, path,
+                         f"cadlink:{exc.parameter}") from None
 
 
 def _entity(file: str, path: str, attrs: dict, host, frame):
@@ -671,14 +685,14 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
         else:
             L = to_solid @ _matrix(cache.GetLocalToWorldTransform(shape))
         if kind == "solid":
-            solid, own, mesh = _cadlink_shape(file, shape, cache)
             split = _scales(L[:3, :3])
-            if split is None or np.any(split[1] != 1.0):
+            if split is None or not np.allclose(split[1], split[1][0], rtol=_SCALE_TOL, atol=0):
                 scale = np.round(np.linalg.norm(L[:3, :3], axis=0), 9).tolist()
-                raise SceneError(f"scale {scale} on a cadlink solid; its entities are placed "
-                                 "rigidly (scale native gprims, or author the entities at "
-                                 "their size)", file, sp, "xformOpOrder")
+                raise SceneError(f"scale {scale} on a cadlink solid: its entities take a "
+                                 "uniform scale only (author them at their size)", file, sp,
+                                 "xformOp:scale")
             Q = split[0]
+            solid, own, mesh = _cadlink_shape(file, shape, cache, float(split[1][0]))
         else:
             (solid, Q), own, mesh = _native_shape(file, shape, L[:3, :3]), [sp], None
         frame = Transform(Q, L[:3, 3])

@@ -31,7 +31,7 @@ from .regions import (
     to_sine,
     winding_number,
 )
-from .registry import SURFACES, make_entity, make_surface, surface_attributes
+from .registry import SURFACES, make_entity, make_surface, scaled_attributes, surface_attributes
 from .solid import Solid
 from .splines import Revolution, Ruled
 from .surface import Surface, SurfaceEval
@@ -80,6 +80,7 @@ __all__ = [
     "make_surface",
     "plate_with_holes",
     "rectangle_loop",
+    "scaled_attributes",
     "sine_substitution",
     "sphere_solid",
     "surface_attributes",

@@ -22,7 +22,8 @@ from .splines import Revolution, Ruled
 from .surface import Surface
 from .transform import Transform
 
-__all__ = ["SURFACES", "make_entity", "make_surface", "surface_attributes"]
+__all__ = ["SURFACES", "make_entity", "make_surface", "scaled_attributes",
+           "surface_attributes"]
 
 #: kind -> (class, [(contract attribute, constructor keyword / object attribute,
 #: default or None when required)])
@@ -41,6 +42,54 @@ SURFACES: dict[str, tuple[type[Surface], list[tuple[str, str, Any]]]] = {
     "bicubic": (Bicubic, [("controlPoints", "control_points", None),
                           ("basis", "basis", "hermite")]),
 }
+
+
+#: kind -> (its attributes that are lengths, (u is a length, v is a length)):
+#: what a uniform scale multiplies. Every other parameter is an angle or a
+#: dimensionless curve parameter.
+_LENGTHS: dict[str, tuple[tuple[str, ...], tuple[bool, bool]]] = {
+    "plane": ((), (True, True)),
+    "cylinder": (("radius",), (False, True)),
+    "cone": (("radius",), (False, True)),
+    "sphere": (("radius",), (False, False)),
+    "torus": (("majorRadius", "minorRadius"), (False, False)),
+    "catenoid": (("a",), (False, False)),
+    "revolution": (("profile",), (False, False)),
+    "ruled": (("directrix", "director"), (False, False)),
+    "bicubic": (("controlPoints",), (False, False)),
+}
+
+
+def scaled_attributes(kind: str, attributes: Mapping[str, Any], scale: float) -> dict:
+    """An entity's contract attributes under a uniform ``scale`` of its
+    solid, exactly: lengths (radii, control data, the length directions of
+    the region — ranges and loop points) multiplied, angles and curve
+    parameters kept. ``kind`` is the entity's surface (its host's for a
+    negative entity). Arcs of loops stay arcs only where both directions
+    scale alike.
+
+    Raises
+    ------
+    GeometryError
+        For an arc (``loops:bulges``) on a surface whose directions scale
+        differently (a cylinder's angle and length).
+    """
+    lengths, (su, sv) = _LENGTHS[kind]
+    out = dict(attributes)
+    for name in lengths:
+        if out.get(name) is not None:
+            out[name] = np.asarray(out[name], dtype=float) * scale
+    for name, on in (("uRange", su), ("vRange", sv)):
+        if on and out.get(name) is not None:
+            out[name] = np.asarray(out[name], dtype=float) * scale
+    if out.get("loops:points") is not None and (su or sv):
+        bulges = out.get("loops:bulges")
+        if su != sv and bulges is not None and np.any(np.asarray(bulges) != 0):
+            raise GeometryError(f"arcs in the (u, v) plane of a {kind} do not stay arcs under "
+                                "a scale of its length direction only", "loops:bulges")
+        out["loops:points"] = np.asarray(out["loops:points"], dtype=float) * [
+            scale if su else 1.0, scale if sv else 1.0]
+    return out
 
 
 def make_surface(kind: str, attributes: Mapping[str, Any]) -> Surface:

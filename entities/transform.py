@@ -68,6 +68,31 @@ class Transform:
         return cls(M[:3, :3], M[:3, 3])
 
     @classmethod
+    def polar(cls, matrix, tol: float = 1e-6) -> tuple[Transform, np.ndarray]:
+        """A 4x4 affine matrix split as rigid motion times stretch,
+        ``M = [R t] @ [K 0]`` with ``K`` symmetric positive definite (the
+        polar decomposition: ``R`` the rotation nearest ``M``'s linear part);
+        ``K`` within ``tol`` of the identity is returned as the identity
+        (float-precision transforms are rigid).
+
+        Raises
+        ------
+        GeometryError
+            For a non-finite, non-affine, singular or mirrored matrix.
+        """
+        M = np.asarray(matrix, dtype=float)
+        if (M.shape != (4, 4) or not np.all(np.isfinite(M))
+                or not np.allclose(M[3], [0, 0, 0, 1], rtol=0, atol=1e-9)
+                or np.linalg.det(M[:3, :3]) <= 1e-300):
+            raise GeometryError("expected a finite 4x4 affine matrix that neither mirrors nor "
+                                "collapses space", "matrix")
+        U, S, Vt = np.linalg.svd(M[:3, :3])
+        K = (Vt.T * S) @ Vt
+        if np.allclose(K, np.eye(3), rtol=0, atol=tol):
+            K = np.eye(3)
+        return cls(U @ Vt, M[:3, 3]), K
+
+    @classmethod
     def from_translation(cls, translation: Sequence[float]) -> Transform:
         """A pure translation."""
         return cls(None, translation)

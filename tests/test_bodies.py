@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
-from cadlink import CollisionRequest, check
+from cadlink import CollisionRequest, check, load_program, plan, sample_path
 from cadlink.detector import check_solids, point_in_solid
 from cadlink.entities import SceneError, Solid, Transform, box_solid, sphere_solid
 from cadlink.scene import load_scene
@@ -253,13 +253,40 @@ def test_scale_on_a_body_is_carried_by_its_shapes(tmp_path):
     assert out[1.0] == out[0.001] == [("/Other", "/R")]
 
 
-def test_entity_solids_refuse_scale(tmp_path):
+def test_entity_solids_take_a_uniform_scale_only(tmp_path):
     stage = new_stage()
     x = _xform(stage, "/S", scale=(2, 2, 2))
     x.GetPrim().CreateAttribute("cadlink:role", Sdf.ValueTypeNames.Token).Set("solid")
-    e = UsdGeom.Xform.Define(stage, "/S/skin").GetPrim()
+    e = UsdGeom.Xform.Define(stage, "/S/skin")
+    e.AddTranslateOp().Set(Gf.Vec3d(0, 0, 1))
+    e = e.GetPrim()
     e.CreateAttribute("cadlink:surface", Sdf.ValueTypeNames.Token).Set("sphere")
     e.CreateAttribute("cadlink:radius", Sdf.ValueTypeNames.Double).Set(1.0)
-    with pytest.raises(SceneError, match="scale") as info:
-        load_scene(_save(stage, tmp_path))
-    assert info.value.prim == "/S"
+    [s] = load_scene(_save(stage, tmp_path)).solids
+    assert s.solid.entities[0].surface.radius == pytest.approx(2.0)
+    np.testing.assert_allclose(s.solid.bounds()[1], [2, 2, 4], atol=1e-9)
+    x.GetOrderedXformOps()[2].Set(Gf.Vec3f(2, 2, 1))
+    with pytest.raises(SceneError, match="uniform") as info:
+        load_scene(_save(stage, tmp_path, "bad.usda"))
+    assert (info.value.prim, info.value.attribute) == ("/S", "xformOp:scale")
+
+
+def test_the_bundled_cell_in_millimetres_plans_as_in_metres(tmp_path):
+    """The robot cell (cadlink entity solids of every kind, UsdPhysics
+    joints) referenced under a scale of 1000 on a millimetre stage: every
+    step's verdicts are those of the cell in metres."""
+    stage = new_stage(meters_per_unit=0.001)
+    root = _xform(stage, "/Cell", scale=(1000, 1000, 1000)).GetPrim()
+    root.GetReferences().AddReference(str(sample_path("robot_cell.usda")))
+    path = _save(stage, tmp_path, "mm.usda")
+    runs = {}
+    for name, scene_path in (("m", sample_path("robot_cell.usda")), ("mm", path)):
+        prog = load_program(load_scene(scene_path), sample_path("robot_cell.csv"), dt=0.5)
+        runs[name] = plan(prog, progress=False)
+    m, mm = runs["m"], runs["mm"]
+
+    def verdicts(run, prefix):
+        return [sorted((p.a.removeprefix(prefix), p.b.removeprefix(prefix), p.kind)
+                       for p in f.colliding) for f in run.frames]
+
+    assert verdicts(m, "/World") == verdicts(mm, "/Cell") and any(verdicts(m, "/World"))
