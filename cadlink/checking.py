@@ -25,6 +25,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from tqdm import tqdm
 
@@ -32,7 +33,7 @@ from cadlink.detector import CollisionRequest, CollisionResult, check_scene
 
 from .scene import Scene, load_scene
 
-__all__ = ["CheckRun", "FrameResult", "check", "progress_bar"]
+__all__ = ["CheckRun", "FrameResult", "check", "progress_bar", "seconds_to_time_codes"]
 
 
 def progress_bar(items: Iterable, total: int, desc: str, unit: str, show: bool) -> Iterable:
@@ -42,6 +43,14 @@ def progress_bar(items: Iterable, total: int, desc: str, unit: str, show: bool) 
         return items
     return tqdm(items, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False,
                 disable=None)
+
+
+def seconds_to_time_codes(scene: Scene, seconds: Iterable[float]) -> list[float]:
+    """Times in seconds (a robot program's steps) as time codes of the
+    scene's stage: seconds x its ``timeCodesPerSecond`` (USD's 24 when the
+    stage authors none), so a viewer plays them at the source's rate."""
+    rate = float(scene.stage.GetTimeCodesPerSecond())
+    return [float(t) * rate for t in seconds]
 
 
 @dataclass
@@ -106,6 +115,17 @@ class CheckRun:
     def times(self) -> list[float | None]:
         """The checked time codes, in order."""
         return [f.time for f in self.frames]
+
+    in_seconds: ClassVar[bool] = False      # check's times are the stage's time codes
+
+    @property
+    def time_codes(self) -> list[float | None]:
+        """The checked times as time codes of the scene's stage, the times of
+        the annotated layer: ``check``'s times are time codes already; a
+        plan's (:attr:`in_seconds`) are seconds, x ``timeCodesPerSecond``."""
+        if not self.in_seconds:
+            return self.times
+        return seconds_to_time_codes(self.scene, self.times)
 
     @property
     def pairs_checked(self) -> int:

@@ -51,7 +51,7 @@ from cadlink.detector.trajectories import step_pose
 from cadlink.entities import CadlinkError, Solid, Transform
 
 from . import __version__
-from .checking import progress_bar
+from .checking import progress_bar, seconds_to_time_codes
 from .layer import (
     colour_gprims,
     finish_layer,
@@ -124,6 +124,14 @@ class CrossvalRun:
     frames: list[CrossFrame] = field(default_factory=list)
     skipped: list[dict] = field(default_factory=list)   # {"solid", "tolerance", "reason"}
     mesh_seconds: dict[float, float] = field(default_factory=dict)   # tessellation + build
+    in_seconds: bool = False          # the frames are a program's steps (seconds)
+
+    @property
+    def time_codes(self) -> list[float | None]:
+        """The frame times as time codes of the scene's stage (the layer's
+        times): a program's seconds x ``timeCodesPerSecond``, else as they are."""
+        times = [f.time for f in self.frames]
+        return seconds_to_time_codes(self.scene, times) if self.in_seconds else times
 
     def counts(self) -> dict[float, dict[str, int]]:
         """Per tolerance, the number of listed pairs (over all frames) per class."""
@@ -272,7 +280,8 @@ def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | 
         Frame times (None: the default time).
     poses : sequence of dict, optional
         World pose per solid path, one dict per frame (a robot program's
-        steps); default: the scene's poses at ``times``. Solids missing from
+        steps, ``times`` then being its step times in seconds); default:
+        the scene's poses at ``times`` (time codes). Solids missing from
         a dict keep their scene pose at the default time.
     filtered : sequence of (str, str)
         Pairs never checked, besides the scene's own filters.
@@ -291,7 +300,7 @@ def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | 
     scale = ctx.tol.geometric / rel
     paths = [s.path for s in scene.solids]
     run = CrossvalRun(scene, tolerances, rel, ctx.tol.geometric, scale,
-                      filtered=scene.skipped_pairs(filtered))
+                      filtered=scene.skipped_pairs(filtered), in_seconds=poses is not None)
     skip = {frozenset(p) for p in run.filtered}
     meshes, run.mesh_seconds = _meshes(scene, tolerances, progress)
     for (path, t), m in meshes.items():
@@ -399,6 +408,9 @@ def crossval_report(run: CrossvalRun) -> dict:
                 d["explain"] = p.explain
             pairs.append(d)
         frames.append({"time": f.time, "pairs": pairs})
+    if run.in_seconds:
+        for f, code in zip(frames, run.time_codes, strict=True):
+            f["timeCode"] = code
     first = next((f.time for f in run.frames if any(p.exact.colliding for p in f.pairs)),
                  None)
     colliding = {(p.a, p.b) for f in run.frames for p in f.pairs if p.exact.colliding}
@@ -536,12 +548,17 @@ def crossval_layer(scene: Scene, run: CrossvalRun, out_path, transforms=None) ->
     (one per tolerance, ``double[] cadlink:tolerances``). Each solid gets
     ``bool cadlink:meshDisagrees`` and, at the frames where it is in a
     disagreeing pair, a magenta ``displayColor`` on its gprims (red is the
-    collision colour of ``check`` and ``plan``). ``transforms`` as for
+    collision colour of ``check`` and ``plan``). The layer's times are
+    ``run.time_codes``; ``transforms`` as for
     :func:`cadlink.layer.annotated_layer`.
     """
     rel = sublayer_path(scene, Path(out_path))
     magenta = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 1.0)])
-    layer, stage = new_layer(scene)
+    seconds = [f.time for f in run.frames] if run.in_seconds else None
+    run = replace(run, frames=[replace(f, time=code) for f, code
+                               in zip(run.frames, run.time_codes, strict=True)],
+                  in_seconds=False)
+    layer, stage, shown = new_layer(scene, run.scale)
     times = [f.time for f in run.frames]
     sampled = len(times) > 1
     counts = run.counts()
@@ -552,6 +569,8 @@ def crossval_layer(scene: Scene, run: CrossvalRun, out_path, transforms=None) ->
         "disagreements": Vt.IntArray([counts[t]["mesh_false_positive"]
                                       + counts[t]["mesh_false_negative"]
                                       for t in run.tolerances]),
+        "timeCodesPerSecond": float(stage.GetTimeCodesPerSecond()),
+        **({"seconds": Vt.DoubleArray(seconds)} if seconds is not None else {}),
     }}
     def disagrees(p: CrossPair) -> bool:
         return any(m.cls in CLASSES[1:] for m in p.mesh)
@@ -579,7 +598,7 @@ def crossval_layer(scene: Scene, run: CrossvalRun, out_path, transforms=None) ->
         else:
             attr.Set(bool(hit[s.path]))
         if hit[s.path]:
-            colour_gprims(stage, scene, s.gprims, times, dict.fromkeys(hit[s.path], magenta))
+            colour_gprims(stage, scene, shown[s.path], times, dict.fromkeys(hit[s.path], magenta))
     if bad:
         UsdGeom.Scope.Define(stage, "/CadlinkResults")
         UsdGeom.Scope.Define(stage, "/CadlinkResults/Crossval")
@@ -614,7 +633,7 @@ def crossval_layer(scene: Scene, run: CrossvalRun, out_path, transforms=None) ->
             attrs["classes"].Set(Vt.TokenArray(
                 [m.cls for m in p.mesh] if p is not None
                 else ["agree"] * len(run.tolerances)), code)
-    finish_layer(stage, times, transforms)
+    finish_layer(stage, scene, times, transforms)
     del stage
     return set_sublayer(layer, rel)
 

@@ -21,6 +21,17 @@ never written to. The layer holds
   (the two solids) and ``token cadlink:kind`` (``surface`` or
   ``containment``).
 
+It plays in a viewer at the source's rate: it authors the source's
+``timeCodesPerSecond`` and ``framesPerSecond`` and a start/end time code
+covering its samples; a plan's step times (seconds) become time codes at
+that rate (:attr:`cadlink.checking.CheckRun.time_codes`). Colours step from
+one checked time to the next (the previous value is authored again just
+before each change), moving links are posed by ``xformOp:translate`` and
+``xformOp:orient`` (rigid between samples). A solid with no gprim of its own
+(entity solids) gets a display mesh, its tessellation, ``<solid>/cadlink_display``;
+instances holding solids are made non-instanceable, so that the overs on
+their solids compose.
+
 A scene imported in memory from a file USD cannot read (STEP,
 ``Scene.inline``) is not sublayered: the layer carries its content.
 
@@ -32,19 +43,21 @@ with the run's other outputs, so OUT is written whole or not at all.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
-from cadlink.entities import CadlinkError
+from cadlink.entities import CadlinkError, Transform
 
 from . import __version__
 from .checking import CheckRun
 from .io import export_layer, validate_outputs
 from .scene import Scene
 
-__all__ = ["annotated_layer", "colour_gprims", "finish_layer", "new_layer", "pair_name",
+__all__ = ["annotated_layer", "colour_gprims", "display_meshes", "finish_layer", "new_layer",
+           "pair_name",
            "set_sublayer", "sublayer_path", "time_code", "write_layer"]
 
 _RED = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 0.0)])
@@ -58,14 +71,18 @@ def time_code(t: float | None) -> Usd.TimeCode:
 
 
 def _source_color(scene: Scene, gprim: str, t: float | None):
+    """The colour the source gives ``gprim`` at ``t``: its ``displayColor``,
+    inherited from its ancestors; for a prim the source does not have (a
+    display mesh), its nearest ancestor's; grey when there is none."""
     stage = scene.stage
-    try:
-        prim = stage.GetPrimAtPath(gprim)
-    except Exception:
-        return _GREY
+    path = Sdf.Path(gprim)
+    prim = stage.GetPrimAtPath(path)
+    while not prim and path.pathElementCount > 1:
+        path = path.GetParentPath()
+        prim = stage.GetPrimAtPath(path)
     if not prim:
         return _GREY
-    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+    pv = UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance("displayColor")
     if pv and pv.HasAuthoredValue():
         v = pv.Get(time_code(t))
         if v is not None and len(v) > 0:
@@ -83,25 +100,54 @@ def pair_name(a: str, b: str, used: set[str]) -> str:
     return name
 
 
-def _write_transforms(stage: Usd.Stage, times, transforms) -> None:
-    """Time-sampled world matrices of moving links: an ``over`` per link with
-    ``xformOpOrder = ["!resetXformStack!", "xformOp:transform"]``, so the
-    matrix is the prim's world transform as is (ancestors ignored)."""
-    codes = [t for t in times if t is not None]
+def _world_scale(scene: Scene, path: str) -> np.ndarray | None:
+    """The constant scale in the source's world transform of ``path`` at the
+    default time (its columns' lengths), None when it is 1 (a rigid pose)."""
+    prim = scene.stage.GetPrimAtPath(path)
+    if not prim:
+        return None
+    M = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(prim), dtype=float)[:3, :3]
+    scale = np.linalg.norm(M, axis=1)        # rows: USD's row-vector convention
+    return None if np.allclose(scale, 1.0, rtol=0, atol=1e-12) else scale
+
+
+def _write_transforms(stage: Usd.Stage, scene: Scene, codes, transforms) -> None:
+    """Time-sampled world poses of moving links: an ``over`` per link with
+    ``xformOpOrder = ["!resetXformStack!", "xformOp:translate",
+    "xformOp:orient"]`` (and ``"xformOp:scale"``, constant, when the source
+    scales the prim), so the pose is the prim's world transform as is
+    (ancestors ignored). Translations interpolate linearly and quaternions
+    by slerp (each on the side of the previous one), so the pose stays rigid
+    between samples; a matrix would be interpolated entry by entry."""
+    codes = [t for t in codes if t is not None]
     for path, mats in sorted(transforms.items()):
         mats = np.asarray(mats, dtype=float).reshape(-1, 4, 4)
         if len(mats) != len(codes):
             raise CadlinkError(f"{path}: {len(mats)} transforms for {len(codes)} times")
         xf = UsdGeom.Xformable(stage.OverridePrim(path))
-        op = xf.AddTransformOp(UsdGeom.XformOp.PrecisionDouble)
         xf.SetResetXformStack(True)
+        move = xf.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble)
+        turn = xf.AddOrientOp(UsdGeom.XformOp.PrecisionDouble)
+        scale = _world_scale(scene, path)
+        if scale is not None:
+            xf.AddScaleOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*scale.tolist()))
+        last = None
         for t, M in zip(codes, mats, strict=True):
-            op.Set(Gf.Matrix4d(M.T.tolist()), Usd.TimeCode(t))
+            q = Gf.Matrix4d(M.T.tolist()).ExtractRotationQuat()
+            if last is not None and Gf.Dot(q, last) < 0:
+                q = -q                      # the short way round from the last sample
+            move.Set(Gf.Vec3d(*M[:3, 3].tolist()), Usd.TimeCode(t))
+            turn.Set(q, Usd.TimeCode(t))
+            last = q
 
 
-def new_layer(scene: Scene) -> tuple[Sdf.Layer, Usd.Stage]:
-    """An anonymous layer and a stage on it with the source's units, up axis
-    and default prim."""
+def new_layer(scene: Scene, scale: float) -> tuple[Sdf.Layer, Usd.Stage, dict[str, list[str]]]:
+    """An anonymous layer and a stage on it with the source's units, up
+    axis, default prim, time codes per second, frames per second and (when
+    it has one) time range; its instances holding solids made
+    non-instanceable and a display mesh for each solid with no gprim
+    (:func:`display_meshes`, chordal tolerance ``scale`` x 3e-3). Returns
+    the layer, the stage and, per solid, the gprims to colour."""
     layer = Sdf.Layer.CreateAnonymous(".usda")
     if scene.inline:                  # the source is not USD: carry its content
         layer.TransferContent(scene.stage.GetRootLayer())
@@ -112,34 +158,93 @@ def new_layer(scene: Scene) -> tuple[Sdf.Layer, Usd.Stage]:
         UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(src))
         if src.HasDefaultPrim():
             layer.defaultPrim = src.GetDefaultPrim().GetName()
-    return layer, stage
+        stage.SetTimeCodesPerSecond(src.GetTimeCodesPerSecond())
+        stage.SetFramesPerSecond(src.GetFramesPerSecond())
+        if src.HasAuthoredTimeCodeRange():
+            stage.SetStartTimeCode(src.GetStartTimeCode())
+            stage.SetEndTimeCode(src.GetEndTimeCode())
+    _uninstance(stage, scene)
+    return layer, stage, display_meshes(stage, scene, 3e-3 * float(scale))
+
+
+def _uninstance(stage: Usd.Stage, scene: Scene) -> None:
+    """``instanceable = false`` on every instance that holds a solid (all
+    the instances above it, when they nest): overs below an instance are
+    ignored by USD, so the solid's annotations would not show."""
+    for s in scene.solids:
+        prim = scene.stage.GetPrimAtPath(s.path)
+        if not prim or not prim.IsInstanceProxy():
+            continue
+        while prim and not prim.IsPseudoRoot():
+            if prim.IsInstance():
+                stage.OverridePrim(prim.GetPath()).SetInstanceable(False)
+            prim = prim.GetParent()
+
+
+def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str, list[str]]:
+    """A drawable ``Mesh`` ``<solid>/cadlink_display`` (the solid's
+    tessellation at chordal ``tolerance``, in the solid's frame, so it moves
+    with the solid; ``bool cadlink:display = true``; the solid's source
+    colour) for each solid with no gprim of its own, such as an entity
+    solid. Returns per solid the gprims that show it: its own, or that mesh."""
+    out = {}
+    for s in scene.solids:
+        if s.gprims:
+            out[s.path] = list(s.gprims)
+            continue
+        mesh = s.solid.tessellate(tolerance, Transform())
+        path = f"{s.path}/cadlink_display"
+        spec = Sdf.CreatePrimInLayer(stage.GetRootLayer(), path)    # overs above it
+        spec.specifier, spec.typeName = Sdf.SpecifierDef, "Mesh"
+        m = UsdGeom.Mesh(stage.GetPrimAtPath(path))
+        m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(mesh.vertices, np.float32)))
+        m.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(mesh.faces)))
+        m.CreateFaceVertexIndicesAttr(Vt.IntArray(np.asarray(mesh.faces).reshape(-1).tolist()))
+        m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        m.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(m.GetPointsAttr().Get()))
+        m.GetPrim().CreateAttribute("cadlink:display", Sdf.ValueTypeNames.Bool,
+                                    custom=True).Set(True)
+        m.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(
+            _source_color(scene, path, None))
+        out[s.path] = [path]
+    return out
 
 
 def colour_gprims(stage: Usd.Stage, scene: Scene, gprims, times, colours: dict) -> None:
     """A constant ``displayColor`` on ``gprims``: ``colours[t]`` at the times
     it names, the source's colour at the others (one default value when only
-    one time was checked)."""
+    one time was checked). Colours step: before each change the previous
+    colour is authored again at the time code just before it (a colour array
+    would otherwise fade from one sample to the next)."""
     sampled = len(times) > 1
     for g in gprims:
         pv = UsdGeom.PrimvarsAPI(stage.OverridePrim(g)).CreatePrimvar(
             "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant)
-        if sampled:
-            for t in times:
-                pv.Set(colours.get(t, _source_color(scene, g, t)), time_code(t))
-        else:
+        if not sampled:
             pv.Set(colours.get(times[0], _source_color(scene, g, times[0])))
+            continue
+        last = None
+        for t in times:
+            value = colours.get(t, _source_color(scene, g, t))
+            if last is not None and value != last:
+                pv.Set(last, Usd.TimeCode(float(np.nextafter(t, -np.inf))))
+            pv.Set(value, time_code(t))
+            last = value
 
 
-def finish_layer(stage: Usd.Stage, times, transforms=None) -> None:
-    """Links' transforms and the time range. The caller then drops its stage
-    and sets the sublayer on the bare layer (:func:`set_sublayer`), so that
-    no stage recomposes against a path relative to an anonymous layer."""
+def finish_layer(stage: Usd.Stage, scene: Scene, codes, transforms=None) -> None:
+    """Links' transforms and the time range: the source's (when it has one)
+    widened to the layer's time codes ``codes`` when there are several. The
+    caller then drops its stage and sets the sublayer on the bare layer
+    (:func:`set_sublayer`), so that no stage recomposes against a path
+    relative to an anonymous layer."""
     if transforms:
-        _write_transforms(stage, times, transforms)
-    codes = [t for t in times if t is not None]
-    if len(times) > 1 and codes:
-        stage.SetStartTimeCode(min(codes))
-        stage.SetEndTimeCode(max(codes))
+        _write_transforms(stage, scene, codes, transforms)
+    codes = [t for t in codes if t is not None]
+    if len(codes) > 1:
+        ranged = stage.HasAuthoredTimeCodeRange()
+        stage.SetStartTimeCode(min([*codes, stage.GetStartTimeCode()] if ranged else codes))
+        stage.SetEndTimeCode(max([*codes, stage.GetEndTimeCode()] if ranged else codes))
 
 
 def set_sublayer(layer: Sdf.Layer, sublayer: str | None) -> Sdf.Layer:
@@ -159,9 +264,12 @@ def sublayer_path(scene: Scene, out: Path) -> str | None:
     return os.path.relpath(Path(scene.file).resolve(), folder).replace(os.sep, "/")
 
 
-def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
+def _build(run: CheckRun, sublayer: str, transforms=None,
+           seconds: list[float] | None = None) -> Sdf.Layer:
+    """The layer of ``run``, whose frame times are the layer's time codes
+    (``seconds``: a plan's step times they stand for)."""
     scene = run.scene
-    layer, stage = new_layer(scene)
+    layer, stage, shown = new_layer(scene, run.scale)
     times = run.times
     sampled = len(times) > 1
     pairs = run.colliding_pairs()
@@ -179,6 +287,8 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
         # a time code; "none" without collision, "default" at the default time
         "firstCollisionTime": float(first) if first is not None
         else ("default" if pairs else "none"),
+        "timeCodesPerSecond": float(stage.GetTimeCodesPerSecond()),
+        **({"seconds": Vt.DoubleArray(seconds)} if seconds is not None else {}),
         **({"margin": float(run.margin), "nearPairs": len(run.near_pairs())}
            if run.margin is not None else {}),
     }}
@@ -209,7 +319,7 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
             [Sdf.Path(p) for p in partners.get(s.path, [])])
         if hit[s.path] or near[s.path]:
             colours = dict.fromkeys(near[s.path], _ORANGE) | dict.fromkeys(hit[s.path], _RED)
-            colour_gprims(stage, scene, s.gprims, times, colours)
+            colour_gprims(stage, scene, shown[s.path], times, colours)
     width = float(run.scale) * 2e-3
     if pairs:
         UsdGeom.Scope.Define(stage, "/CadlinkResults")
@@ -246,7 +356,7 @@ def _build(run: CheckRun, sublayer: str, transforms=None) -> Sdf.Layer:
             cnt_attr.Set(Vt.IntArray([len(p) for p in lines]), code)
             wp = np.asarray(r.points, float).reshape(-1, 3) if r else np.zeros((0, 3))
             wit_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in wp]), code)
-    finish_layer(stage, times, transforms)
+    finish_layer(stage, scene, times, transforms)
     del stage                     # the sublayer is set on the bare layer (not composed here)
     return set_sublayer(layer, sublayer)
 
@@ -257,11 +367,15 @@ def annotated_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
     destination ``out_path``: the source is sublayered by a path relative
     to its folder. Written by :class:`cadlink.io.Outputs`.
 
+    The layer's times are ``run.time_codes``: a plan's step times (seconds)
+    x the source's ``timeCodesPerSecond``, listed in
+    ``customLayerData["cadlink"]["seconds"]``.
+
     ``transforms`` (``cadlink plan``): optional ``{prim path: (n, 4, 4)}``
     world matrices (column-vector convention), one per checked time of
     ``run``; each prim gets an ``over`` with a time-sampled
-    ``xformOp:transform`` after ``!resetXformStack!``, so the motion plays
-    under the annotations.
+    ``xformOp:translate`` and ``xformOp:orient`` after
+    ``!resetXformStack!``, so the motion plays under the annotations.
 
     Raises
     ------
@@ -269,10 +383,11 @@ def annotated_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
         When the scene has no source file.
     """
     rel = sublayer_path(scene, Path(out_path))
-    if run.scene is not scene:      # the layer annotates the scene given
-        run = CheckRun(scene, run.tolerance, run.geometric, run.scale, run.frames,
-                       run.filtered, run.margin)
-    return _build(run, rel, transforms)
+    # the layer annotates the scene given, at the time codes of its stage
+    frames = [replace(f, time=code) for f, code in zip(run.frames, run.time_codes, strict=True)]
+    seconds = run.times if run.in_seconds else None
+    return _build(CheckRun(scene, run.tolerance, run.geometric, run.scale, frames,
+                           run.filtered, run.margin), rel, transforms, seconds)
 
 
 def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,

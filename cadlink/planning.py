@@ -34,6 +34,7 @@ pairs), a plan reports
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -118,6 +119,7 @@ class PlanRun(CheckRun):
     closest: list[ClosestCall] = field(default_factory=list)
     segments: list | None = None
     resolution: float | None = None
+    in_seconds: ClassVar[bool] = True       # step times are the trajectory's seconds
 
     @property
     def first_contact_time(self) -> float | None:
@@ -272,10 +274,12 @@ def _closest_calls(run: PlanRun, solids, world) -> list[ClosestCall]:
 
 def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
     """The JSON report of a plan: :func:`cadlink.report.report` (one frame per
-    step), each frame with its joint values, plus a ``plan`` section."""
+    step), each frame with its time code (``timeCode``, the layer's time:
+:attr:`PlanRun.time_codes`) and joint values, plus a ``plan`` section."""
     out = report(run)
     out["command"] = "plan"
-    for f, q in zip(out["frames"], run.values, strict=True):
+    for f, q, code in zip(out["frames"], run.values, run.time_codes, strict=True):
+        f["timeCode"] = code
         f["joints"] = {j: float(v) for j, v in zip(run.joints, q, strict=True)}
     if run.segments is not None:
         # the motion from each step to the next one

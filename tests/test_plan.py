@@ -186,23 +186,29 @@ def test_cli_json_layer_and_exit_codes(arm, tmp_path):
     assert T_HIT <= rep["summary"]["first_collision_time"] < T_HIT + 0.25
     assert rep["plan"]["colliding_pairs"][0]["a"] == L2
     assert "colliding pair" in r.stderr and "first collision" in r.stderr
-    # the layer: links' world transforms time-sampled, equal to fk at those times
+    # the layer: links' world poses time-sampled at the step times (seconds) x 24 (the
+    # arm authors no timeCodesPerSecond), equal to fk at those times
     stage = Usd.Stage.Open(str(out))
+    assert stage.GetTimeCodesPerSecond() == 24.0
+    codes = [24.0 * t for t in traj.times]
+    assert [f["timeCode"] for f in rep["frames"]] == pytest.approx(codes)
     W = kin.fk(traj.values)
     for body in (L1, L2):
         prim = stage.GetPrimAtPath(body)
         xf = UsdGeom.Xformable(prim)
         assert xf.GetResetXformStack()
-        op = xf.GetOrderedXformOps()[0]
-        assert op.GetOpType() == UsdGeom.XformOp.TypeTransform
-        assert len(op.GetAttr().GetTimeSamples()) == len(traj.times)
+        ops = xf.GetOrderedXformOps()
+        assert [op.GetOpType() for op in ops] == [UsdGeom.XformOp.TypeTranslate,
+                                                  UsdGeom.XformOp.TypeOrient]
+        assert ops[1].GetAttr().GetTimeSamples() == pytest.approx(codes)
         for k in (0, len(traj.times) // 2, len(traj.times) - 1):
-            M = np.array(xf.ComputeLocalToWorldTransform(Usd.TimeCode(traj.times[k]))).T
+            M = np.array(xf.ComputeLocalToWorldTransform(Usd.TimeCode(codes[k]))).T
             np.testing.assert_allclose(M, W[body][k], atol=1e-12)
     hit = stage.GetPrimAtPath(L2).GetAttribute("cadlink:colliding")
-    assert hit.Get(Usd.TimeCode(traj.times[0])) is False
-    assert hit.Get(Usd.TimeCode(rep["summary"]["first_collision_time"])) is True
-    assert hit.Get(Usd.TimeCode(traj.times[-1])) is False
+    assert hit.Get(Usd.TimeCode(codes[0])) is False
+    assert hit.Get(Usd.TimeCode(24.0 * rep["summary"]["first_collision_time"])) is True
+    assert hit.Get(Usd.TimeCode(codes[-1])) is False
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (codes[0], codes[-1])
     assert not UsdGeom.Xformable(stage.GetPrimAtPath(OBS)).GetResetXformStack()
     # free trajectory -> 0, summary on stdout
     free = tmp_path / "free.csv"
