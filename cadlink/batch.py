@@ -43,7 +43,7 @@ from cadlink.detector.trajectories import plan_frames
 from cadlink.entities import CadlinkError, SceneError
 
 from .io import Outputs, validate_outputs
-from .layer import annotated_layer
+from .layer import annotated_layer, sample_copy, stage_layer
 from .planning import plan, plan_report, step_results
 from .program import Program, load_program
 from .scene import load_scene
@@ -319,6 +319,7 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
             validate_outputs([job.scene, job.trajectory],
                              layers=[out / f"{job.name}.usda"], files=[out / f"{job.name}.json"],
                              force=True)
+            sample_copy(job.scene, out / f"{job.name}.usda")
         except CadlinkError as exc:
             results.append(JobResult(job, "error", error=str(exc)))
             continue
@@ -360,7 +361,8 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
         run = plan(prog, CollisionRequest(margin=r.job.margin), progress=False, results=frames)
         rep, lay = out / f"{r.job.name}.json", out / f"{r.job.name}.usda"
         with Outputs() as written:            # the job's layer and report, both or neither
-            written.layer(lay, annotated_layer(prog.scene, run, lay, run.link_transforms))
+            stage_layer(written, lay, annotated_layer(prog.scene, run, lay, run.link_transforms),
+                        prog.scene)
             written.text(rep, json.dumps(plan_report(run, r.job.trajectory), indent=2) + "\n")
         r.incomplete = len(prog.scene.incomplete)
         r.first_collision_time = run.first_collision_time

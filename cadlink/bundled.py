@@ -9,12 +9,13 @@ and the README's examples use.
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
 from cadlink.entities import SceneError
 
-__all__ = ["sample_names", "sample_path"]
+__all__ = ["bundled_sample", "sample_names", "sample_path"]
 
 _PACKAGE = "cadlink.samples"
 
@@ -33,3 +34,11 @@ def sample_path(name: str) -> Path:
         raise SceneError(f"no bundled sample {name!r} is installed; have {sample_names()}",
                          file=name)
     return path
+
+
+def bundled_sample(path: str | os.PathLike) -> Path | None:
+    """``path`` resolved when it is one of the bundled sample files (in the
+    installed samples folder), else None."""
+    p = Path(path).resolve()
+    root = Path(str(resources.files(_PACKAGE))).resolve()
+    return p if p.parent == root and p.name in sample_names() else None

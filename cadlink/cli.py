@@ -31,7 +31,7 @@ from .crossvalidation import (
     trajectory_poses,
 )
 from .io import Outputs, validate_outputs
-from .layer import annotated_layer
+from .layer import annotated_layer, sample_copy, stage_layer
 from .planning import plan, plan_report
 from .program import load_program
 from .report import report
@@ -197,9 +197,13 @@ def _near_summary(run, out) -> None:
 
 
 def _outputs(args: argparse.Namespace, sources, plot: str | None = None) -> None:
-    """Validate every output destination of a command, before any work."""
+    """Validate every output destination of a command, before any work
+    (``sources``: the scene first, whose copy a layer over a bundled sample
+    gets beside it, :func:`cadlink.layer.sample_copy`)."""
     json_file = args.json if getattr(args, "json", None) not in (None, "-") else None
     layer = getattr(args, "out", None)
+    if layer is not None:
+        sample_copy(sources[0], layer)
     validate_outputs(sources, layers=[layer] if layer is not None else [],
                      files=[f for f in (json_file, plot) if f is not None],
                      force=getattr(args, "force", False))
@@ -226,7 +230,7 @@ def _check(args: argparse.Namespace) -> int:
     run = check(scene, times, _request(args), progress=_progress(args))
     with Outputs() as written:
         if args.out is not None:
-            written.layer(args.out, annotated_layer(scene, run, args.out))
+            stage_layer(written, args.out, annotated_layer(scene, run, args.out), scene)
         text = _json_output(args, written, report(run))
     return _finish(args, written, text, lambda out: _summary(run, label, out),
                    1 if run.colliding else 0)
@@ -340,8 +344,8 @@ def _plan(args: argparse.Namespace) -> int:
                resolution=args.resolution)
     with Outputs() as written:
         if args.out is not None:
-            written.layer(args.out, annotated_layer(prog.scene, run, args.out,
-                                                    run.link_transforms))
+            stage_layer(written, args.out, annotated_layer(prog.scene, run, args.out,
+                                                           run.link_transforms), prog.scene)
         text = _json_output(args, written, plan_report(run, traj))
     return _finish(args, written, text, lambda out: _plan_summary(run, label, traj, out),
                    1 if run.colliding else 0)
@@ -485,7 +489,8 @@ def _crossval(args: argparse.Namespace) -> int:
         if args.plot is not None:
             written.file(args.plot, lambda tmp: plot(run, tmp), "plot")
         if args.out is not None:
-            written.layer(args.out, crossval_layer(scene, run, args.out, transforms))
+            stage_layer(written, args.out, crossval_layer(scene, run, args.out, transforms),
+                        scene)
         text = _json_output(args, written, data)
     return _finish(args, written, text, lambda out: _crossval_summary(run, label, changes, out),
                    0 if run.agrees else 1)

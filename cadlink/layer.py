@@ -1,8 +1,9 @@
 """The annotated layer of ``cadlink check --out`` (``docs/layer.md``).
 
 :func:`write_layer` writes a NEW layer over the source scene: the source is
-its only sublayer (by a path relative to the new layer's folder) and is
-never written to. The layer holds
+its only sublayer (by a path relative to the new layer's folder; a bundled
+sample by the name of its copy beside the layer, :func:`sample_copy`) and
+is never written to. The layer holds
 
 - ``customLayerData["cadlink"]``: tool version, tolerance, frames checked,
   colliding pairs, first collision time;
@@ -43,22 +44,24 @@ with the run's other outputs, so OUT is written whole or not at all.
 from __future__ import annotations
 
 import os
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
-from cadlink.entities import CadlinkError, Transform
+from cadlink.entities import CadlinkError, GeometryError, SceneError, Transform
 
 from . import __version__
+from .bundled import bundled_sample
 from .checking import CheckRun
-from .io import export_layer, validate_outputs
+from .io import Outputs, validate_outputs
 from .scene import Scene
 
 __all__ = ["annotated_layer", "colour_gprims", "display_meshes", "finish_layer", "new_layer",
-           "pair_name",
-           "set_sublayer", "sublayer_path", "time_code", "write_layer"]
+           "pair_name", "sample_copy", "set_sublayer", "stage_layer", "sublayer_path",
+           "time_code", "write_layer"]
 
 _RED = Vt.Vec3fArray([Gf.Vec3f(1.0, 0.0, 0.0)])
 _GREY = Vt.Vec3fArray([Gf.Vec3f(0.5, 0.5, 0.5)])
@@ -168,14 +171,12 @@ def new_layer(scene: Scene, scale: float) -> tuple[Sdf.Layer, Usd.Stage, dict[st
 
 
 def _uninstance(stage: Usd.Stage, scene: Scene) -> None:
-    """``instanceable = false`` on every instance that holds a solid (all
-    the instances above it, when they nest): overs below an instance are
-    ignored by USD, so the solid's annotations would not show."""
+    """``instanceable = false`` on every instance that holds a solid or is
+    one (all the instances above it, when they nest): opinions below an
+    instance are ignored by USD, so the solid's annotations would not show."""
     for s in scene.solids:
         prim = scene.stage.GetPrimAtPath(s.path)
-        if not prim or not prim.IsInstanceProxy():
-            continue
-        while prim and not prim.IsPseudoRoot():
+        while prim and (prim.IsInstance() or prim.IsInstanceProxy()):
             if prim.IsInstance():
                 stage.OverridePrim(prim.GetPath()).SetInstanceable(False)
             prim = prim.GetParent()
@@ -186,13 +187,21 @@ def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str
     tessellation at chordal ``tolerance``, in the solid's frame, so it moves
     with the solid; ``bool cadlink:display = true``; the solid's source
     colour) for each solid with no gprim of its own, such as an entity
-    solid. Returns per solid the gprims that show it: its own, or that mesh."""
+    solid. A solid whose tessellation fails gets ``string cadlink:displayError``
+    (why) instead: the check does not depend on its picture. Returns per
+    solid the gprims that show it: its own, that mesh, or none."""
     out = {}
     for s in scene.solids:
         if s.gprims:
             out[s.path] = list(s.gprims)
             continue
-        mesh = s.solid.tessellate(tolerance, Transform())
+        try:
+            mesh = s.solid.tessellate(tolerance, Transform())
+        except GeometryError as exc:
+            stage.OverridePrim(s.path).CreateAttribute(
+                "cadlink:displayError", Sdf.ValueTypeNames.String, custom=True).Set(str(exc))
+            out[s.path] = []
+            continue
         path = f"{s.path}/cadlink_display"
         spec = Sdf.CreatePrimInLayer(stage.GetRootLayer(), path)    # overs above it
         spec.specifier, spec.typeName = Sdf.SpecifierDef, "Mesh"
@@ -253,15 +262,55 @@ def set_sublayer(layer: Sdf.Layer, sublayer: str | None) -> Sdf.Layer:
     return layer
 
 
+def sample_copy(source: str | os.PathLike | None, out: str | os.PathLike) -> Path | None:
+    """Where the layer ``out`` gets its copy of the source, when the source is
+    a bundled sample (:func:`cadlink.bundled.bundled_sample`) and ``out`` is
+    in another folder: the sample's name beside ``out``. The layer then
+    sublayers that copy by its bare name, so it resolves wherever the layer
+    is moved together with it, or beside any copy of the sample (a path
+    into the installed package would not). None for any other source.
+
+    Raises
+    ------
+    SceneError
+        When a different file of that name is beside ``out`` already.
+    """
+    sample = bundled_sample(source) if source else None
+    if sample is None:
+        return None
+    dest = Path(out).parent.resolve() / sample.name
+    if dest == sample:
+        return None
+    if dest.exists() and (not dest.is_file() or dest.read_bytes() != sample.read_bytes()):
+        raise SceneError(f"the layer sublayers a copy of the bundled sample {sample.name} "
+                         "beside it, and another file of that name is there; write the "
+                         "layer in another folder", file=str(dest))
+    return dest
+
+
+def stage_layer(written: Outputs, out: str | os.PathLike, layer: Sdf.Layer, scene: Scene
+                ) -> None:
+    """Stage the annotated ``layer`` of ``scene`` at ``out`` and, when the
+    source is a bundled sample, the copy of it that the layer sublayers
+    (:func:`sample_copy`; not written again when it is there already)."""
+    copy = sample_copy(scene.file if not scene.inline else None, out)
+    if copy is not None and not copy.exists():
+        sample = Path(scene.file)
+        written.file(copy, lambda tmp: shutil.copyfile(sample, tmp), "copy of the sample")
+    written.layer(out, layer)
+
+
 def sublayer_path(scene: Scene, out: Path) -> str | None:
     """The source scene's path relative to the folder of the layer ``out``
-    (None for an inline scene, whose content the layer carries)."""
+    (None for an inline scene, whose content the layer carries); for a
+    bundled sample, its copy's beside ``out`` (:func:`sample_copy`): its name."""
     if not scene.file:
         raise CadlinkError("the scene has no source file to sublayer")
     if scene.inline:
         return None
+    source = sample_copy(scene.file, out) or Path(scene.file).resolve()
     folder = out.parent.resolve()
-    return os.path.relpath(Path(scene.file).resolve(), folder).replace(os.sep, "/")
+    return os.path.relpath(source, folder).replace(os.sep, "/")
 
 
 def _build(run: CheckRun, sublayer: str, transforms=None,
@@ -365,7 +414,7 @@ def annotated_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
                     transforms=None) -> Sdf.Layer:
     """The annotated layer of ``run`` (see the module docs), made for the
     destination ``out_path``: the source is sublayered by a path relative
-    to its folder. Written by :class:`cadlink.io.Outputs`.
+    to its folder (:func:`sublayer_path`). Written by :func:`stage_layer`.
 
     The layer's times are ``run.time_codes``: a plan's step times (seconds)
     x the source's ``timeCodesPerSecond``, listed in
@@ -393,13 +442,18 @@ def annotated_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
 def write_layer(scene: Scene, run: CheckRun, out_path: str | os.PathLike,
                 force: bool = False, transforms=None) -> Path:
     """Validate ``out_path`` and write the :func:`annotated_layer` of ``run``
-    there, whole or not at all (a transaction of one output).
+    there, whole or not at all (a transaction of one output, two with the
+    copy of a bundled sample: :func:`stage_layer`).
 
     Raises
     ------
     CadlinkError
         When OUT exists and ``force`` is not set, or OUT cannot be written
-        (nothing is written then); when the scene has no source file.
+        (nothing is written then); when the scene has no source file; when
+        another file has the name of a bundled sample's copy beside OUT.
     """
     out = validate_outputs([scene.file], layers=[out_path], force=force)[0]
-    return export_layer(annotated_layer(scene, run, out, transforms), out)
+    layer = annotated_layer(scene, run, out, transforms)
+    with Outputs() as written:
+        stage_layer(written, out, layer, scene)
+    return out

@@ -6,6 +6,7 @@ annotations on solids inside instances. Every check reopens the layer with pxr."
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -13,7 +14,8 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
 import cadlink
 from cadlink.checking import CheckRun, FrameResult, check
-from cadlink.entities import Transform, box_solid
+from cadlink.cli import main
+from cadlink.entities import GeometryError, Solid, Transform, box_solid
 from cadlink.layer import write_layer
 from cadlink.planning import plan, plan_report
 from cadlink.program import load_program
@@ -274,3 +276,101 @@ def test_solids_inside_instances_are_annotated(tmp_path):
     assert not UsdGeom.PrimvarsAPI(two).GetPrimvar("displayColor").HasAuthoredValue()
     # the balls are still where their instances put them
     assert UsdGeom.XformCache().GetLocalToWorldTransform(two).ExtractTranslation()[0] == 5.0
+
+
+# --- the bundled samples: a layer that travels with its sample ----------------------------
+
+def test_layer_over_a_bundled_sample_sublayers_a_copy_beside_it(tmp_path, capsys):
+    """``cadlink check --out`` over the bundled die set (no SCENE) writes the
+    sample's copy beside the layer and sublayers it by name, so the pair,
+    moved together (or the layer moved beside any copy of the sample), opens."""
+    sample = cadlink.sample_path("die_set.usda")
+    out = tmp_path / "made" / "die_check.usda"
+    out.parent.mkdir()
+    assert main(["check", "--out", str(out), "--quiet"]) == 0
+    copy = out.parent / "die_set.usda"
+    assert copy.read_bytes() == sample.read_bytes()
+    assert Sdf.Layer.OpenAsAnonymous(str(out)).subLayerPaths == ["die_set.usda"]
+    # again, with --force: the copy there is the sample, kept as it is
+    assert main(["check", "--out", str(out), "--force", "--quiet"]) == 0
+    for moved in ("both", "beside another copy"):
+        dest = tmp_path / moved.replace(" ", "_")
+        dest.mkdir()
+        shutil.copy(out, dest / out.name)
+        shutil.copy(copy if moved == "both" else sample, dest / "die_set.usda")
+        stage = Usd.Stage.Open(str(dest / out.name))
+        shoe = stage.GetPrimAtPath("/World/DieSet/LowerDie")
+        assert shoe.GetTypeName() == "Xform" and shoe.GetAttribute("cadlink:role").Get()
+        assert shoe.GetAttribute("cadlink:colliding").Get() is False
+        assert stage.GetPrimAtPath("/World/DieSet/LowerDie/cadlink_display").IsA(UsdGeom.Mesh)
+    # another file of the sample's name beside the layer: refused before any work
+    other = tmp_path / "clash"
+    other.mkdir()
+    (other / "die_set.usda").write_text("#usda 1.0\n")
+    capsys.readouterr()
+    assert main(["check", "--out", str(other / "o.usda")]) == 2
+    assert "die_set.usda" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["die_set.usda"]
+
+
+def test_layer_over_a_scene_of_the_user_keeps_the_relative_path(sixty, tmp_path):
+    """Any other source is sublayered by its path relative to the layer: the
+    two open together wherever they are moved keeping their relative place."""
+    scene = load_scene(sixty)
+    (tmp_path / "sub").mkdir()
+    out = write_layer(scene, check(scene, progress=False), tmp_path / "sub" / "l.usda")
+    layer = Sdf.Layer.OpenAsAnonymous(str(out))
+    (sub,) = layer.subLayerPaths
+    assert sub == f"../../{sixty.parent.name}/sixty.usda"
+    assert not (out.parent / "sixty.usda").exists()
+
+
+def test_a_solid_that_cannot_be_tessellated_is_annotated_without_a_picture(
+        tmp_path, monkeypatch):
+    scene = load_scene(cadlink.sample_path("die_set.usda"))
+    run = check(scene, progress=False)
+
+    def fails(self, tolerance, pose=None):
+        raise GeometryError("cannot triangulate the parameter region (test)", "region",
+                            self.name)
+
+    monkeypatch.setattr(Solid, "tessellate", fails)
+    stage = Usd.Stage.Open(str(write_layer(scene, run, tmp_path / "undrawn.usda")))
+    entity_solids = [s.path for s in scene.solids if not s.gprims]
+    assert entity_solids
+    for path in entity_solids:
+        prim = stage.GetPrimAtPath(path)
+        assert "cannot triangulate" in prim.GetAttribute("cadlink:displayError").Get()
+        assert not stage.GetPrimAtPath(f"{path}/cadlink_display")
+        assert prim.GetAttribute("cadlink:colliding").Get() is False
+
+
+def test_solids_inside_nested_instances_are_annotated(tmp_path):
+    """A rack instance holding two slot instances of a ball: the colliding
+    ball's rack and slot are both made non-instanceable."""
+    path = tmp_path / "nested.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    ball = stage.CreateClassPrim("/Ball")
+    UsdGeom.Sphere.Define(stage, "/Ball/Sphere").CreateRadiusAttr(0.5)
+    rack = stage.CreateClassPrim("/Rack")
+    for name, y in (("slot_a", 0.0), ("slot_b", 3.0)):
+        slot = UsdGeom.Xform.Define(stage, f"/Rack/{name}")
+        slot.AddTranslateOp().Set(Gf.Vec3d(0, y, 0))
+        slot.GetPrim().GetInherits().AddInherit(ball.GetPath())
+        slot.GetPrim().SetInstanceable(True)
+    UsdGeom.Xform.Define(stage, "/World")
+    r = UsdGeom.Xform.Define(stage, "/World/rack_1").GetPrim()
+    r.GetInherits().AddInherit(rack.GetPath())
+    r.SetInstanceable(True)
+    UsdGeom.Cube.Define(stage, "/World/Box").AddTranslateOp().Set(Gf.Vec3d(0.8, 0, 0))
+    stage.GetRootLayer().Save()
+    scene = load_scene(path)
+    hit = "/World/rack_1/slot_a/Sphere"
+    assert {s.path for s in scene.solids} == {"/World/Box", hit, "/World/rack_1/slot_b/Sphere"}
+    run = check(scene, progress=False)
+    assert list(run.colliding_pairs()) == [("/World/Box", hit)]
+    st = Usd.Stage.Open(str(write_layer(scene, run, tmp_path / "nested_check.usda")))
+    sphere = st.GetPrimAtPath(hit)
+    assert not sphere.IsInstanceProxy()
+    assert sphere.GetAttribute("cadlink:colliding").Get() is True
+    assert list(UsdGeom.PrimvarsAPI(sphere).GetPrimvar("displayColor").Get()) == [RED]
