@@ -374,3 +374,22 @@ def test_solids_inside_nested_instances_are_annotated(tmp_path):
     assert not sphere.IsInstanceProxy()
     assert sphere.GetAttribute("cadlink:colliding").Get() is True
     assert list(UsdGeom.PrimvarsAPI(sphere).GetPrimvar("displayColor").Get()) == [RED]
+
+
+def test_crossval_along_a_program_uses_the_plan_time_codes(tmp_path):
+    path, csv = _arm(tmp_path / "arm50.usda", 50.0)
+    js, out = tmp_path / "cv.json", tmp_path / "cv.usda"
+    code = main(["crossval", str(path), "--trajectory", str(csv), "--dt", "0.5", "--chord",
+                 "1e-2", "--json", str(js), "--out", str(out), "--quiet"])
+    assert code in (0, 1)
+    rep = json.loads(js.read_text())
+    assert [f["time"] for f in rep["frames"]] == [0.0, 0.5, 1.0]
+    assert [f["timeCode"] for f in rep["frames"]] == [0.0, 25.0, 50.0]
+    stage = Usd.Stage.Open(str(out))
+    info = stage.GetRootLayer().customLayerData["cadlink"]
+    assert info["timeCodesPerSecond"] == 50.0 and list(info["seconds"]) == [0.0, 0.5, 1.0]
+    link = stage.GetPrimAtPath("/World/Link")
+    orient = link.GetAttribute("xformOp:orient")
+    assert orient.GetTimeSamples() == [0.0, 25.0, 50.0]
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0.0, 50.0)
+    _rigid_at(link, 12.5)
