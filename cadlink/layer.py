@@ -105,7 +105,7 @@ def pair_name(a: str, b: str, used: set[str]) -> str:
 
 def _world_scale(scene: Scene, path: str) -> np.ndarray | None:
     """The constant scale in the source's world transform of ``path`` at the
-    default time (its columns' lengths), None when it is 1 (a rigid pose)."""
+    default time (the lengths of its axes), None when it is 1 (a rigid pose)."""
     prim = scene.stage.GetPrimAtPath(path)
     if not prim:
         return None
