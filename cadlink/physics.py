@@ -23,8 +23,9 @@ def kinematics_from_scene(scene, time: float | None = None, tol: float = 1e-5) -
 
     Reads every ``RevoluteJoint``, ``PrismaticJoint`` and ``FixedJoint``
     prim (``physics:jointEnabled`` not false) whose body1 is a scene
-    solid. body0 may be empty (the world), a solid, or another prim (a
-    fixed frame at its world pose). Bodies that are body1 of no joint
+    solid, or a rigid body with no collision shape (an empty link, which
+    carries the bodies jointed to it). body0 may be empty (the world), a
+    body, or another prim (a fixed frame at its world pose). Bodies that are body1 of no joint
     keep their pose at ``time``; ``value0`` is read from the authored
     poses at ``time``.
 
@@ -39,7 +40,7 @@ def kinematics_from_scene(scene, time: float | None = None, tol: float = 1e-5) -
     """
     file = scene.file or None
     stage = scene.stage
-    poses = scene.poses(time)
+    poses = dict(scene.poses(time))
     code = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
     cache = UsdGeom.XformCache(code)
     predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
@@ -80,7 +81,12 @@ def kinematics_from_scene(scene, time: float | None = None, tol: float = 1e-5) -
             continue
         b1 = _target(joint.GetBody1Rel(), file, jp, "physics:body1")
         if b1 not in poses:
-            continue
+            body = stage.GetPrimAtPath(b1) if b1 else None
+            if not (body and body.HasAPI(UsdPhysics.RigidBodyAPI)):
+                continue
+            # a rigid body with no collision shape (an empty link) still
+            # carries the bodies jointed to it
+            poses[b1], stretch[b1] = placed(b1, jp, "physics:body1")
         b0 = _target(joint.GetBody0Rel(), file, jp, "physics:body0")
         f0 = _frame(joint, 0, file, jp, placed(b0, jp, "physics:body0")[1])
         f1 = _frame(joint, 1, file, jp, stretch[b1])

@@ -731,17 +731,23 @@ def _pairs(a: set[str], b: set[str]) -> set[frozenset[str]]:
     return {frozenset((x, y)) for x in a for y in b if x != y}
 
 
-def _filters(stage: Usd.Stage, prims, solids: list[SceneSolid], bodies: bool,
+def _filters(stage: Usd.Stage, prims, solids: list[SceneSolid], bodies: set[str],
              shapes: dict[str, list[str]]) -> dict[frozenset[str], set[str]]:
     """Filtered pairs with their reasons: ``joint`` (a joint without
     ``physics:collisionEnabled = true`` between them), ``filteredPairs``
     (``UsdPhysicsFilteredPairsAPI``), ``group`` (``UsdPhysics.CollisionGroup``
     filtering, every shape pair of the two). A relationship target (or the
     prim holding ``physics:filteredPairs``) inside a solid stands for that
-    solid; on stages without rigid bodies one above solids for every solid
-    below it."""
+    solid, except a rigid body with no shapes (an empty link: its own
+    body, no solid); on stages without rigid bodies one above solids for
+    every solid below it."""
     paths = [s.path for s in solids]
     out: dict[frozenset[str], set[str]] = {}
+
+    def body_of(target: str) -> set[str]:
+        if target in bodies and target not in paths:
+            return set()
+        return _solid_of(target, paths, not bodies)
 
     def add(pairs, reason):
         for pair in pairs:
@@ -752,8 +758,7 @@ def _filters(stage: Usd.Stage, prims, solids: list[SceneSolid], bodies: bool,
         if prim.IsA(UsdPhysics.Joint):
             joint = UsdPhysics.Joint(prim)
             if not joint.GetCollisionEnabledAttr().Get():
-                ends = [set().union(*(_solid_of(str(t), paths, not bodies)
-                                      for t in rel.GetTargets()))
+                ends = [set().union(*(body_of(str(t)) for t in rel.GetTargets()))
                         for rel in (joint.GetBody0Rel(), joint.GetBody1Rel())]
                 add(_pairs(*ends), "joint")
         rel = prim.GetRelationship("physics:filteredPairs")
@@ -846,7 +851,7 @@ def _read(stage: Usd.Stage, file: str, allow_incomplete: bool = False) -> Scene:
               for owner, items in found.owners.items()]
     solids.sort(key=lambda s: s.path)
     shapes = {o: [str(p.GetPath()) for _, p in items] for o, items in found.owners.items()}
-    reasons = _filters(stage, prims, solids, bool(bodies), shapes)
+    reasons = _filters(stage, prims, solids, bodies, shapes)
     scene = Scene(file, stage, solids, set(reasons),
                   float(UsdGeom.GetStageMetersPerUnit(stage)),
                   str(UsdGeom.GetStageUpAxis(stage)), incomplete=found.incomplete,

@@ -113,6 +113,8 @@ def _short(path: str) -> str:
 
 
 def test_the_converted_mjcf_arm_is_five_bodies_and_four_joints():
+    """Five solids: the flange body has no geometry, but it still carries
+    the finger (its slide joint is the fourth moving joint)."""
     scene = load_scene(MJCF_USD)
     assert [_short(s.path) for s in scene.solids] == ["base", "shoulder", "upper", "fore",
                                                        "finger"]

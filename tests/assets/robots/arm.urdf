@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!-- The same kind of arm as a URDF (cylinder, box and sphere collision
-     geometry, visual geometry apart), converted by make_assets.py with
+     geometry, visual geometry apart, an empty flange link between the fore
+     link and the tool as URDFs have), converted by make_assets.py with
      NVIDIA's urdf-usd-converter. -->
 <robot name="urdf_arm">
   <link name="base_link">
@@ -14,6 +15,7 @@
   <link name="fore_link">
     <collision><origin xyz="0.15 0 0"/><geometry><box size="0.3 0.06 0.06"/></geometry></collision>
   </link>
+  <link name="flange"/>
   <link name="tool_link">
     <collision><origin xyz="0.03 0 0"/><geometry><sphere radius="0.03"/></geometry></collision>
   </link>
@@ -27,9 +29,13 @@
     <origin xyz="0.4 0 0"/><axis xyz="0 0 1"/>
     <limit lower="-2.5" upper="2.5" effort="10" velocity="1"/>
   </joint>
+  <joint name="flange_joint" type="fixed">
+    <parent link="fore_link"/><child link="flange"/>
+    <origin xyz="0.25 0 0"/>
+  </joint>
   <joint name="slide" type="prismatic">
-    <parent link="fore_link"/><child link="tool_link"/>
-    <origin xyz="0.3 0 0"/><axis xyz="1 0 0"/>
+    <parent link="flange"/><child link="tool_link"/>
+    <origin xyz="0.05 0 0"/><axis xyz="1 0 0"/>
     <limit lower="0" upper="0.1" effort="10" velocity="1"/>
   </joint>
 </robot>
