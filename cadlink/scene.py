@@ -39,7 +39,7 @@ from cadlink.entities import (
     cone_solid,
     cylinder_solid,
     make_entity,
-    scaled_attributes,
+    mapped_attributes,
     sphere_solid,
 )
 
@@ -370,11 +370,13 @@ def _geometry_error(file: str, prim: str, exc: GeometryError) -> SceneError:
     return SceneError(exc.message, file, prim, attr)
 
 
-def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, scale: float = 1.0
-                   ) -> tuple[Solid, list[str], tuple | None]:
-    """A ``cadlink:role = "solid"`` prim as a solid in its own frame,
-    uniformly scaled by ``scale`` (exactly: :func:`entities.scaled_attributes`),
-    with its gprims and its ``cadlink:role = "mesh"`` mesh (solid frame)."""
+def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
+                   scale: np.ndarray | None = None) -> tuple[Solid, list[str], tuple | None]:
+    """A ``cadlink:role = "solid"`` prim as a solid in its own frame, scaled
+    along its axes by ``scale`` (3,) exactly where its entities allow
+    (:func:`entities.mapped_attributes`), with its gprims and its
+    ``cadlink:role = "mesh"`` mesh (solid frame)."""
+    D = None if scale is None or np.all(scale == 1.0) else np.diag(scale)
     path = str(prim.GetPath())
     if not prim.IsA(UsdGeom.Xformable):
         raise SceneError("a solid must be an Xformable prim", file, path, "cadlink:role")
@@ -413,6 +415,7 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, scale: 
         attrs[ep], signs[ep] = a, sign
 
     built: dict[str, object] = {}
+    frames: dict[str, Transform] = {}  # the hosts' frames before the scale
     for p in entity_prims:  # hosts (positive entities) first
         ep = str(p.GetPath())
         if signs[ep] != "positive":
@@ -422,11 +425,10 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, scale: 
             raise SceneError("only negative entities have a host (cadlink:sign = "
                              "\"negative\")", file, ep, "cadlink:host")
         M = _matrix(cache.ComputeRelativeTransform(p, prim)[0])
-        frame = _rigid(file, M, p, prim, None, "the entity's transform in its solid")
-        if scale != 1.0:
-            frame = Transform(frame.matrix3, frame.translation * scale)
-        built[ep] = _entity(file, ep, _scaled(file, ep, attrs[ep], attrs[ep].get("surface"),
-                                              scale), None, frame)
+        frame0 = frame = _rigid(file, M, p, prim, None, "the entity's transform in its solid")
+        a, frame = _mapped(file, ep, attrs[ep], attrs[ep].get("surface"), frame, D)
+        built[ep] = _entity(file, ep, a, None, frame)
+        frames[ep] = frame0
     for p in entity_prims:
         ep = str(p.GetPath())
         if signs[ep] != "negative":
@@ -443,7 +445,8 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, scale: 
             if not own:  # only the token: the host's surface is meant
                 del a["surface"]
         if host is not None:
-            a = _scaled(file, ep, a, host.surface.kind, scale)
+            host_frame = frames[str(p.GetRelationship("cadlink:host").GetTargets()[0])]
+            a, _ = _mapped(file, ep, a, host.surface.kind, host_frame, D, host_frame)
         built[ep] = _entity(file, ep, a, host, None)
 
     entities = [built[str(p.GetPath())] for p in entity_prims]
@@ -452,18 +455,19 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache, scale: 
     except GeometryError as exc:
         raise _geometry_error(file, exc.entity or path, exc) from None
     mesh = _mesh(file, meshes, prim, cache)
-    return solid, gprims, None if mesh is None else (mesh[0] * scale, mesh[1])
+    return solid, gprims, None if mesh is None or D is None else (mesh[0] @ D, mesh[1])
 
 
-def _scaled(file: str, path: str, attrs: dict, kind, scale: float) -> dict:
-    """An entity prim's attributes under a uniform scale of its solid."""
-    if scale == 1.0 or kind not in SURFACES:
-        return attrs  # an unknown kind is make_entity's error to report
+def _mapped(file: str, path: str, attrs: dict, kind, frame: Transform, D, host_frame=None):
+    """An entity prim's attributes and frame under the scale ``D`` of its
+    solid (None: unscaled)."""
+    if D is None:
+        return attrs, frame
     try:
-        return scaled_attributes(kind, attrs, scale)
+        return mapped_attributes(kind, attrs, frame, D, host_frame)
     except GeometryError as exc:
-        raise SceneError(f"scale {scale:g} on its solid: {exc.message}", file, path,
-                         f"cadlink:{exc.parameter}") from None
+        raise SceneError(f"scale {np.round(np.diag(D), 9).tolist()} on its solid: "
+                         f"{exc.message}", file, path, f"cadlink:{exc.parameter}") from None
 
 
 def _entity(file: str, path: str, attrs: dict, host, frame):
@@ -686,13 +690,11 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
             L = to_solid @ _matrix(cache.GetLocalToWorldTransform(shape))
         if kind == "solid":
             split = _scales(L[:3, :3])
-            if split is None or not np.allclose(split[1], split[1][0], rtol=_SCALE_TOL, atol=0):
-                scale = np.round(np.linalg.norm(L[:3, :3], axis=0), 9).tolist()
-                raise SceneError(f"scale {scale} on a cadlink solid: its entities take a "
-                                 "uniform scale only (author them at their size)", file, sp,
-                                 "xformOp:scale")
+            if split is None:
+                raise SceneError("the cadlink solid is sheared in its solid (a non-uniform "
+                                 "scale above a rotation)", file, sp, "xformOpOrder")
             Q = split[0]
-            solid, own, mesh = _cadlink_shape(file, shape, cache, float(split[1][0]))
+            solid, own, mesh = _cadlink_shape(file, shape, cache, split[1])
         else:
             (solid, Q), own, mesh = _native_shape(file, shape, L[:3, :3]), [sp], None
         frame = Transform(Q, L[:3, 3])

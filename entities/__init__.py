@@ -31,7 +31,7 @@ from .regions import (
     to_sine,
     winding_number,
 )
-from .registry import SURFACES, make_entity, make_surface, scaled_attributes, surface_attributes
+from .registry import SURFACES, make_entity, make_surface, mapped_attributes, surface_attributes
 from .solid import Solid
 from .splines import Revolution, Ruled
 from .surface import Surface, SurfaceEval
@@ -78,6 +78,7 @@ __all__ = [
     "in_sector",
     "make_entity",
     "make_surface",
+    "mapped_attributes",
     "plate_with_holes",
     "rectangle_loop",
     "scaled_attributes",

@@ -22,7 +22,7 @@ from .splines import Revolution, Ruled
 from .surface import Surface
 from .transform import Transform
 
-__all__ = ["SURFACES", "make_entity", "make_surface", "scaled_attributes",
+__all__ = ["SURFACES", "make_entity", "make_surface", "mapped_attributes",
            "surface_attributes"]
 
 #: kind -> (class, [(contract attribute, constructor keyword / object attribute,
@@ -44,52 +44,105 @@ SURFACES: dict[str, tuple[type[Surface], list[tuple[str, str, Any]]]] = {
 }
 
 
-#: kind -> (its attributes that are lengths, (u is a length, v is a length)):
-#: what a uniform scale multiplies. Every other parameter is an angle or a
-#: dimensionless curve parameter.
-_LENGTHS: dict[str, tuple[tuple[str, ...], tuple[bool, bool]]] = {
-    "plane": ((), (True, True)),
-    "cylinder": (("radius",), (False, True)),
-    "cone": (("radius",), (False, True)),
-    "sphere": (("radius",), (False, False)),
-    "torus": (("majorRadius", "minorRadius"), (False, False)),
-    "catenoid": (("a",), (False, False)),
-    "revolution": (("profile",), (False, False)),
-    "ruled": (("directrix", "director"), (False, False)),
-    "bicubic": (("controlPoints",), (False, False)),
-}
+_LINEAR_TOL = 1e-9
 
 
-def scaled_attributes(kind: str, attributes: Mapping[str, Any], scale: float) -> dict:
-    """An entity's contract attributes under a uniform ``scale`` of its
-    solid, exactly: lengths (radii, control data, the length directions of
-    the region — ranges and loop points) multiplied, angles and curve
-    parameters kept. ``kind`` is the entity's surface (its host's for a
-    negative entity). Arcs of loops stay arcs only where both directions
-    scale alike.
+def _similar(G: np.ndarray, tol: float = _LINEAR_TOL) -> float | None:
+    """``c`` when the Gram matrix ``G`` is ``c^2 I`` (a similarity), else None."""
+    c2 = float(np.trace(G)) / len(G)
+    return float(np.sqrt(c2)) if np.allclose(G, c2 * np.eye(len(G)), rtol=0,
+                                             atol=tol * c2) else None
+
+
+def _map_surface(kind: str, attrs: dict, frame: Transform, linear: np.ndarray
+                 ) -> tuple[Transform, np.ndarray]:
+    """The surface attributes (in place) and frame of an entity under a
+    linear map of its solid, and the map of its (u, v) plane."""
+    R, D = frame.matrix3, linear
+    DR = D @ R
+    G = DR.T @ DR
+    t = D @ frame.translation
+    if kind == "plane":
+        n = np.linalg.solve(D.T, R[:, 2])
+        n /= np.linalg.norm(n)
+        e1 = DR[:, 0] / np.linalg.norm(DR[:, 0])
+        Rn = np.column_stack([e1, np.cross(n, e1), n])
+        return Transform(Rn, t), Rn[:, :2].T @ DR[:, :2]
+    if kind in ("bicubic", "ruled"):
+        M = R.T @ D @ R       # affine-invariant: map the control data
+        for name in ("controlPoints", "directrix", "director"):
+            if attrs.get(name) is not None:
+                attrs[name] = np.asarray(attrs[name], dtype=float) @ M.T
+        return Transform(R, t), np.eye(2)
+    if kind in ("cylinder", "cone"):
+        c = _similar(G[:2, :2])
+        if c is None or not np.allclose(G[:2, 2], 0.0, atol=_LINEAR_TOL * G[2, 2]):
+            raise GeometryError(f"a {kind} stays circular only under an equal scale across "
+                                "its axis", "radius")
+        a = float(np.sqrt(G[2, 2]))
+        if attrs.get("radius") is not None:
+            attrs["radius"] = float(attrs["radius"]) * c
+        if kind == "cone" and attrs.get("halfAngle") is not None:
+            attrs["halfAngle"] = float(np.arctan(np.tan(float(attrs["halfAngle"])) * c / a))
+        return Transform(DR / [c, c, a], t), np.diag([1.0, a])
+    c = _similar(G)
+    if c is None:
+        raise GeometryError(f"a {kind} keeps its shape only under a uniform scale", "surface")
+    for name in _ROUND_LENGTHS[kind]:
+        if attrs.get(name) is not None:
+            attrs[name] = np.asarray(attrs[name], dtype=float) * c
+    return Transform(DR / c, t), np.eye(2)
+
+
+#: What a uniform scale multiplies in the kinds that take one only.
+_ROUND_LENGTHS = {"sphere": ("radius",), "torus": ("majorRadius", "minorRadius"),
+                  "catenoid": ("a",), "revolution": ("profile",)}
+
+
+def _map_region(attrs: dict, uv: np.ndarray) -> None:
+    """Ranges and loops (in place) under the map ``uv`` of the (u, v) plane."""
+    off = abs(uv[0, 1]) + abs(uv[1, 0]) > _LINEAR_TOL * np.abs(uv).max()
+    for axis, name in ((0, "uRange"), (1, "vRange")):
+        if attrs.get(name) is not None:
+            if off:
+                raise GeometryError("a range does not stay a range under a scale that "
+                                    "turns the (u, v) plane", name)
+            attrs[name] = np.asarray(attrs[name], dtype=float) * uv[axis, axis]
+    if attrs.get("loops:points") is not None:
+        bulges = attrs.get("loops:bulges")
+        if bulges is not None and np.any(np.asarray(bulges) != 0) and _similar(uv.T @ uv) is None:
+            raise GeometryError("arcs of the loops do not stay circular under this scale "
+                                "(only an equal one within their plane keeps them)",
+                                "loops:bulges")
+        attrs["loops:points"] = np.asarray(attrs["loops:points"], dtype=float) @ uv.T
+
+
+def mapped_attributes(kind: str, attributes: Mapping[str, Any], frame: Transform,
+                      linear, host_frame: Transform | None = None) -> tuple[dict, Transform]:
+    """An entity's contract attributes and frame under a linear map of its
+    solid (a scale; ``linear`` (3, 3), non-singular), exactly where the
+    entity stays of its kind, as the scene contract lists (``docs/scene.md``):
+    planes and bicubic and ruled surfaces under any map (straight edges stay
+    straight, control data is mapped), arcs only where the map is a
+    similarity within their plane, cylinders and cones under an equal scale
+    across their axis, the other kinds under a uniform scale.
+
+    ``kind`` is the entity's surface (its host's for a negative entity,
+    which passes ``host_frame``, the host's frame before the map: only its
+    region is mapped, by the host's (u, v) map).
 
     Raises
     ------
     GeometryError
-        For an arc (``loops:bulges``) on a surface whose directions scale
-        differently (a cylinder's angle and length).
+        Naming the attribute that cannot follow the map.
     """
-    lengths, (su, sv) = _LENGTHS[kind]
+    D = np.asarray(linear, dtype=float)
     out = dict(attributes)
-    for name in lengths:
-        if out.get(name) is not None:
-            out[name] = np.asarray(out[name], dtype=float) * scale
-    for name, on in (("uRange", su), ("vRange", sv)):
-        if on and out.get(name) is not None:
-            out[name] = np.asarray(out[name], dtype=float) * scale
-    if out.get("loops:points") is not None and (su or sv):
-        bulges = out.get("loops:bulges")
-        if su != sv and bulges is not None and np.any(np.asarray(bulges) != 0):
-            raise GeometryError(f"arcs in the (u, v) plane of a {kind} do not stay arcs under "
-                                "a scale of its length direction only", "loops:bulges")
-        out["loops:points"] = np.asarray(out["loops:points"], dtype=float) * [
-            scale if su else 1.0, scale if sv else 1.0]
-    return out
+    if kind not in SURFACES:
+        return out, frame  # make_entity reports the unknown kind
+    new_frame, uv = _map_surface(kind, out, frame if host_frame is None else host_frame, D)
+    _map_region(out, uv)
+    return out, new_frame
 
 
 def make_surface(kind: str, attributes: Mapping[str, Any]) -> Surface:

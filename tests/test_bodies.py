@@ -9,9 +9,16 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
 from cadlink import CollisionRequest, check, load_program, plan, sample_path
 from cadlink.detector import check_solids, point_in_solid
-from cadlink.entities import SceneError, Solid, Transform, box_solid, sphere_solid
+from cadlink.entities import (
+    SceneError,
+    Solid,
+    Transform,
+    box_solid,
+    plate_with_holes,
+    sphere_solid,
+)
 from cadlink.scene import load_scene
-from cadlink.usd import new_stage
+from cadlink.usd import author_solid, new_stage
 
 
 def _save(stage: Usd.Stage, tmp_path, name: str = "scene.usda") -> str:
@@ -253,7 +260,7 @@ def test_scale_on_a_body_is_carried_by_its_shapes(tmp_path):
     assert out[1.0] == out[0.001] == [("/Other", "/R")]
 
 
-def test_entity_solids_take_a_uniform_scale_only(tmp_path):
+def test_a_sphere_entity_takes_a_uniform_scale_only(tmp_path):
     stage = new_stage()
     x = _xform(stage, "/S", scale=(2, 2, 2))
     x.GetPrim().CreateAttribute("cadlink:role", Sdf.ValueTypeNames.Token).Set("solid")
@@ -268,7 +275,54 @@ def test_entity_solids_take_a_uniform_scale_only(tmp_path):
     x.GetOrderedXformOps()[2].Set(Gf.Vec3f(2, 2, 1))
     with pytest.raises(SceneError, match="uniform") as info:
         load_scene(_save(stage, tmp_path, "bad.usda"))
-    assert (info.value.prim, info.value.attribute) == ("/S", "xformOp:scale")
+    assert (info.value.prim, info.value.attribute) == ("/S/skin", "cadlink:surface")
+    assert "[2.0, 2.0, 1.0]" in str(info.value)
+
+
+def _scaled_plate(tmp_path, scale):
+    """A plate with two holes (planar faces with circular negative entities,
+    cylinder walls) as a cadlink solid whose prim is scaled."""
+    stage = new_stage()
+    solid = plate_with_holes("/P", (2.0, 1.0), 0.2, ((-0.5, 0.0, 0.2), (0.5, 0.1, 0.15)))
+    prim = author_solid(stage, solid)
+    UsdGeom.Xformable(prim).AddScaleOp().Set(Gf.Vec3f(*scale))
+    return solid, _save(stage, tmp_path, f"plate{scale}.usda")
+
+
+def test_a_cadlink_solid_scaled_along_its_holes_is_exact(tmp_path):
+    """Scaled 2.5 times along the hole axes: the top faces keep their
+    circles, the walls stay cylinders; a point p is in the plate exactly
+    when D p is in the scaled plate (ray parity on the exact entities)."""
+    D = np.diag([1.0, 1.0, 2.5])
+    plate, path = _scaled_plate(tmp_path, np.diag(D))
+    [scaled] = load_scene(path).solids
+    ctx = CollisionRequest().context(2.0)
+    rng = np.random.default_rng(7)
+    pts = rng.uniform([-1.1, -0.6, -0.15], [1.1, 0.6, 0.15], (150, 3))
+    for p in pts:
+        assert point_in_solid(p, plate, ctx) == point_in_solid(D @ p, scaled.solid, ctx), p
+    np.testing.assert_allclose(scaled.solid.bounds()[1], [1.0, 0.5, 0.25], atol=1e-9)
+
+
+def test_a_scale_that_makes_ellipses_is_refused_naming_the_entity(tmp_path):
+    _, path = _scaled_plate(tmp_path, (1.5, 1.0, 1.0))
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert info.value.prim.startswith("/P/") and "[1.5, 1.0, 1.0]" in str(info.value)
+    assert info.value.attribute in ("cadlink:loops:bulges", "cadlink:radius")
+
+
+def test_a_box_of_planar_entities_takes_any_scale(tmp_path):
+    stage = new_stage()
+    prim = author_solid(stage, box_solid("/B", (1.0, 1.0, 1.0)))
+    UsdGeom.Xformable(prim).AddScaleOp().Set(Gf.Vec3f(1.2, 0.8, 0.1))
+    [b] = load_scene(_save(stage, tmp_path)).solids
+    np.testing.assert_allclose(b.solid.bounds()[1], [0.6, 0.4, 0.05], atol=1e-9)
+    # a cube of edge 0.1 at x = 0.66 clears the face at x = 0.6 by 0.01; at 0.64 it is in
+    apart = box_solid("/C", (0.1, 0.1, 0.1), Transform.from_translation([0.66, 0, 0]))
+    assert not check_solids(b.solid, apart).colliding
+    into = box_solid("/D", (0.1, 0.1, 0.1), Transform.from_translation([0.64, 0, 0]))
+    assert check_solids(b.solid, into).colliding
 
 
 def test_the_bundled_cell_in_millimetres_plans_as_in_metres(tmp_path):
