@@ -202,6 +202,20 @@ def _manifold(vertices, faces, what: str):
     return m
 
 
+def _tessellated(solid: Solid, tolerance: float):
+    """The manifold of a solid's tessellation in its own frame; a rigid
+    body of several shapes (:meth:`entities.Solid.union`, shells that may
+    overlap) is the boolean union of its shells' manifolds."""
+    import manifold3d
+
+    what = f"{solid.name} (tessellated at {tolerance:g})"
+    mesh = solid.tessellate(tolerance, Transform())
+    if len(solid.shells) == 1:
+        return _manifold(mesh.vertices, mesh.faces, what)
+    parts = [_manifold(c.vertices, c.faces, what) for c in mesh.split(only_watertight=False)]
+    return manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
+
+
 def _meshes(scene: Scene, tolerances: Sequence[float], progress: bool):
     """``{(path, tolerance): (manifold, source) or error text}`` and build
     seconds per tolerance."""
@@ -223,10 +237,7 @@ def _meshes(scene: Scene, tolerances: Sequence[float], progress: bool):
                 m = scene_mesh[s.path]
                 out[(s.path, t)] = (m, "scene") if not isinstance(m, str) else m
             else:
-                mesh = s.solid.tessellate(t, Transform())
-                out[(s.path, t)] = (_manifold(mesh.vertices, mesh.faces,
-                                              f"{s.path} (tessellated at {t:g})"),
-                                    "tessellation")
+                out[(s.path, t)] = (_tessellated(s.solid, t), "tessellation")
         except CadlinkError as exc:
             out[(s.path, t)] = str(exc)
         seconds[t] += _time.perf_counter() - t0

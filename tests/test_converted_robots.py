@@ -231,3 +231,17 @@ def test_the_readme_workflow_runs_as_written(tmp_path, monkeypatch):
                if p["colliding"])
     layer = Usd.Stage.Open(str(tmp_path / "cell_plan.usda"))
     assert layer.GetPrimAtPath("/World/Robot/Geometry/base/shoulder/upper/fore")
+
+
+def test_meshes_of_multi_shape_links_agree_with_the_exact_verdicts(tmp_path):
+    """crossval along the program: a link of a capsule and a box (two
+    overlapping shells) is meshed as the union of its shells, and manifold3d
+    agrees with every exact verdict at the finest chordal tolerance."""
+    csv, _ = _program(tmp_path)
+    out = tmp_path / "cv.json"
+    assert main(["crossval", _cell(tmp_path, MJCF_USD), "--trajectory", csv, "--chord",
+                 "1e-2,1e-3", "--json", str(out), "-q"]) == 0
+    rep = json.loads(out.read_text())
+    fore = [m for f in rep["frames"] for p in f["pairs"] if p["a"].endswith("/fore")
+            or p["b"].endswith("/fore") for m in p["mesh"] if m["colliding"]]
+    assert fore and all(m["volume"] > 0 for m in fore)
