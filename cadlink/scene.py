@@ -455,7 +455,9 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
     except GeometryError as exc:
         raise _geometry_error(file, exc.entity or path, exc) from None
     mesh = _mesh(file, meshes, prim, cache)
-    return solid, gprims, None if mesh is None or D is None else (mesh[0] @ D, mesh[1])
+    if mesh is not None and D is not None:
+        mesh = (mesh[0] @ D, mesh[1])
+    return solid, gprims, mesh
 
 
 def _mapped(file: str, path: str, attrs: dict, kind, frame: Transform, D, host_frame=None):
