@@ -1,6 +1,24 @@
 """Scenes shared by several test modules."""
 
+from pxr import Gf, Sdf, UsdPhysics
+
 from cadlink.entities import Entity, Plane, Region, Transform, rectangle_loop
+
+
+def hinge(stage, path: str, body0: str, body1: str, local_pos1, axis: str = "Z",
+          limits: tuple[float, float] | None = None):
+    """A UsdPhysics revolute joint at body0's origin, body1's frame at
+    ``local_pos1`` from the joint; ``limits`` in degrees."""
+    j = UsdPhysics.RevoluteJoint.Define(stage, path)
+    j.CreateBody0Rel().SetTargets([Sdf.Path(body0)])
+    j.CreateBody1Rel().SetTargets([Sdf.Path(body1)])
+    j.CreateLocalPos0Attr(Gf.Vec3f(0, 0, 0))
+    j.CreateLocalPos1Attr(Gf.Vec3f(*local_pos1))
+    j.CreateAxisAttr(axis)
+    if limits is not None:
+        j.CreateLowerLimitAttr(limits[0])
+        j.CreateUpperLimitAttr(limits[1])
+    return j
 
 
 def paper_four_entities():

@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
+from pxr import Gf, Usd, UsdGeom
+from scenes import hinge
 
 from cadlink.cli import main
 from cadlink.detector import CollisionRequest
@@ -47,14 +48,8 @@ def write_cell(path):
     mid = 0.5 * (RHO0 + RHO1)
     pose = Transform.from_rotvec([0, 0, phi], [mid * math.cos(phi), mid * math.sin(phi), 0])
     author_solid(stage, box_solid("/World/Plate", [RHO1 - RHO0, W, 0.2], pose=pose))
-    j = UsdPhysics.RevoluteJoint.Define(stage, "/World/J1")
-    j.CreateBody0Rel().SetTargets([Sdf.Path("/World/Base")])
-    j.CreateBody1Rel().SetTargets([Sdf.Path("/World/Link")])
-    j.CreateLocalPos0Attr(Gf.Vec3f(0, 0, 0))
-    j.CreateLocalPos1Attr(Gf.Vec3f(-0.5, 0, 0))
-    j.CreateAxisAttr("Z")
-    j.CreateLowerLimitAttr(-170.0)
-    j.CreateUpperLimitAttr(170.0)
+    hinge(stage, "/World/J1", "/World/Base", "/World/Link", (-0.5, 0, 0),
+          limits=(-170.0, 170.0))
     stage.GetRootLayer().Save()
     return path
 

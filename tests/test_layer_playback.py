@@ -10,7 +10,8 @@ import shutil
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
+from pxr import Gf, Sdf, Usd, UsdGeom
+from scenes import hinge
 
 import cadlink
 from cadlink.checking import CheckRun, FrameResult, check
@@ -110,12 +111,7 @@ def _arm(path, rate: float):
     post.CreateRadiusAttr(0.1)
     post.CreateHeightAttr(1.0)
     post.AddTranslateOp().Set(Gf.Vec3d(0, 0.7, 0))
-    j = UsdPhysics.RevoluteJoint.Define(stage, "/World/J")
-    j.CreateBody0Rel().SetTargets([Sdf.Path("/World/Base")])
-    j.CreateBody1Rel().SetTargets([Sdf.Path("/World/Link")])
-    j.CreateLocalPos0Attr(Gf.Vec3f(0, 0, 0))
-    j.CreateLocalPos1Attr(Gf.Vec3f(-0.6, 0, 0))
-    j.CreateAxisAttr("Z")
+    hinge(stage, "/World/J", "/World/Base", "/World/Link", (-0.6, 0, 0))
     stage.GetRootLayer().Save()
     csv = path.with_suffix(".csv")
     csv.write_text("time,J\n0,0\n1,120\n")
