@@ -76,10 +76,15 @@ def intersect(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform, re
         J[:, :3, 0], J[:, :3, 1], J[:, :3, 2], J[:, :3, 3] = au, av, -bs, -bt
         J[:, 3:, :4] = np.eye(4)
         J[:, 3:, 4:] = -(half * np.cos(la))[:, :, None] * np.eye(4)
+        # the minimum-norm step in parameters measured in their rectangles'
+        # half-widths: a patch's (u, v) scaled with its size (a length
+        # parameter under a scale of the scene) takes the same steps
+        J[:, :, :4] *= half
         JJt = J @ J.transpose(0, 2, 1)
         damp = 1e-14 * np.trace(JJt, axis1=1, axis2=2)[:, None, None] + 1e-300
         w = np.linalg.solve(JJt + damp * eye7, g[..., None])
         step = -(J.transpose(0, 2, 1) @ w)[..., 0]
+        step[:, :4] *= half
         step = np.where(np.isfinite(step), step, 0.0)
         lam[active] = la + step[:, 4:]
         # the substitution pins the parameters inside the box: y = a + b sin λ

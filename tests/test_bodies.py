@@ -335,7 +335,7 @@ def test_the_bundled_cell_in_millimetres_plans_as_in_metres(tmp_path):
     path = _save(stage, tmp_path, "mm.usda")
     runs = {}
     for name, scene_path in (("m", sample_path("robot_cell.usda")), ("mm", path)):
-        prog = load_program(load_scene(scene_path), sample_path("robot_cell.csv"), dt=0.5)
+        prog = load_program(load_scene(scene_path), sample_path("robot_cell.csv"))
         runs[name] = plan(prog, progress=False)
     m, mm = runs["m"], runs["mm"]
 

@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Gf, Usd, UsdGeom, UsdPhysics
 from scipy.spatial.transform import Rotation
 
-from cadlink import load_program, load_scene, plan
+from cadlink import CollisionRequest, load_program, load_scene, plan
 from cadlink.cli import main
 from cadlink.usd import new_stage
 
@@ -148,7 +148,7 @@ def test_mjcf_arm_plans_the_verdicts_mujoco_finds(tmp_path):
     """Step by step, the colliding (link, obstacle) pairs are MuJoCo's."""
     csv, _ = _program(tmp_path)
     program = load_program(load_scene(_cell(tmp_path, MJCF_USD)), csv, dt=0.1)
-    run = plan(program, progress=False)
+    run = plan(program, CollisionRequest(curves=False), progress=False)  # verdicts only
     model = _mujoco_model()
     times = np.array(program.times)
     seen = 0
