@@ -117,6 +117,16 @@ def _flag(value, what: str, file: str, row: int) -> bool | None:
                      attribute=what)
 
 
+_NAME_BYTES = 240  # <name>.json and <name>.usda stay within a 255-byte file name
+
+
+def _plain_name(name: str) -> bool:
+    """Whether a job name is a file name inside the output folder and
+    nothing else (no separator, no parent, no NUL, short enough)."""
+    return bool(name) and name not in (".", "..") and not any(c in name for c in "/\\\0") \
+        and len(name.encode("utf-8", "surrogatepass")) <= _NAME_BYTES
+
+
 def load_manifest(path: str | os.PathLike, allow_incomplete: bool = False) -> list[Job]:
     """The jobs of a CSV (``scene,trajectory[,dt][,margin][,name]
     [,allow_incomplete]``) or TOML (``[[job]]`` tables with those keys)
@@ -160,6 +170,11 @@ def load_manifest(path: str | os.PathLike, allow_incomplete: bool = False) -> li
             raise SceneError(f"job {i}: name must be text (got {row['name']!r})", file,
                              attribute="name")
         name = str(row.get("name") or f"job{i:03d}_{Path(row['scene']).stem}")
+        if not _plain_name(name):
+            raise SceneError(f"job {i}: the name {name!r} must be a plain file name (no folder, "
+                             f"not '.' or '..', at most {_NAME_BYTES} bytes): the job writes "
+                             "<name>.json and <name>.usda inside --out-dir", file,
+                             attribute="name")
         if name in names:
             raise SceneError(f"job {i}: the name {name!r} is used twice", file, attribute="name")
         names.add(name)

@@ -257,6 +257,12 @@ def test_bad_jobs_fail_alone(cell, tmp_path, capsys):
                  "trajectory = 'robot_cell.csv'\nname = 'x'\n"),
     ("table.toml", "[job]\nscene = 'robot_cell.usda'\ntrajectory = 'robot_cell.csv'\n"),
     ("binary.csv", b"\xff\xfe\x00\x81scene\n"),
+    # a job's name is its output files' name: never a path out of --out-dir
+    ("escape.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv,../escaped\n"),
+    ("absolute.toml", "[[job]]\nscene = 'robot_cell.usda'\ntrajectory = 'robot_cell.csv'\n"
+                      "name = '/tmp/cadlink_abs_job'\n"),
+    ("dotdot.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv,..\n"),
+    ("long.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv," + "n" * 300 + "\n"),
 ])
 def test_bad_manifest_exits_2_with_one_message(tmp_path, capsys, name, text):
     d = _cell(tmp_path / "cell")
@@ -273,6 +279,8 @@ def test_bad_manifest_exits_2_with_one_message(tmp_path, capsys, name, text):
     lines = cap.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("cadlink: error: ") and name in lines[0]
     assert list(out.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cell", "out"]   # nothing beside
+    assert not Path("/tmp/cadlink_abs_job.json").exists()
 
 
 def test_missing_manifest_exits_2(tmp_path, capsys):
