@@ -91,9 +91,13 @@ class CheckRun:
     tolerance : float
         The relative geometric tolerance used (before scaling).
     geometric : float
-        The absolute geometric tolerance in stage units (after scaling).
+        The largest pair's absolute geometric tolerance in stage units: each
+        pair's own is ``tolerance`` times the larger of its two solids' sizes
+        (:attr:`entities.Solid.size`), or ``tolerance_abs``.
     scale : float
-        The scene size the tolerance was scaled by.
+        ``geometric / tolerance``: the largest solid size.
+    tolerance_abs : float or None
+        The absolute tolerance of every pair, when one was asked for.
     frames : list of FrameResult
     filtered : list of (str, str)
         The filtered pairs among the scene's solids, ``a < b``, sorted.
@@ -110,6 +114,7 @@ class CheckRun:
     frames: list[FrameResult] = field(default_factory=list)
     filtered: list[tuple[str, str]] = field(default_factory=list)
     margin: float | None = None
+    tolerance_abs: float | None = None
 
     @property
     def times(self) -> list[float | None]:
@@ -220,7 +225,7 @@ def check(scene: Scene | str, times: Sequence[float | None] | None = None,
     unfiltered = n * (n - 1) // 2 - len(filtered)
     run = CheckRun(scene, request.relative, ctx.tol.geometric,
                    ctx.tol.geometric / request.relative, filtered=filtered,
-                   margin=request.margin)
+                   margin=request.margin, tolerance_abs=request.tolerance_abs)
     frames = list(times) if times else [None]
     for t in progress_bar(frames, len(frames), "cadlink check", "frame", progress):
         listed = check_scene(scene.posed(t), filtered, request, ctx)

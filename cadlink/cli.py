@@ -52,6 +52,26 @@ def _positive(text: str) -> float:
     return x
 
 
+def _finite(text: str) -> float:
+    """argparse type: a finite number (a time code)."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not np.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be a finite number (got {text})")
+    return x
+
+
+def _relative(text: str) -> float:
+    """argparse type: a relative tolerance, a number in (0, 1)."""
+    x = _positive(text)
+    if x >= 1:
+        raise argparse.ArgumentTypeError(f"a relative tolerance is a number in (0, 1) "
+                                         f"(got {text})")
+    return x
+
+
 def _describe(args: argparse.Namespace) -> int:
     """Print the exact model of the bundled sample solids (``shapes.usda``)
     and check their meshes against the exact volumes authored there."""
@@ -108,7 +128,7 @@ def _stream(args: argparse.Namespace):
 def _request(args: argparse.Namespace, scene: Scene) -> CollisionRequest:
     """The collision request of ``--tolerance`` and ``--margin`` (metres,
     in the scene's stage units)."""
-    return CollisionRequest(tolerance=args.tolerance,
+    return CollisionRequest(tolerance=args.tolerance, tolerance_abs=args.tolerance_abs,
                             margin=scene.stage_length(getattr(args, "margin", None)))
 
 
@@ -146,6 +166,14 @@ def _frames(text: str) -> list[float]:
     return [start + k * step for k in range(n + 1)]
 
 
+def _tolerance_text(run) -> str:
+    """The geometric tolerance of a run, as the summary says it."""
+    if run.tolerance_abs is not None:
+        return f"tolerance {run.tolerance_abs:g} (absolute, every pair)"
+    return (f"tolerance {run.tolerance:g} x each pair's size (at most {run.geometric:.3g}, "
+            "for the largest solid)")
+
+
 def _fmt_time(t: float | None) -> str:
     return "default" if t is None else f"{t:g}"
 
@@ -160,8 +188,7 @@ def _summary(run, scene_label: str, out) -> None:
         when = f"{len(times)} frames, times {_fmt_time(times[0])} .. {_fmt_time(times[-1])}"
     print(f"cadlink {__version__}: {scene_label}", file=out)
     print(f"{len(run.scene.solids)} solids, {len(run.filtered)} filtered pairs; {when}; "
-          f"tolerance {run.tolerance:g} (x scene size {run.scale:g} = {run.geometric:.3g})",
-          file=out)
+          f"{_tolerance_text(run)}", file=out)
     exact = run.pairs_checked - run.pairs_culled
     print(f"pairs checked {run.pairs_checked} (over all frames), culled by bounds "
           f"{run.pairs_culled}, decided exactly {exact}", file=out)
@@ -243,7 +270,7 @@ def _json_output(args: argparse.Namespace, written: Outputs, data: dict) -> str 
     """Stage the JSON report (``--json FILE``); the text for ``--json -``."""
     if args.json is None:
         return None
-    text = json.dumps(data, indent=2) + "\n"
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
     if args.json != "-":
         written.text(args.json, text)
     return text
@@ -275,8 +302,7 @@ def _plan_summary(run, scene_label: str, prog: Program, out) -> None:
     print(f"trajectory {source}: {len(times)} steps, times {_fmt_time(times[0])} .. "
           f"{_fmt_time(times[-1])} s; joints {joints}", file=out)
     print(f"{len(run.scene.solids)} solids ({len(run.link_transforms)} moving links), "
-          f"{len(run.filtered)} filtered pairs; tolerance {run.tolerance:g} (x scene size "
-          f"{run.scale:g} = {run.geometric:.3g})", file=out)
+          f"{len(run.filtered)} filtered pairs; {_tolerance_text(run)}", file=out)
     exact = run.pairs_checked - run.pairs_culled
     print(f"pairs checked {run.pairs_checked} (over all steps), culled by bounds "
           f"{run.pairs_culled}, decided exactly {exact}", file=out)
@@ -370,8 +396,8 @@ def _crossval_summary(run, label: str, changes, out) -> None:
     print(f"cadlink {__version__}: {label}", file=out)
     print(f"{len(run.scene.solids)} solids, {len(run.frames)} frame"
           f"{'s' if len(run.frames) != 1 else ''}, {n} pair verdicts listed "
-          f"({sum(f.pairs_culled for f in run.frames)} culled by bounds); exact tolerance "
-          f"{run.tolerance:g} (x scene size {run.scale:g})", file=out)
+          f"({sum(f.pairs_culled for f in run.frames)} culled by bounds); exact "
+          f"{_tolerance_text(run)}", file=out)
     exact = [p.exact_seconds for f in run.frames for p in f.pairs]
     head = ("tolerance", "agree", "mesh false +", "mesh false -", "skipped", "mesh ms",
             "build s")
@@ -473,7 +499,8 @@ def _crossval(args: argparse.Namespace) -> int:
     else:
         times = [None]
     run = crossval(scene, args.chord, times, poses, filtered,
-                   CollisionRequest(tolerance=args.tolerance), progress=_progress(args))
+                   CollisionRequest(tolerance=args.tolerance, tolerance_abs=args.tolerance_abs),
+                   progress=_progress(args))
     if run.agrees and not any(f.pairs for f in run.frames):
         # "everything agrees" would be vacuous (a skipped solid already exits 1)
         raise SceneError(f"nothing was compared: no pair of its {len(scene.solids)} solids "
@@ -582,9 +609,13 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
                               "written)")
     outputs.add_argument("--force", action="store_true", help="replace an existing --out layer")
     geometric = group()
-    geometric.add_argument("--tolerance", type=_positive, default=None, metavar="X",
+    geometric.add_argument("--tolerance", type=_relative, default=None, metavar="X",
                            help="relative geometric tolerance of the exact detector (default "
-                                "1e-9), scaled by the scene size")
+                                "1e-9): a pair's tolerance is X times the larger of its two "
+                                "solids' sizes")
+    geometric.add_argument("--tolerance-abs", type=_positive, default=None, metavar="D",
+                           help="an absolute geometric tolerance for every pair instead, in "
+                                "stage units")
     margin = group()
     margin.add_argument("--margin", type=_positive, default=None, metavar="M",
                         help="safety margin in metres (metersPerUnit converts it to stage "
@@ -612,7 +643,7 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
 def _times(parser: argparse.ArgumentParser, frames: bool) -> None:
     """The mutually exclusive choice of time codes to check."""
     when = parser.add_mutually_exclusive_group()
-    when.add_argument("--time", type=float, metavar="T",
+    when.add_argument("--time", type=_finite, metavar="T",
                       help="check at time code T (default: the stage's default time)")
     when.add_argument("--all-times", action="store_true",
                       help="check at every authored time sample of the solids' transforms")

@@ -61,7 +61,7 @@ from .layer import (
     sublayer_path,
     time_code,
 )
-from .report import pair_dict, scene_fields, with_incomplete
+from .report import pair_dict, scene_fields, tolerance_fields, with_incomplete
 from .scene import Scene
 
 __all__ = ["CLASSES", "CrossFrame", "CrossPair", "CrossvalRun", "MeshVerdict",
@@ -125,6 +125,7 @@ class CrossvalRun:
     skipped: list[dict] = field(default_factory=list)   # {"solid", "tolerance", "reason"}
     mesh_seconds: dict[float, float] = field(default_factory=dict)   # tessellation + build
     in_seconds: bool = False          # the frames are a program's steps (seconds)
+    tolerance_abs: float | None = None   # the absolute tolerance of every pair, if asked
 
     @property
     def time_codes(self) -> list[float | None]:
@@ -311,7 +312,8 @@ def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | 
     scale = ctx.tol.geometric / rel
     paths = [s.path for s in scene.solids]
     run = CrossvalRun(scene, tolerances, rel, ctx.tol.geometric, scale,
-                      filtered=scene.skipped_pairs(filtered), in_seconds=poses is not None)
+                      filtered=scene.skipped_pairs(filtered), in_seconds=poses is not None,
+                      tolerance_abs=request.tolerance_abs)
     skip = {frozenset(p) for p in run.filtered}
     meshes, run.mesh_seconds = _meshes(scene, tolerances, progress)
     for (path, t), m in meshes.items():
@@ -446,8 +448,7 @@ def crossval_report(run: CrossvalRun) -> dict:
                                    for t in run.tolerances},
             "agree_at_finest": run.agrees,
         },
-        "geometric_tolerance": run.geometric,
-        "scale": run.scale,
+        **tolerance_fields(run),
     }, run.scene)
 
 

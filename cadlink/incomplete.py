@@ -1,8 +1,8 @@
 """Input that could not be read completely, listed instead of hidden.
 
 A loader that cannot turn part of its input into exact geometry (a STEP
-face with no cadlink surface, and later a collision prim that cannot become
-a solid or a missing composition arc) records an :class:`Incomplete`. By
+face with no cadlink surface, a collision prim that cannot become a solid,
+a sublayer, reference or payload that cannot be composed) records an :class:`Incomplete`. By
 default that is bad input (exit status 2, :func:`refuse`); with
 ``--allow-incomplete`` the run goes on and every report lists the
 omissions (``incomplete: [{path, what, why}]``), counts them
@@ -30,6 +30,13 @@ class Incomplete:
 
     def __str__(self) -> str:
         return f"{self.path}: {self.what}: {self.why}"
+
+    def concerns(self, solid: str) -> bool:
+        """Whether the omission may change the solid at path ``solid``: it
+        is that prim, above it (a missing sublayer, ``/``, concerns every
+        solid) or below it (a shape of a rigid body)."""
+        return any(x == y or y.startswith(x.rstrip("/") + "/")
+                   for x, y in ((self.path, solid), (solid, self.path)))
 
     def as_dict(self) -> dict:
         """The report's record ``{"path", "what", "why"}``."""

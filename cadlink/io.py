@@ -50,7 +50,8 @@ def validate_outputs(sources: Iterable[PathLike | None] = (), layers: Sequence[P
     Raises
     ------
     SceneError
-        Naming the destination: its folder does not exist, it is a folder,
+        Naming the destination: its folder does not exist or cannot be
+        written in, its name is too long for the file system, it is a folder,
         it is one of ``sources`` (never written to), two outputs are the same
         file, a layer has no USD suffix or exists without ``force``.
     """
@@ -58,25 +59,59 @@ def validate_outputs(sources: Iterable[PathLike | None] = (), layers: Sequence[P
     seen: dict[Path, str] = {}
     out = []
     for dest, is_layer in [*((p, True) for p in layers), *((p, False) for p in files)]:
-        p = Path(dest)
-        if is_layer and p.suffix.lower() not in USD_SUFFIXES:
-            raise SceneError(f"the layer must be a USD file ({', '.join(USD_SUFFIXES)})",
-                             file=str(p))
-        if p.is_dir():
-            raise SceneError("is a folder, not an output file", file=str(p))
-        if not p.parent.resolve().is_dir():
-            raise SceneError(f"no such folder: {p.parent}", file=str(p))
-        key = p.resolve()
-        if key in inputs:
-            raise SceneError("is a source of the run; a source is never written to",
-                             file=str(p))
-        if key in seen:
-            raise SceneError(f"is given twice as an output (also as {seen[key]})", file=str(p))
-        seen[key] = str(p)
-        if is_layer and p.exists() and not force:
-            raise SceneError("exists (use --force to replace it)", file=str(p))
-        out.append(p)
+        try:
+            out.append(_destination(Path(dest), is_layer, inputs, seen, force))
+        except OSError as exc:     # e.g. a folder name past NAME_MAX
+            raise SceneError(f"cannot be an output: {exc.strerror}", file=str(dest)) from None
     return out
+
+
+def _destination(p: Path, is_layer: bool, inputs: set[Path], seen: dict[Path, str],
+                 force: bool) -> Path:
+    """One destination of :func:`validate_outputs`, checked."""
+    if is_layer and p.suffix.lower() not in USD_SUFFIXES:
+        raise SceneError(f"the layer must be a USD file ({', '.join(USD_SUFFIXES)})",
+                         file=str(p))
+    if p.is_dir():
+        raise SceneError("is a folder, not an output file", file=str(p))
+    if not p.parent.resolve().is_dir():
+        raise SceneError(f"no such folder: {p.parent}", file=str(p))
+    _check_name(p)
+    if not os.access(p.parent.resolve(), os.W_OK | os.X_OK):
+        raise SceneError(f"cannot write in the folder {p.parent}", file=str(p))
+    key = p.resolve()
+    if key in inputs:
+        raise SceneError("is a source of the run; a source is never written to",
+                         file=str(p))
+    if key in seen:
+        raise SceneError(f"is given twice as an output (also as {seen[key]})", file=str(p))
+    seen[key] = str(p)
+    if is_layer and p.exists() and not force:
+        raise SceneError("exists (use --force to replace it)", file=str(p))
+    return p
+
+
+#: What a temporary adds to its destination's name (:func:`_beside`).
+_TEMP_EXTRA = len(".") + len(".tmp.") + 10 + len(".") + 8
+
+
+def _check_name(p: Path) -> None:
+    """The destination's name, and its temporary's, within the file
+    system's limits (``NAME_MAX`` bytes per name, ``PATH_MAX`` in all)."""
+    folder = p.parent.resolve()
+    try:
+        name_max = os.pathconf(folder, "PC_NAME_MAX")
+        path_max = os.pathconf(folder, "PC_PATH_MAX")
+    except (OSError, ValueError, AttributeError):       # not POSIX: the common limits
+        name_max, path_max = 255, 4096
+    extra = len(os.fsencode(p.suffix)) + _TEMP_EXTRA
+    if len(os.fsencode(p.name)) + extra > name_max:
+        raise SceneError(f"the file name is too long for its folder's file system (at most "
+                         f"{name_max - extra} bytes, keeping room for the temporary written "
+                         "first)", file=str(p))
+    if len(os.fsencode(str(folder / p.name))) + extra >= path_max:
+        raise SceneError(f"the path is too long (at most {path_max - extra} bytes)",
+                         file=str(p))
 
 
 def _beside(dest: Path, tag: str) -> Path:

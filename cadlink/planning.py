@@ -209,6 +209,7 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
     moving = moving_bodies(world)
     run = PlanRun(scene, request.relative, ctx.tol.geometric,
                   ctx.tol.geometric / request.relative, filtered=filtered, margin=request.margin,
+                  tolerance_abs=request.tolerance_abs,
                   joints=list(kin.joint_names), values=Q, angles=program.angles,
                   units=dict(program.units),
                   link_transforms={b: world[b] for b in moving})

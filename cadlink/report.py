@@ -22,7 +22,7 @@ from .scene import Scene
 from .schema import report_schema, validate_report
 
 __all__ = ["pair_dict", "report", "report_json", "report_schema", "scene_fields",
-           "validate_report", "with_incomplete"]
+           "tolerance_fields", "validate_report", "with_incomplete"]
 
 
 def _points(points) -> list[list[float]]:
@@ -49,11 +49,13 @@ def pair_dict(r: CollisionResult) -> dict:
 def with_incomplete(out: dict, scene: Scene) -> dict:
     """A report of ``scene`` with what could not be read: ``incomplete``
     (``[{path, what, why}]``), ``summary.incomplete`` (their number) and
-    ``"complete": false`` on every pair verdict involving a solid named
-    there. Returns ``out``, completed in place."""
+    ``"complete": false`` on every pair verdict involving a solid an
+    omission concerns (:meth:`Incomplete.concerns`). Returns ``out``,
+    completed in place."""
     out["incomplete"] = [r.as_dict() for r in scene.incomplete]
     out["summary"]["incomplete"] = len(scene.incomplete)
-    partial = {r.path for r in scene.incomplete}
+    partial = {s.path for s in scene.solids
+               if any(r.concerns(s.path) for r in scene.incomplete)}
     for frame in out["frames"]:
         for pair in frame["pairs"]:
             if pair["a"] in partial or pair["b"] in partial:
@@ -90,6 +92,13 @@ def _in_metres(out: dict, meters_per_unit: float) -> dict:
     return out
 
 
+def tolerance_fields(run) -> dict:
+    """A run's ``geometric_tolerance`` (the largest pair's), ``scale``
+    (``geometric_tolerance / tolerance``) and, when asked, ``tolerance_abs``."""
+    return {"geometric_tolerance": run.geometric, "scale": run.scale,
+            **({"tolerance_abs": run.tolerance_abs} if run.tolerance_abs is not None else {})}
+
+
 def report(run: CheckRun) -> dict:
     """The report as a JSON-ready dictionary."""
     return _in_metres(with_incomplete({
@@ -110,12 +119,11 @@ def report(run: CheckRun) -> dict:
             **({"margin": run.margin, "near_pairs": len(run.near_pairs())}
                if run.margin is not None else {}),
         },
-        "geometric_tolerance": run.geometric,
-        "scale": run.scale,
+        **tolerance_fields(run),
         "solids": [s.path for s in run.scene.solids],
     }, run.scene), run.scene.meters_per_unit)
 
 
 def report_json(run: CheckRun) -> str:
     """The report as JSON text (indented, ending with a newline)."""
-    return json.dumps(report(run), indent=2) + "\n"
+    return json.dumps(report(run), indent=2, allow_nan=False) + "\n"

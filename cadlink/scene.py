@@ -21,6 +21,7 @@ and payloads (all loaded) are composed by USD. Attributes outside the
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -323,6 +324,7 @@ def _role(file: str, prim: Usd.Prim) -> str | None:
     attr = prim.GetAttribute("cadlink:role")
     if not attr or not attr.HasAuthoredValue():
         return None
+    _typed(file, attr)
     value = attr.Get()
     if value not in _ROLES:
         raise SceneError(f"unknown role {value!r}; expected one of {list(_ROLES)}",
@@ -330,12 +332,49 @@ def _role(file: str, prim: Usd.Prim) -> str | None:
     return str(value)
 
 
-def _cadlink_attributes(prim: Usd.Prim) -> dict:
+def _types(*names: str) -> tuple[str, frozenset]:
+    """A contract type: the name the contract gives it and the USD value
+    types it admits (compared by their C++ type, so a role name such as
+    ``point3d[]`` is ``double3[]``)."""
+    return names[0], frozenset(Sdf.ValueTypeNames.Find(n).type for n in names)
+
+
+_REAL = _types("double", "float", "half")
+_TOKEN = _types("token", "string")
+#: The typed contract (docs/scene.md): the USD types each cadlink attribute
+#: of an entity or solid prim may have; a real number may be authored as
+#: double, float or half, a token as a token or a string.
+_CONTRACT_TYPES = {
+    **dict.fromkeys(("surface", "sign", "basis", "role"), _TOKEN),
+    **dict.fromkeys(("radius", "halfAngle", "majorRadius", "minorRadius", "a"), _REAL),
+    **dict.fromkeys(("uRange", "vRange"), _types("double2", "float2", "half2")),
+    **dict.fromkeys(("loops:points", "profile"), _types("double2[]", "float2[]", "half2[]")),
+    **dict.fromkeys(("loops:bulges", "profileParams", "ruledParams"),
+                    _types("double[]", "float[]", "half[]")),
+    **dict.fromkeys(("directrix", "director", "controlPoints"),
+                    _types("double3[]", "float3[]", "half3[]")),
+    "loops:counts": _types("int[]", "uint[]", "int64[]", "uint64[]"),
+    "closed": _types("bool"),
+}
+
+
+def _typed(file: str, attr: Usd.Attribute) -> None:
+    """A cadlink attribute of the wrong USD type is bad input naming the
+    type the contract expects (a ``string`` radius is not a number)."""
+    name = attr.GetName()
+    spec = _CONTRACT_TYPES.get(name[len("cadlink:"):])
+    if spec is not None and attr.GetTypeName().type not in spec[1]:
+        raise SceneError(f"must be of type {spec[0]} (authored as {attr.GetTypeName()})",
+                         file, str(attr.GetPrim().GetPath()), name)
+
+
+def _cadlink_attributes(file: str, prim: Usd.Prim) -> dict:
     out = {}
     for attr in prim.GetAttributes():
         name = attr.GetName()
         if not name.startswith("cadlink:"):
             continue
+        _typed(file, attr)
         value = _get(attr)
         if value is not None:
             out[name[len("cadlink:"):]] = _py(value)
@@ -383,9 +422,8 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
     closed_attr = prim.GetAttribute("cadlink:closed")
     closed = True
     if closed_attr and closed_attr.HasAuthoredValue():
-        closed = closed_attr.Get()
-        if not isinstance(closed, bool):
-            raise SceneError(f"must be a bool (got {closed!r})", file, path, "cadlink:closed")
+        _typed(file, closed_attr)
+        closed = bool(closed_attr.Get())
 
     entity_prims, meshes = [], []
     gprims = [path] if prim.IsA(UsdGeom.Gprim) else []
@@ -407,7 +445,7 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
     attrs, signs = {}, {}
     for p in entity_prims:
         ep = str(p.GetPath())
-        a = _cadlink_attributes(p)
+        a = _cadlink_attributes(file, p)
         sign = a.get("sign", "positive")
         if sign not in _SIGNS:
             raise SceneError(f"unknown sign {sign!r}; expected one of {list(_SIGNS)}",
@@ -554,7 +592,13 @@ def _native_shape(file: str, prim: Usd.Prim, B: np.ndarray) -> tuple[Solid, np.n
     Q, sc = split
 
     def val(name):
-        return prim.GetAttribute(name).Get()
+        # the schema's type, whatever was authored (USD hands back a
+        # "string radius" as a str under the schema's double)
+        value, want = prim.GetAttribute(name).Get(), ("token" if name == "axis" else "double")
+        if not isinstance(value, str if want == "token" else float):
+            raise SceneError(f"must be of type {want} (authored as {type(value).__name__} "
+                             f"{value!r})", file, path, name)
+        return value
 
     def refuse_scale(why: str):
         raise SceneError(f"scale {np.round(sc, 9).tolist()} in its solid: {why}", file, path,
@@ -842,12 +886,38 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
     return _read(stage, file, allow_incomplete)
 
 
+def _composition(stage: Usd.Stage) -> list[Incomplete]:
+    """The composition errors of a stage as omissions: a sublayer,
+    reference or payload that cannot be opened, a prim path it does not
+    have, a cycle — each naming the prim that introduces it (``/`` for the
+    layer stack) and, in USD's words, the layer and the arc."""
+    out = []
+    for err in stage.GetCompositionErrors():
+        site = err.rootSite.path if err.rootSite is not None else None
+        path = str(site) if site is not None and not site.isEmpty else "/"
+        kind = str(err.errorType).rsplit(".", 1)[-1].removeprefix("ErrorType_")
+        what = re.sub(r"(?<!^)(?=[A-Z])", " ", kind).lower()      # "invalid asset path"
+        out.append(Incomplete(path, f"composition error: {what}", " ".join(str(err).split())))
+    return out
+
+
+def _default_prim(file: str, stage: Usd.Stage) -> None:
+    """A ``defaultPrim`` naming no prim of the stage is a broken asset
+    (referencing the file without a prim path would bring nothing)."""
+    name = stage.GetRootLayer().defaultPrim
+    if name and not stage.GetDefaultPrim():
+        raise SceneError(f"names {name!r}, which the stage does not have", file, None,
+                         "defaultPrim")
+
+
 def _read(stage: Usd.Stage, file: str, allow_incomplete: bool = False) -> Scene:
+    _default_prim(file, stage)
     cache = UsdGeom.XformCache(Usd.TimeCode.Default())
     prims = list(Usd.PrimRange(stage.GetPseudoRoot(), _PREDICATE))[1:]
     collision_api = any(p.HasAPI(UsdPhysics.CollisionAPI) for p in prims)
     bodies = {str(p.GetPath()) for p in prims if p.HasAPI(UsdPhysics.RigidBodyAPI)}
     found = _shapes(file, stage, bodies, collision_api)
+    found.incomplete[:0] = _composition(stage)
     if not allow_incomplete:
         refuse(file, found.incomplete)
     solids = [_scene_solid(file, stage, owner, items, cache,
@@ -862,4 +932,10 @@ def _read(stage: Usd.Stage, file: str, allow_incomplete: bool = False) -> Scene:
                   filter_reasons={p: sorted(r) for p, r in reasons.items()},
                   disabled=found.disabled)
     scene._caches[None] = cache
+    if not solids:
+        raise SceneError("has no solid to check: no cadlink:role = \"solid\" prim, no "
+                         "collision Cube, Sphere, Cylinder, Cone or Capsule, no rigid body "
+                         "with collision shapes" + (" (see the omissions: "
+                         f"{found.incomplete[0]}{' ...' if len(found.incomplete) > 1 else ''})"
+                         if found.incomplete else ""), file)
     return scene

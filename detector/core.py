@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from cadlink.entities import TOL, Entity, GeometryError, Tolerance, Transform
+from cadlink.entities import TOL, Entity, GeometryError, Solid, Tolerance, Transform
 
 __all__ = ["CollisionRequest", "CollisionResult", "Context", "DistanceRequest",
            "DistanceResult", "EntityPairResult", "PosedEntity"]
@@ -37,6 +37,17 @@ def _number(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise GeometryError(f"must be a number (got {value!r})", name)
     return float(value)
+
+
+def _absolute(tolerance_abs: float | None) -> float | None:
+    """The absolute geometric tolerance of a request, or None (relative)."""
+    if tolerance_abs is None:
+        return None
+    x = _number(tolerance_abs, "tolerance_abs")
+    if not np.isfinite(x) or x <= 0:
+        raise GeometryError(f"must be a finite number > 0 (got {tolerance_abs})",
+                            "tolerance_abs")
+    return x
 
 
 def _relative(tolerance: float | None) -> float:
@@ -55,8 +66,11 @@ class CollisionRequest:
     Attributes
     ----------
     tolerance : float or None
-        Relative geometric tolerance (default 1e-9), scaled by the size of
-        the solids (:meth:`context`): surfaces closer than it touch.
+        Relative geometric tolerance (default 1e-9): the geometric tolerance
+        of a pair is it times the larger of the two solids' own sizes
+        (:attr:`entities.Solid.size`); surfaces closer than that touch.
+    tolerance_abs : float or None
+        An absolute geometric tolerance (stage units) for every pair instead.
     resolution : float
         Parameter-space size of the smallest sub-patch the subdivision
         search examines, relative to each entity's rectangle (the guarantee
@@ -77,9 +91,11 @@ class CollisionRequest:
     curves: bool = True
     first_only: bool = False
     margin: float | None = None
+    tolerance_abs: float | None = None
 
     def __post_init__(self):
         _relative(self.tolerance)
+        _absolute(self.tolerance_abs)
         if self.margin is not None and not (np.isfinite(_number(self.margin, "margin"))
                                             and self.margin > 0):
             raise GeometryError(f"must be a finite number > 0 (got {self.margin})", "margin")
@@ -92,9 +108,11 @@ class CollisionRequest:
         return _relative(self.tolerance)
 
     def context(self, scale: float) -> Context:
-        """The resolved settings for solids of size ``scale`` (stage units)."""
-        tol = TOL.replace(geometric=self.relative)
-        return Context.for_scale(scale, tol, resolution=self.resolution, curves=self.curves)
+        """The settings for solids of sizes up to ``scale`` (stage units):
+        ``tol`` scaled by ``scale`` bounds every pair's tolerance (broad
+        phases pad by it), and :meth:`Context.pair` gives each pair its own."""
+        return _context(self.relative, self.tolerance_abs, scale, resolution=self.resolution,
+                        curves=self.curves)
 
 
 @dataclass(frozen=True)
@@ -115,17 +133,20 @@ class DistanceRequest:
         attained by two material points). False: a certified lower bound
         only (``upper`` is ``inf`` unless a cheap bound gives it), the
         cheapest proof that a pair is at least ``threshold`` apart.
-    tolerance : float or None
-        Relative geometric tolerance, as in :class:`CollisionRequest`.
+    tolerance, tolerance_abs : float or None
+        Relative or absolute geometric tolerance, as in
+        :class:`CollisionRequest`.
     """
 
     threshold: float | None = None
     rel: float = 1e-6
     witness: bool = True
     tolerance: float | None = None
+    tolerance_abs: float | None = None
 
     def __post_init__(self):
         _relative(self.tolerance)
+        _absolute(self.tolerance_abs)
         if self.threshold is not None and not (np.isfinite(_number(self.threshold, "threshold"))
                                                and self.threshold >= 0):
             raise GeometryError(f"must be a finite number >= 0 (got {self.threshold})",
@@ -269,8 +290,9 @@ class Context:
     Attributes
     ----------
     tol : Tolerance
-        Already scaled to the scene (see :meth:`for_scale`): ``tol.geometric``
-        is the distance below which two surfaces touch.
+        Already scaled (see :meth:`for_scale`): ``tol.geometric`` is the
+        distance below which two surfaces touch — for a scene context the
+        largest over its pairs, for a :meth:`pair` context that pair's own.
     resolution : float
         Parameter-space size of the smallest sub-patch the subdivision
         examines, relative to each entity's rect; intersection-curve
@@ -278,19 +300,42 @@ class Context:
     curves : bool
         Whether to trace intersection polylines (reports) or stop at the first
         witness point (fast verdicts).
+    relative : Tolerance or None
+        The unscaled tolerance when each pair's is relative to the pair's
+        own size (:meth:`pair`); None when ``tol`` is every pair's.
     """
 
     tol: Tolerance = TOL
     resolution: float = 2.0**-14
     curves: bool = True
+    relative: Tolerance | None = None
 
     @classmethod
     def for_scale(cls, scale: float, tol: Tolerance = TOL, **kw) -> Context:
-        """A context whose geometric tolerances are relative to ``scale`` (the
-        size of the scene), so that verdicts do not change when the whole
-        scene is scaled."""
+        """A context whose geometric tolerances are relative to ``scale``,
+        so that verdicts do not change when the whole scene is scaled."""
         s = max(float(scale), 1e-300)
         return cls(tol.replace(geometric=tol.geometric * s, zero=tol.zero * s), **kw)
+
+    def pair(self, a: Solid, b: Solid) -> Context:
+        """The context of the pair ``a``, ``b``: the relative tolerance times
+        the larger of their own sizes (the same context when the tolerance
+        is absolute, or already a pair's). A far-away giant in the scene
+        does not loosen the tolerance of two small solids."""
+        if self.relative is None:
+            return self
+        return replace(Context.for_scale(max(a.size, b.size), self.relative),
+                       resolution=self.resolution, curves=self.curves)
+
+
+def _context(relative: float, absolute: float | None, scale: float, **kw) -> Context:
+    """The context of a request's tolerances for solids of sizes up to
+    ``scale``: an absolute tolerance is every pair's; a relative one is
+    scaled by ``scale`` here and by each pair's size in :meth:`Context.pair`."""
+    tol = TOL.replace(geometric=relative)
+    if absolute is not None:
+        return Context.for_scale(absolute / relative, tol, **kw)
+    return replace(Context.for_scale(scale, tol, **kw), relative=tol)
 
 
 @dataclass(frozen=True)

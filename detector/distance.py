@@ -417,6 +417,7 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
       reaching the threshold — the hulls' gap, GJK for two convex solids,
       then branch and bound aimed at it.
     """
+    ctx = ctx.pair(a, b)
     wa, wb = a.world_hull(), b.world_hull()
     size = float(max(np.max(wa.hi - wa.lo), np.max(wb.hi - wb.lo)))
     eps = request.rel * size

@@ -73,7 +73,9 @@ def pair_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
 
 
 def _distance_context(a: Solid, b: Solid, request: DistanceRequest) -> Context:
-    return context_for([a, b], CollisionRequest(tolerance=request.tolerance, curves=False))
+    return context_for([a, b], CollisionRequest(tolerance=request.tolerance,
+                                                tolerance_abs=request.tolerance_abs,
+                                                curves=False))
 
 
 def distance(a: Solid, b: Solid, request: DistanceRequest | None = None,

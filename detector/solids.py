@@ -38,14 +38,13 @@ __all__ = ["context_for", "decide"]
 
 
 def context_for(solids: Iterable[Solid], request: CollisionRequest | None = None) -> Context:
-    """The request resolved for these solids: its relative tolerance scaled
-    by the size of the solids' boxes in their own frames (pose-independent,
-    so one context serves every pose and the verdicts do not change when
-    the solids are moved rigidly or scaled together)."""
-    size = 0.0
-    for s in solids:
-        lo, hi = s.bounds(Transform())
-        size = max(size, float(np.max(hi - lo)))
+    """The request resolved for these solids: each pair's tolerance is the
+    relative tolerance times the larger of the pair's own sizes
+    (:meth:`Context.pair`; pose-independent, so one context serves every
+    pose and a verdict does not change when the scene is moved rigidly or
+    scaled, nor when an unrelated solid is added), or the request's
+    absolute one; the context's own ``tol`` is the largest of them."""
+    size = max((s.size for s in solids), default=0.0)
     return (request or CollisionRequest()).context(size)
 
 
@@ -85,6 +84,7 @@ def decide(a: Solid, b: Solid, ctx: Context, first_only: bool = False,
         margin (the verdict does not depend on it); a pair not culled gets
         its distance query deciding the margin (``clearance``).
     """
+    ctx = ctx.pair(a, b)
     res = _verdict(a, b, ctx, first_only, margin or 0.0)
     if margin is not None and not res.culled:
         res.clearance = (DistanceResult.contact(res, margin) if res.colliding else

@@ -117,6 +117,15 @@ class Solid:
         return self._cache["hull"]
 
     @property
+    def size(self) -> float:
+        """The solid's own size: the largest edge of its box in its own frame
+        (pose-independent; what relative tolerances are scaled by)."""
+        if "size" not in self._cache:
+            lo, hi = self.bounds(Transform())
+            self._cache["size"] = float(np.max(hi - lo))
+        return self._cache["size"]
+
+    @property
     def positives(self) -> tuple[Entity, ...]:
         """The positive entities (the skin)."""
         return tuple(e for e in self.entities if not e.is_negative)

@@ -253,7 +253,8 @@ def test_gprims_under_a_role_are_not_native_solids(tmp_path):
     x = UsdGeom.Xform.Define(stage, "/M").GetPrim()
     x.CreateAttribute("cadlink:role", Sdf.ValueTypeNames.Token).Set("mesh")
     UsdGeom.Cube.Define(stage, "/M/Cube")
-    assert load_scene(_save(stage, tmp_path)).solids == []
+    UsdGeom.Sphere.Define(stage, "/Ball")
+    assert [s.path for s in load_scene(_save(stage, tmp_path)).solids] == ["/Ball"]
 
 
 # ---------------------------------------------------------------- poses and time
