@@ -901,9 +901,18 @@ def _composition(stage: Usd.Stage) -> list[Incomplete]:
     return out
 
 
-def _default_prim(file: str, stage: Usd.Stage) -> None:
-    """A ``defaultPrim`` naming no prim of the stage is a broken asset
-    (referencing the file without a prim path would bring nothing)."""
+def _metadata(file: str, stage: Usd.Stage) -> None:
+    """The stage metadata cadlink reads, as UsdGeom and Usd define them:
+    ``metersPerUnit`` and ``timeCodesPerSecond`` finite and > 0, ``upAxis``
+    Y or Z; ``defaultPrim`` naming a prim of the stage (referencing the file
+    without a prim path would bring nothing)."""
+    for key, value in (("metersPerUnit", UsdGeom.GetStageMetersPerUnit(stage)),
+                       ("timeCodesPerSecond", stage.GetTimeCodesPerSecond())):
+        if not (np.isfinite(value) and value > 0):
+            raise SceneError(f"must be a finite number > 0 (got {value})", file, None, key)
+    axis = UsdGeom.GetStageUpAxis(stage)
+    if axis not in (UsdGeom.Tokens.y, UsdGeom.Tokens.z):
+        raise SceneError(f"must be \"Y\" or \"Z\" (got {axis!r})", file, None, "upAxis")
     name = stage.GetRootLayer().defaultPrim
     if name and not stage.GetDefaultPrim():
         raise SceneError(f"names {name!r}, which the stage does not have", file, None,
@@ -911,7 +920,7 @@ def _default_prim(file: str, stage: Usd.Stage) -> None:
 
 
 def _read(stage: Usd.Stage, file: str, allow_incomplete: bool = False) -> Scene:
-    _default_prim(file, stage)
+    _metadata(file, stage)
     cache = UsdGeom.XformCache(Usd.TimeCode.Default())
     prims = list(Usd.PrimRange(stage.GetPseudoRoot(), _PREDICATE))[1:]
     collision_api = any(p.HasAPI(UsdPhysics.CollisionAPI) for p in prims)
