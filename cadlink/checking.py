@@ -14,10 +14,13 @@ Tolerance
 The contract's tolerance is *relative*: ``CollisionRequest.tolerance``
 (default ``entities.TOL.geometric``, 1e-9) replaces the geometric tolerance
 of :class:`entities.Tolerance` and is then scaled, as everywhere in the
-detector, by the size of the scene (:meth:`cadlink.scene.Scene.context`):
-the largest edge of the solids' boxes in their own frames. The scale does
-not depend on the poses, so one context serves every frame and the verdicts
-do not change when the scene is moved rigidly or scaled.
+detector, for each pair by the larger of its two solids' sizes
+(:attr:`entities.Solid.size`, the largest edge of a solid's box in its own
+frame; :meth:`detector.Context.pair`), or replaced by an absolute one
+(``CollisionRequest.tolerance_abs``, ``--tolerance-abs``). The sizes do not
+depend on the poses, so one context serves every frame, and the verdicts do
+not change when the scene is moved rigidly or scaled, nor when a solid is
+added far away.
 """
 
 from __future__ import annotations
@@ -95,7 +98,8 @@ class CheckRun:
         pair's own is ``tolerance`` times the larger of its two solids' sizes
         (:attr:`entities.Solid.size`), or ``tolerance_abs``.
     scale : float
-        ``geometric / tolerance``: the largest solid size.
+        The largest solid's size (``geometric / tolerance`` unless the
+        tolerance is absolute).
     tolerance_abs : float or None
         The absolute tolerance of every pair, when one was asked for.
     frames : list of FrameResult
@@ -198,7 +202,7 @@ def check(scene: Scene | str, times: Sequence[float | None] | None = None,
         Time codes to check, in order (None: the default time; default:
         the default time only).
     request : CollisionRequest, optional
-        Relative tolerance (scaled by the scene size, see the module docs),
+        Relative tolerance (scaled by each pair's size, see the module docs),
         resolution, curves, first_only, and the safety margin in stage
         units (listed pairs then carry their distance query, free ones
         closer than it are ``near``).
@@ -223,8 +227,7 @@ def check(scene: Scene | str, times: Sequence[float | None] | None = None,
     filtered = scene.skipped_pairs()
     n = len(scene.solids)
     unfiltered = n * (n - 1) // 2 - len(filtered)
-    run = CheckRun(scene, request.relative, ctx.tol.geometric,
-                   ctx.tol.geometric / request.relative, filtered=filtered,
+    run = CheckRun(scene, request.relative, ctx.tol.geometric, scene.size, filtered=filtered,
                    margin=request.margin, tolerance_abs=request.tolerance_abs)
     frames = list(times) if times else [None]
     for t in progress_bar(frames, len(frames), "cadlink check", "frame", progress):

@@ -309,7 +309,7 @@ def crossval(scene: Scene, tolerances: Sequence[float], times: Sequence[float | 
     request = replace(request or CollisionRequest(), curves=False)
     ctx = scene.context(request)
     rel = request.relative
-    scale = ctx.tol.geometric / rel
+    scale = scene.size
     paths = [s.path for s in scene.solids]
     run = CrossvalRun(scene, tolerances, rel, ctx.tol.geometric, scale,
                       filtered=scene.skipped_pairs(filtered), in_seconds=poses is not None,

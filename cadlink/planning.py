@@ -207,8 +207,8 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
         results = plan_frames(solids, kin, times, Q, skip, ctx, request, progress=wrap)
     world = {b: W for b, W in kin.fk(Q).items() if b in solids} if times else {}
     moving = moving_bodies(world)
-    run = PlanRun(scene, request.relative, ctx.tol.geometric,
-                  ctx.tol.geometric / request.relative, filtered=filtered, margin=request.margin,
+    run = PlanRun(scene, request.relative, ctx.tol.geometric, scene.size, filtered=filtered,
+                  margin=request.margin,
                   tolerance_abs=request.tolerance_abs,
                   joints=list(kin.joint_names), values=Q, angles=program.angles,
                   units=dict(program.units),

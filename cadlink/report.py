@@ -93,8 +93,8 @@ def _in_metres(out: dict, meters_per_unit: float) -> dict:
 
 
 def tolerance_fields(run) -> dict:
-    """A run's ``geometric_tolerance`` (the largest pair's), ``scale``
-    (``geometric_tolerance / tolerance``) and, when asked, ``tolerance_abs``."""
+    """A run's ``geometric_tolerance`` (the largest pair's), ``scale`` (the
+    largest solid's size) and, when asked, ``tolerance_abs``."""
     return {"geometric_tolerance": run.geometric, "scale": run.scale,
             **({"tolerance_abs": run.tolerance_abs} if run.tolerance_abs is not None else {})}
 

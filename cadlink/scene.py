@@ -188,10 +188,16 @@ class Scene:
         the authored poses at ``time`` (:func:`cadlink.physics.kinematics_from_scene`)."""
         return kinematics_from_scene(self, time)
 
+    @property
+    def size(self) -> float:
+        """The size of the largest solid (:attr:`entities.Solid.size`), which
+        bounds every pair's relative tolerance and sizes the layers' marks."""
+        return max((s.solid.size for s in self.solids), default=1.0)
+
     def context(self, request: CollisionRequest) -> Context:
-        """The request resolved for this scene: its relative tolerance scaled
-        by the largest of the solids' boxes in their own frames (one context
-        for every frame and pose)."""
+        """The request resolved for this scene (one context for every frame
+        and pose): each pair's tolerance relative to the pair's own solids
+        (:func:`cadlink.detector.context_for`)."""
         return context_for([s.solid for s in self.solids], request)
 
     def posed(self, time: float | None = None) -> list[Solid]:

@@ -32,8 +32,10 @@ NUMBERS = st.sampled_from([1.0, 0.5, 2.0, 1.5, 0.25, 3.0, 0.0, -1.0, 1e20, 1e-20
 
 
 def _rare(draw, k: int) -> bool:
-    """True once in ``k`` draws (uniform, unlike integers' bias to 0)."""
-    return draw(st.sampled_from(range(k))) == k - 1
+    """True about once in ``k`` draws: a middle value of a range (hypothesis'
+    choices lean to the ends of one, which would make the hostile branch
+    the common one)."""
+    return draw(st.integers(0, 8 * k - 1)) % k == k // 2
 
 
 def _value(v) -> tuple[str, str]:
@@ -65,11 +67,15 @@ XYZ = st.tuples(NUMBERS, NUMBERS, NUMBERS)
 def xform(draw) -> str:
     ops, order = "", []
     if draw(st.booleans()):
-        t = draw(st.tuples(*[st.sampled_from([0.0, 1.5, -3.0, 1e9, math.nan])] * 3))
+        t = draw(st.tuples(*[st.sampled_from([0.0, 1.5, -3.0, 0.75])] * 3))
+        if _rare(draw, 8):
+            t = (draw(st.sampled_from([1e9, math.nan, math.inf])), *t[1:])
         ops += f"    double3 xformOp:translate = {_vec(t)}\n"
         order.append("xformOp:translate")
     if draw(st.booleans()):
-        r = draw(st.tuples(*[st.sampled_from([0.0, 30.0, 90.0, 1e12])] * 3))
+        r = draw(st.tuples(*[st.sampled_from([0.0, 30.0, 90.0, -45.0])] * 3))
+        if _rare(draw, 8):
+            r = (1e12, *r[1:])
         ops += f"    float3 xformOp:rotateXYZ = {_vec(r)}\n"
         order.append("xformOp:rotateXYZ")
     if draw(st.booleans()):
@@ -215,21 +221,49 @@ def test_check_on_generated_stages(text, argv):
         _holds(folder, argv)
 
 
-ROWS = st.lists(st.tuples(st.sampled_from(["0", "1", "2.5", "1e300", "nan", "-1", "x", ""]),
-                          st.sampled_from(["0", "10", "-400", "nan", "inf", "1e308", "y"])),
-                min_size=0, max_size=5)
+JOINTS = [f"Joint{k}" for k in range(1, 7)]
+ANGLE = st.sampled_from(["0", "10", "-30", "45.5", "90"])
+HOSTILE = st.sampled_from(["nan", "inf", "1e308", "-400000", "y", ""])
+TIME = st.sampled_from(["0.5", "1", "2.5", "4"])
+
+
+@st.composite
+def program(draw) -> str:
+    """A CSV program of the bundled cell's six joints: mostly good rows,
+    now and then a hostile cell, header or time."""
+    suffix = draw(st.sampled_from(["", "[deg]", "[rad]"]))
+    names = [j + suffix for j in JOINTS]
+    if _rare(draw, 6):
+        names[draw(st.sampled_from(range(6)))] = draw(st.sampled_from(["Nope", "Joint1", ""]))
+    lines = [",".join(["time" if not _rare(draw, 10) else "t", *names])]
+    t = 0.0
+    for _ in range(0 if _rare(draw, 10) else draw(st.sampled_from([1, 2, 3, 4]))):
+        t += float(draw(TIME))
+        cells = [repr(t) if not _rare(draw, 10) else draw(st.sampled_from(["1e300", "nan",
+                                                                            "-1", "x"]))]
+        cells += [draw(HOSTILE) if _rare(draw, 12) else draw(ANGLE) for _ in JOINTS]
+        lines.append(",".join(cells[:len(cells) - _rare(draw, 15)]))
+    return "\n".join(lines) + "\n"
+
+
+@st.composite
+def plan_args(draw) -> list[str]:
+    args = ["plan", "cell.usda", "--trajectory", "program.csv"]
+    for flag, good, bad in [("--dt", ["0.5", "1"], ["1e-9", "nan", "0"]),
+                            ("--angles", ["deg", "rad"], ["grad"]),
+                            ("--margin", ["0.01"], ["-1"]),
+                            ("--json", ["out.json", "-"], ["cell.usda", "program.csv"]),
+                            ("--out", ["out.usda"], ["cell.usda", "out.json"])]:
+        if _rare(draw, 3):
+            args += [flag, draw(st.sampled_from(bad if _rare(draw, 5) else good))]
+    return args
 
 
 @FUZZ
-@given(rows=ROWS, header=st.sampled_from(["time,Joint2", "time,Joint2[rad]", "t,Nope",
-                                          "time,Joint2,Joint2", "time"]),
-       extra=st.lists(st.sampled_from(["--dt", "0.5", "1e-9", "nan", "--angles", "rad",
-                                       "--margin", "0.01", "--json", "out.json",
-                                       "--out", "out.usda"]), max_size=4))
-def test_plan_on_generated_trajectories(rows, header, extra):
+@given(text=program(), argv=plan_args())
+def test_plan_on_generated_trajectories(text, argv):
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         (folder / "cell.usda").write_bytes(Path(sample_path("robot_cell.usda")).read_bytes())
-        (folder / "program.csv").write_text(
-            "\n".join([header, *(",".join(r[:header.count(",") + 1]) for r in rows)]) + "\n")
-        _holds(folder, ["plan", "cell.usda", "--trajectory", "program.csv", *extra])
+        (folder / "program.csv").write_text(text)
+        _holds(folder, argv)
