@@ -17,13 +17,16 @@ and no temporary is left::
     # both exist now, or neither changed
 
 Temporaries get a unique name, not ``mkstemp``'s private mode: the files
-are created with the user's umask.
+are created with the user's umask. The name holds the writer's pid, so the
+temporaries of a writer that was killed mid-write can be told from a live
+writer's: :func:`remove_stale_temporaries`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import uuid
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -32,7 +35,8 @@ from pxr import Sdf, Usd
 
 from cadlink.entities import SceneError
 
-__all__ = ["USD_SUFFIXES", "Outputs", "export_layer", "validate_outputs"]
+__all__ = ["USD_SUFFIXES", "Outputs", "export_layer", "remove_stale_temporaries",
+           "validate_outputs"]
 
 USD_SUFFIXES = (".usda", ".usd", ".usdc")
 
@@ -189,3 +193,39 @@ def export_layer(layer: Sdf.Layer | Usd.Stage, dest: PathLike) -> Path:
     with Outputs() as out:
         out.layer(dest, layer)
     return Path(dest)
+
+
+# the names _beside gives: .<destination>.<tag>.<pid>.<8 hex digits><destination's suffix>
+_TEMPORARY = re.compile(r"\.(?P<dest>.+)\.(?:tmp|old)\.(?P<pid>[0-9]+)\.[0-9a-f]{8}"
+                        r"(?P<suffix>(?:\.[^.]*)?)")
+
+
+def _running(pid: int) -> bool:
+    """Whether a process of that pid may be running (when unsure: yes)."""
+    if pid == os.getpid() or os.name == "nt":    # os.kill(pid, 0) terminates it on Windows
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:                              # e.g. another user's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: PathLike) -> list[Path]:
+    """Remove from ``folder`` the temporaries that :class:`Outputs` left
+    there when its process was killed mid-write (SIGKILL, a power cut): the
+    hidden files named as it names them whose writer's pid is no longer a
+    running process. Any other file, and a live writer's temporaries, are
+    left alone. Returns the files removed."""
+    removed = []
+    for path in sorted(Path(folder).iterdir()):
+        m = _TEMPORARY.fullmatch(path.name)
+        if m is None or Path(m["dest"]).suffix != m["suffix"] or path.is_symlink() \
+                or not path.is_file() or _running(int(m["pid"])):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+            removed.append(path)
+    return removed
