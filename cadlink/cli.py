@@ -542,6 +542,8 @@ def _batch(args: argparse.Namespace) -> int:
             print("  " + "  ".join(x.ljust(w[i]) if i < 2 else x.rjust(w[i])
                                    for i, x in enumerate(r)), file=out)
         for r in results:
+            if r.rerun:
+                print(f"  {r.job.name}: ran again, not resumed: {r.rerun}", file=out)
             if r.error:
                 print(f"  {r.job.name}: {r.error}", file=out)
 
@@ -736,7 +738,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out-dir", metavar="DIR", help="where the reports and layers go (default .)")
     b.add_argument("--json", metavar="FILE", help="the batch summary as JSON ('-': stdout)")
     b.add_argument("--resume", action="store_true",
-                   help="keep the jobs whose report is already in --out-dir")
+                   help="keep the jobs whose report is already in --out-dir and records "
+                        "the job's inputs and options as they are now (provenance); run the "
+                        "others again")
     b.set_defaults(func=_batch)
     return parser
 

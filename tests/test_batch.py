@@ -4,11 +4,18 @@ chunk size; bad jobs fail alone, dead workers are retried, ``--resume``."""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import shutil
+import subprocess
+import sys
+import time
+import uuid
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 
 from cadlink.batch import Job, check_configurations, load_manifest, run_batch
@@ -263,6 +270,13 @@ def test_bad_jobs_fail_alone(cell, tmp_path, capsys):
                       "name = '/tmp/cadlink_abs_job'\n"),
     ("dotdot.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv,..\n"),
     ("long.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv," + "n" * 300 + "\n"),
+    ("hidden.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv,.arm\n"),
+    # names that macOS and Windows file systems take for one file
+    ("case.csv", "scene,trajectory,name\nrobot_cell.usda,robot_cell.csv,Arm\n"
+                 "robot_cell.usda,short.csv,arm\n"),
+    ("nfc.toml", "[[job]]\nscene = 'robot_cell.usda'\ntrajectory = 'robot_cell.csv'\n"
+                 "name = 'r\u00e9sum\u00e9'\n[[job]]\nscene = 'robot_cell.usda'\n"
+                 "trajectory = 'short.csv'\nname = 'RE\u0301SUME\u0301'\n"),
 ])
 def test_bad_manifest_exits_2_with_one_message(tmp_path, capsys, name, text):
     d = _cell(tmp_path / "cell")
@@ -377,6 +391,197 @@ def test_without_resume_reports_are_recomputed(cell, tmp_path):
     results = run_batch(jobs[1:2], out, workers=1)
     assert results[0].status == "ok"
     assert json.loads((out / "coarse.json").read_text())["frames"] == refs["coarse"][1]["frames"]
+
+
+def _jobs(d: Path, *names: str, trajectory: str = "short.csv", dt: float = 2.0) -> list[Job]:
+    return [Job(n, str(d / "robot_cell.usda"), str(d / trajectory), dt) for n in names]
+
+
+def test_resume_keeps_only_reports_whose_provenance_matches(tmp_path):
+    """A report is kept when it records the job's inputs and options as they
+    are now; a forged, foreign, stale or layer-less one runs again, saying why."""
+    d = _cell(tmp_path / "cell")
+    shutil.copy(d / "short.csv", d / "own.csv")
+    jobs = [*_jobs(d, "kept", "forged", "foreign", "nolayer", "margin"),
+            *_jobs(d, "edited", trajectory="own.csv")]
+    out = _out(tmp_path, "out")
+    first = run_batch(jobs, out, workers=1)
+    assert [r.status for r in first] == ["ok"] * len(jobs)
+    text = {j.name: (out / f"{j.name}.json").read_text() for j in jobs}
+    record = json.loads(text["kept"])["provenance"]
+    assert record["scene"] == [{"file": str((d / "robot_cell.usda").resolve()),
+                                "sha256": hashlib.sha256(
+                                    (d / "robot_cell.usda").read_bytes()).hexdigest()}]
+    assert record["options"] == {"dt": 2.0, "margin": None, "allow_incomplete": False,
+                                 "tolerance": None}
+    stamp = (out / "kept.json").stat().st_mtime_ns
+
+    forged = json.loads(text["forged"])
+    forged["provenance"]["sha256"] = "0" * 64
+    forged["plan"]["first_collision_time"] = None              # what a forger wants
+    (out / "forged.json").write_text(json.dumps(forged))
+    # JSON that looks enough like a report for the old --resume, but is not cadlink's
+    (out / "foreign.json").write_text(json.dumps(
+        {"frames": [], "plan": {"first_collision_time": None, "colliding_pairs": []}}))
+    (out / "nolayer.usda").unlink()
+    # the job changed since (its margin), and so did another job's trajectory (its bytes)
+    jobs[4] = Job("margin", jobs[4].scene, jobs[4].trajectory, 2.0, margin=0.01)
+    (d / "own.csv").write_bytes((d / "own.csv").read_bytes().replace(b"\n", b"\r\n"))
+
+    second = run_batch(jobs, out, workers=1, resume=True)
+    by = {r.job.name: r for r in second}
+    assert by["kept"].status == "resumed" and by["kept"].rerun is None
+    assert (out / "kept.json").stat().st_mtime_ns == stamp
+    for name, why in (("forged", "provenance"), ("foreign", "not a cadlink report"),
+                      ("nolayer", "layer is missing"), ("margin", "provenance"),
+                      ("edited", "provenance")):
+        assert by[name].status == "ok", (name, by[name].error)
+        assert why in by[name].rerun, (name, by[name].rerun)
+    for name in ("forged", "foreign", "nolayer"):
+        assert (out / f"{name}.json").read_text() == text[name]
+    assert json.loads((out / "margin.json").read_text())["provenance"]["options"]["margin"] \
+        == 0.01
+    edited = json.loads((out / "edited.json").read_text())["provenance"]
+    assert edited["trajectory"]["sha256"] != json.loads(text["edited"])[
+        "provenance"]["trajectory"]["sha256"]
+    assert edited["sha256"] != json.loads(text["edited"])["provenance"]["sha256"]
+
+
+def test_cli_resume_says_which_jobs_ran_again(tmp_path, capsys):
+    d = _cell(tmp_path / "cell")
+    (d / "two.csv").write_text("scene,trajectory,dt,name\nrobot_cell.usda,short.csv,2,a\n"
+                               "robot_cell.usda,short.csv,2,b\n")
+    out = _out(tmp_path, "out")
+    args = ["batch", str(d / "two.csv"), "--out-dir", str(out), "--workers", "1",
+            "--no-progress"]
+    assert main(args) == 1
+    (out / "b.json").write_text("{}")
+    summary = tmp_path / "summary.json"
+    assert main([*args, "--resume", "--json", str(summary)]) == 1
+    text = capsys.readouterr().out
+    assert "b: ran again, not resumed: its report is not a cadlink report" in text
+    assert "a: ran again" not in text
+    jobs = {j["name"]: j for j in json.loads(summary.read_text())["jobs"]}
+    assert jobs["a"]["status"] == "resumed" and jobs["a"]["rerun"] is None
+    assert jobs["b"]["status"] == "ok" and "not a cadlink report" in jobs["b"]["rerun"]
+
+
+def test_outputs_through_a_symlink_out_of_out_dir_are_refused(tmp_path):
+    d = _cell(tmp_path / "cell")
+    out = _out(tmp_path, "out")
+    outside = tmp_path / "outside.json"
+    outside.write_text("precious")
+    (out / "a.json").symlink_to(outside)
+    results = run_batch(_jobs(d, "a", "b"), out, workers=1)
+    assert results[0].status == "error" and "symbolic link out of --out-dir" in results[0].error
+    assert results[1].status == "ok"
+    assert outside.read_text() == "precious" and not (out / "a.usda").exists()
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_stale_temporaries_of_dead_writers_are_removed_and_nothing_else(tmp_path):
+    from cadlink.io import remove_stale_temporaries
+
+    dead, alive = _dead_pid(), os.getpid()
+    stale = [f".a.usda.tmp.{dead}.0123abcd.usda", f".a.json.tmp.{dead}.89abcdef.json",
+             f".a.usda.old.{dead}.00ff00ff.usda"]
+    others = [f".a.usda.tmp.{alive}.0123abcd.usda",         # a live writer's
+              f"a.usda.tmp.{dead}.0123abcd.usda",            # not hidden
+              f".a.usda.tmp.{dead}.0123abcd.json",           # not its destination's suffix
+              f".a.usda.tmp.{dead}.0123abcz.usda", ".keep", "a.json"]
+    for name in stale + others:
+        (tmp_path / name).write_text("x")
+    removed = remove_stale_temporaries(tmp_path)
+    assert sorted(p.name for p in removed) == sorted(stale)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(others)
+
+
+# ---------------------------------------------------------------------------
+# 4b. kill -9 of a running batch, then --resume
+# ---------------------------------------------------------------------------
+KILL_JOBS = 6
+
+
+@pytest.fixture(scope="module")
+def killcell(tmp_path_factory):
+    """The cell with a manifest of many short jobs, and an uninterrupted run's
+    outputs (in a folder as deep as the killed runs' ones: the layers
+    sublayer the scene by a relative path)."""
+    base = tmp_path_factory.mktemp("kill")
+    d = _cell(base / "cell")
+    (d / "many.csv").write_text("scene,trajectory,dt,name\n" + "".join(
+        f"robot_cell.usda,short.csv,0.5,j{k:02d}\n" for k in range(KILL_JOBS)))
+    ref = base / "ref"
+    ref.mkdir()
+    run_batch(load_manifest(d / "many.csv"), ref, workers=2, chunk=3)
+    return base, d, ref
+
+
+def _marked(marker: str) -> list[psutil.Process]:
+    """The live processes that inherited the environment variable set for a test."""
+    found = []
+    for proc in psutil.process_iter():
+        try:
+            if proc.status() != psutil.STATUS_ZOMBIE and \
+                    proc.environ().get("CADLINK_TEST_KILL") == marker:
+                found.append(proc)
+        except psutil.Error:
+            pass
+    return found
+
+
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_killed_batch_leaves_nothing_behind_and_resumes(killcell, executor):
+    """kill -9 of ``cadlink batch`` mid-run: no worker survives it; a
+    temporary its writer left is removed; ``--resume`` keeps the jobs done
+    and ends with outputs byte for byte those of an uninterrupted run."""
+    if executor == "dask":
+        pytest.importorskip("dask.distributed")
+    base, d, ref = killcell
+    out = base / f"out_{executor}"
+    out.mkdir()
+    marker = uuid.uuid4().hex
+    cli = [sys.executable, "-c", "import sys; from cadlink.cli import main; sys.exit(main())",
+           "batch", str(d / "many.csv"), "--out-dir", str(out), "--workers", "2",
+           "--chunk", "3", "--no-progress"]
+    proc = subprocess.Popen([*cli, "--executor", executor],
+                            env={**os.environ, "CADLINK_TEST_KILL": marker},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(out.glob("*.json")):          # mid-run: the first job is written
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        workers = [p for p in _marked(marker) if p.pid != proc.pid]
+        assert len(workers) >= 2                      # the pool is there to leave behind
+    finally:
+        proc.kill()
+        proc.wait()
+    done = {p.name: p.stat().st_mtime_ns for p in out.glob("*.json")}
+    assert 0 < len(done) < KILL_JOBS
+    deadline = time.monotonic() + 10
+    while _marked(marker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _marked(marker) == []
+    # what a writer killed mid-write leaves: its temporary, named with its pid
+    stale = out / f".j09.usda.tmp.{proc.pid}.0123abcd.usda"
+    stale.write_text("#usda 1.0\n(half")
+    # the executor does not change results: resume on the (faster) local pool
+    resumed = subprocess.run([*cli, "--resume"], env={**os.environ, "CADLINK_TEST_KILL": marker},
+                             capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 1, resumed.stderr                 # the jobs collide
+    assert "ran again" not in resumed.stdout
+    assert not stale.exists()
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.json") if p.name in done} == done
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in ref.iterdir())
+    for p in ref.iterdir():
+        assert (out / p.name).read_bytes() == p.read_bytes(), p.name
+    assert _marked(marker) == []
 
 
 # ---------------------------------------------------------------------------
