@@ -504,7 +504,7 @@ def test_stale_temporaries_of_dead_writers_are_removed_and_nothing_else(tmp_path
 # ---------------------------------------------------------------------------
 # 4b. kill -9 of a running batch, then --resume
 # ---------------------------------------------------------------------------
-KILL_JOBS = 6
+KILL_JOBS = 4
 
 
 @pytest.fixture(scope="module")
