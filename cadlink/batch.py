@@ -435,7 +435,11 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
         without it kills its worker (and writes it).
     """
     out = Path(out_dir)
-    if not out.is_dir():
+    try:
+        is_dir = out.is_dir()
+    except OSError as exc:         # e.g. a name past NAME_MAX
+        raise SceneError(f"cannot be the output folder: {exc.strerror}", str(out)) from None
+    if not is_dir:
         raise SceneError("no such folder", str(out))
     if chunk < 1:
         raise CadlinkError(f"--chunk must be >= 1 (got {chunk})")
@@ -534,7 +538,7 @@ def _write_job(r: JobResult, parts: dict[int, list], out: Path, record: dict) ->
     with Outputs() as written:
         stage_layer(written, lay, annotated_layer(prog.scene, run, lay, run.link_transforms),
                     prog.scene)
-        written.text(rep, json.dumps(report, indent=2) + "\n")
+        written.text(rep, json.dumps(report, indent=2, allow_nan=False) + "\n")
     r.incomplete = len(prog.scene.incomplete)
     r.first_collision_time = run.first_collision_time
     r.colliding_pairs = list(run.colliding_pairs())

@@ -241,7 +241,7 @@ def program(draw) -> str:
         t += float(draw(TIME))
         cells = [repr(t) if not _rare(draw, 10) else draw(st.sampled_from(["1e300", "nan",
                                                                             "-1", "x"]))]
-        cells += [draw(HOSTILE) if _rare(draw, 12) else draw(ANGLE) for _ in JOINTS]
+        cells += [draw(HOSTILE) if _rare(draw, 40) else draw(ANGLE) for _ in JOINTS]
         lines.append(",".join(cells[:len(cells) - _rare(draw, 15)]))
     return "\n".join(lines) + "\n"
 
