@@ -28,6 +28,11 @@ class ConvexSupport:
     def support(self, d: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def extents(self, D: np.ndarray) -> np.ndarray:
+        """The support values ``max d . x`` over the solid for the rows ``d``
+        of ``D (k, 3)`` (closed forms in the primitives)."""
+        return np.array([d @ self.support(d) for d in D])
+
 
 def _radial(d: np.ndarray, axis: np.ndarray, radius: float) -> np.ndarray:
     perp = d - axis * (d @ axis)
@@ -44,6 +49,9 @@ class BoxSupport(ConvexSupport):
     def support(self, d):
         return np.where(d >= 0, self.half, -self.half)
 
+    def extents(self, D):
+        return np.abs(D) @ self.half
+
 
 class CylinderSupport(ConvexSupport):
     """Capped cylinder of ``radius``, half-height ``half``, along unit ``axis``."""
@@ -55,6 +63,11 @@ class CylinderSupport(ConvexSupport):
     def support(self, d):
         return _radial(d, self.axis, self.radius) + self.axis * (
             self.half if d @ self.axis >= 0 else -self.half)
+
+    def extents(self, D):
+        along = D @ self.axis
+        across = np.linalg.norm(D - along[:, None] * self.axis, axis=1)
+        return self.radius * across + self.half * np.abs(along)
 
 
 class ConeSupport(ConvexSupport):
@@ -82,6 +95,9 @@ class SphereSupport(ConvexSupport):
         n = math.sqrt(d @ d)
         return d * (self.radius / n) if n > 1e-300 else np.zeros(3)
 
+    def extents(self, D):
+        return self.radius * np.linalg.norm(D, axis=1)
+
 
 class CapsuleSupport(ConvexSupport):
     """Capsule: segment of half-length ``half`` along ``axis``, swept by ``radius``."""
@@ -94,6 +110,9 @@ class CapsuleSupport(ConvexSupport):
         n = math.sqrt(d @ d)
         ball = d * (self.radius / n) if n > 1e-300 else np.zeros(3)
         return ball + self.axis * (self.half if d @ self.axis >= 0 else -self.half)
+
+    def extents(self, D):
+        return self.radius * np.linalg.norm(D, axis=1) + self.half * np.abs(D @ self.axis)
 
 
 class PlacedSupport(ConvexSupport):

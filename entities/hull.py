@@ -14,14 +14,15 @@ they are centimetres away from.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from .transform import Transform
 
-__all__ = ["Hull", "PosedHull", "hull_of"]
+__all__ = ["Hull", "PosedHull", "hull_of", "hull_of_extents", "world_boxes"]
 
 
 def _canonical() -> np.ndarray:
@@ -33,6 +34,7 @@ def _canonical() -> np.ndarray:
 
 
 _CANONICAL = _canonical()
+_CANONICAL_BOTH = np.vstack([_CANONICAL, -_CANONICAL])
 
 
 def _unique_directions(dirs: np.ndarray, cos_tol: float = 1.0 - 1e-6) -> np.ndarray:
@@ -51,17 +53,46 @@ class Hull:
     Attributes
     ----------
     directions : (k, 2m) ndarray
-        Unit normals, both signs of each direction.
+        Unit normals, both signs of each direction (``D[m:] = -D[:m]``; the
+        first three are the solid's axes).
     offsets : (k,) ndarray
         ``max d . x`` over the entities (exact extents, padded by round-off).
+    inside : (3,) ndarray
+        A point of the polytope at least ``1e-6`` of its widest width from
+        every face.
     vertices : (n, 3) ndarray
-        The polytope's vertices (its support points along any direction).
+        The polytope's vertices (its support points along any direction),
+        computed on first use.
+
+    A flat or thin polytope (``inside`` closer than ``1e-6`` of the widest
+    width to a face: a single planar face) is thickened by ``2e-6`` of that
+    width on every side, which keeps it a superset.
     """
 
-    def __init__(self, directions: np.ndarray, offsets: np.ndarray):
-        self.directions = np.asarray(directions, dtype=float)
-        self.vertices, self.offsets = _vertices(self.directions,
-                                                np.asarray(offsets, dtype=float))
+    def __init__(self, directions: np.ndarray, offsets: np.ndarray, inside: np.ndarray):
+        D = np.asarray(directions, dtype=float)
+        h = np.asarray(offsets, dtype=float)
+        self.inside = np.asarray(inside, dtype=float)
+        m = len(D) // 2
+        scale = max(float(np.max(h[:m] + h[m:])), 1e-300)       # the widest width
+        if float(np.min(h - D @ self.inside)) < 1e-6 * scale:
+            h = h + 2e-6 * scale
+        self.directions, self.offsets = D, h
+
+    @cached_property
+    def vertices(self) -> np.ndarray:
+        """The vertices, by Qhull's halfspace intersection from :attr:`inside`."""
+        from scipy.spatial import HalfspaceIntersection
+
+        return HalfspaceIntersection(np.c_[self.directions, -self.offsets],
+                                     self.inside).intersections
+
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The polytope's box along the solid's axes ``(lo, hi)`` (its axis
+        slabs), without its vertices."""
+        m = len(self.directions) // 2
+        return -self.offsets[m:m + 3], self.offsets[:3]
 
     def posed(self, pose: Transform) -> PosedHull:
         """The hull moved into the world by ``pose``."""
@@ -69,6 +100,25 @@ class Hull:
         D = self.directions @ R.T
         V = self.vertices @ R.T + t
         return PosedHull(D, self.offsets + D @ t, V, V.min(axis=0), V.max(axis=0))
+
+
+def world_boxes(hulls: Sequence[Hull], poses: Sequence[Transform]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes ``lo, hi (n, 3)`` in the world holding each hull at its pose:
+    the world boxes of the hulls' :attr:`Hull.box`, vectorized over the
+    hulls and without their vertices (a superset of the posed hulls' own
+    boxes, up to sqrt(3) wider for a tilted hull)."""
+    if not hulls:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    m = np.array([len(h.directions) // 2 for h in hulls])
+    h = [hull.offsets for hull in hulls]
+    hi = np.array([o[:3] for o in h])
+    lo = -np.array([o[k:k + 3] for o, k in zip(h, m, strict=True)])
+    R = np.array([p.matrix3 for p in poses])
+    t = np.array([p.translation for p in poses])
+    centre = np.einsum("nij,nj->ni", R, (lo + hi) / 2) + t
+    half = np.einsum("nij,nj->ni", np.abs(R), (hi - lo) / 2)
+    return centre - half, centre + half
 
 
 @dataclass(frozen=True)
@@ -103,28 +153,6 @@ class PosedHull:
                               > other.offsets + pad))
 
 
-def _vertices(D: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices of ``{x : D x <= h}`` (bounded: D holds both signs of the axes),
-    by Qhull from the Chebyshev centre, and the offsets they belong to: a
-    flat or thin polytope (a single planar face) is first thickened by a
-    relative ``2e-6`` of its size, which keeps it a superset."""
-    from scipy.optimize import linprog
-    from scipy.spatial import HalfspaceIntersection
-
-    def centre(h):
-        # Chebyshev centre: max r subject to D x + r <= h (unit normals)
-        return linprog(np.r_[0.0, 0.0, 0.0, -1.0], A_ub=np.c_[D, np.ones(len(D))], b_ub=h,
-                       bounds=[(None, None)] * 3 + [(0, None)], method="highs").x
-
-    m = len(D) // 2                      # D[m:] = -D[:m]
-    scale = max(float(np.max(h[:m] + h[m:])), 1e-300)       # the widest width
-    x = centre(h)
-    if x[3] < 1e-6 * scale:
-        h = h + 2e-6 * scale
-        x = centre(h)
-    return HalfspaceIntersection(np.c_[D, -h], x[:3]).intersections, h
-
-
 def hull_of(entities: Iterable) -> Hull:
     """The hull of entities in their solid's frame: the 13 directions of a
     26-DOP and the same 13 turned into each entity's own frame (tight around
@@ -133,9 +161,27 @@ def hull_of(entities: Iterable) -> Hull:
     dirs = [_CANONICAL] + [_CANONICAL @ e.frame.matrix3.T for e in entities]
     D = _unique_directions(np.vstack(dirs))
     h = np.full(len(D), -np.inf)
+    points = []
+    g = np.linspace(0.0, 1.0, 3)
     for e in entities:
         R, t = e.frame.matrix3, e.frame.translation
         _, hi = e.surface.extent(D @ R, e.rect[None, :])
         h = np.maximum(h, hi[0] + D @ t)
+        u0, u1, v0, v1 = e.rect
+        points.append(e.points(np.repeat(u0 + g * (u1 - u0), 3), np.tile(v0 + g * (v1 - v0), 3)))
+    # the centroid of points of the rects lies in their convex hull, inside
+    return _padded(D, h, np.vstack(points).mean(axis=0))
+
+
+def hull_of_extents(extents: Callable[[np.ndarray], np.ndarray], inside: np.ndarray) -> Hull:
+    """The hull of a primitive of :mod:`entities.primitives` without its
+    entities: the 26-DOP of :func:`hull_of` (the primitives' entity frames
+    are signed permutations of the solid's axes, adding no direction),
+    ``extents(D)`` giving its entities' extents along the rows of ``D``
+    (closed forms), ``inside`` a point inside it."""
+    return _padded(_CANONICAL_BOTH, extents(_CANONICAL_BOTH), inside)
+
+
+def _padded(D: np.ndarray, h: np.ndarray, inside: np.ndarray) -> Hull:
     # round-off slack, relative to the size and to the distance from the origin
-    return Hull(D, h + 1e-12 * float(np.max(np.abs(h))))
+    return Hull(D, h + 1e-12 * float(np.max(np.abs(h))), inside)
