@@ -10,13 +10,22 @@ holes' cylindrical walls). All are centred on the solid's origin, axis z.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 
 from .analytic import Cone, Cylinder, Plane, Sphere, Torus
-from .convex import BoxSupport, CapsuleSupport, ConeSupport, CylinderSupport, SphereSupport
+from .convex import (
+    BoxSupport,
+    CapsuleSupport,
+    ConeSupport,
+    ConvexSupport,
+    CylinderSupport,
+    SphereSupport,
+)
 from .entity import Entity, Sign
 from .errors import GeometryError
+from .hull import Hull, hull_of_extents
 from .regions import Loop, Region
 from .solid import Solid
 from .surface import positive
@@ -34,7 +43,11 @@ __all__ = [
     "torus_solid",
 ]
 
-_AXES = {"X": 0, "Y": 1, "Z": 2}
+# Frames whose local z is the solid's X, Y or Z axis; cyclic permutations keep
+# them right-handed.
+_AXIS_FRAMES = {"Z": Transform(np.eye(3)),
+                "X": Transform(np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], float)),
+                "Y": Transform(np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], float))}
 
 
 def rectangle_loop(u0: float, u1: float, v0: float, v1: float) -> Loop:
@@ -50,12 +63,14 @@ def circle_loop(radius: float, center: Sequence[float] = (0.0, 0.0)) -> Loop:
 
 def _axis_frame(axis: str) -> Transform:
     """Frame whose local z is the world ``axis`` (X, Y or Z)."""
-    if axis not in _AXES:
+    if axis not in _AXIS_FRAMES:
         raise GeometryError(f"must be 'X', 'Y' or 'Z' (got {axis!r})", "axis")
-    # Cyclic permutations keep the frame right-handed: local z -> axis.
-    perm = {"Z": np.eye(3), "X": np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], float),
-            "Y": np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], float)}[axis]
-    return Transform(perm)
+    return _AXIS_FRAMES[axis]
+
+
+def _exact_hull(shape: ConvexSupport) -> Hull:
+    """The hull of entities whose extents are the support values of ``shape``."""
+    return hull_of_extents(shape.extents, shape.centre)
 
 
 def _face(name: str, origin, normal, loop: Loop, x_hint=None) -> Entity:
@@ -66,18 +81,24 @@ def _face(name: str, origin, normal, loop: Loop, x_hint=None) -> Entity:
 def box_solid(name: str, size: Sequence[float] = (1.0, 1.0, 1.0),
               pose: Transform | None = None) -> Solid:
     """An axis-aligned box of edge lengths ``size`` by six planar faces."""
-    sx, sy, sz = (positive(s, "size") / 2 for s in size)
+    half = np.array([positive(s, "size") / 2 for s in size])
+    cvx = BoxSupport(half)
+    return Solid.deferred(name, partial(_box_faces, name, half), cvx, _exact_hull(cvx), pose)
+
+
+def _box_faces(name: str, half: np.ndarray) -> Solid:
+    sx, sy, sz = half
     faces = []
-    for k, (half, (a, b)) in enumerate(((sx, (sy, sz)), (sy, (sz, sx)), (sz, (sx, sy)))):
+    for k, (h, (a, b)) in enumerate(((sx, (sy, sz)), (sy, (sz, sx)), (sz, (sx, sy)))):
         for sgn in (1.0, -1.0):
             n = np.zeros(3)
             n[k] = sgn
             hint = np.zeros(3)
             hint[(k + 1) % 3] = 1.0
             # With x_hint along the next axis the face's (u, v) span (a, b).
-            faces.append(_face(f"{name}/{'xyz'[k]}{'Plus' if sgn > 0 else 'Minus'}", n * half, n,
+            faces.append(_face(f"{name}/{'xyz'[k]}{'Plus' if sgn > 0 else 'Minus'}", n * h, n,
                                rectangle_loop(-a, a, -b, b), hint))
-    return Solid(name, faces, pose, convex=BoxSupport([sx, sy, sz]))
+    return Solid(name, faces)
 
 
 def _disc(name: str, z: float, up: bool, radius: float, frame: Transform) -> Entity:
@@ -91,10 +112,16 @@ def cylinder_solid(name: str, radius: float = 1.0, height: float = 2.0, axis: st
     """A capped cylinder: side and two discs."""
     r, h = positive(radius, "radius"), positive(height, "height")
     f = _axis_frame(axis)
+    # the discs' rects are their bounding squares: the entities' hull is the prism's
+    prism = BoxSupport(np.abs(f.matrix3) @ [r, r, h / 2])
+    return Solid.deferred(name, partial(_cylinder_entities, name, r, h, f),
+                          CylinderSupport(r, h / 2, f.matrix3[:, 2]), _exact_hull(prism), pose)
+
+
+def _cylinder_entities(name: str, r: float, h: float, f: Transform) -> Solid:
     side = Entity(Cylinder(r), Region(v_range=(-h / 2, h / 2)), name=f"{name}/side", frame=f)
     return Solid(name, [side, _disc(f"{name}/top", h / 2, True, r, f),
-                        _disc(f"{name}/bottom", -h / 2, False, r, f)], pose,
-                 convex=CylinderSupport(r, h / 2, f.matrix3[:, 2]))
+                        _disc(f"{name}/bottom", -h / 2, False, r, f)])
 
 
 def cone_solid(name: str, radius: float = 1.0, height: float = 2.0, axis: str = "Z",
@@ -102,16 +129,28 @@ def cone_solid(name: str, radius: float = 1.0, height: float = 2.0, axis: str = 
     """A cone with its base disc at ``-height/2`` and apex at ``+height/2``."""
     r, h = positive(radius, "radius"), positive(height, "height")
     f = _axis_frame(axis)
+    cvx, axis = ConeSupport(r, h / 2, f.matrix3[:, 2]), f.matrix3[:, 2]
+    base = BoxSupport(np.abs(f.matrix3) @ [r, r, 0.0])      # the base disc's rect
+    hull = hull_of_extents(lambda D: np.maximum(cvx.extents(D),
+                                                base.extents(D) - h / 2 * (D @ axis)), cvx.centre)
+    return Solid.deferred(name, partial(_cone_entities, name, r, h, f), cvx, hull, pose)
+
+
+def _cone_entities(name: str, r: float, h: float, f: Transform) -> Solid:
     side = Entity(Cone(r, -np.arctan2(r, h)), Region(v_range=(0.0, h)), name=f"{name}/side",
                   frame=f @ Transform.from_translation([0, 0, -h / 2]))
-    return Solid(name, [side, _disc(f"{name}/base", -h / 2, False, r, f)], pose,
-                 convex=ConeSupport(r, h / 2, f.matrix3[:, 2]))
+    return Solid(name, [side, _disc(f"{name}/base", -h / 2, False, r, f)])
 
 
 def sphere_solid(name: str, radius: float = 1.0, pose: Transform | None = None) -> Solid:
     """A sphere: one entity over the whole (u, v) domain."""
-    return Solid(name, [Entity(Sphere(radius), name=f"{name}/surface")], pose,
-                 convex=SphereSupport(positive(radius, "radius")))
+    r = positive(radius, "radius")
+    cvx = SphereSupport(r)
+    return Solid.deferred(name, partial(_sphere_entity, name, r), cvx, _exact_hull(cvx), pose)
+
+
+def _sphere_entity(name: str, r: float) -> Solid:
+    return Solid(name, [Entity(Sphere(r), name=f"{name}/surface")])
 
 
 def capsule_solid(name: str, radius: float = 0.5, height: float = 1.0, axis: str = "Z",
@@ -119,12 +158,18 @@ def capsule_solid(name: str, radius: float = 0.5, height: float = 1.0, axis: str
     """A capsule (UsdGeom.Capsule): side of length ``height`` and two hemispheres."""
     r, h = positive(radius, "radius"), positive(height, "height")
     f = _axis_frame(axis)
+    cvx = CapsuleSupport(r, h / 2, f.matrix3[:, 2])
+    return Solid.deferred(name, partial(_capsule_entities, name, r, h, f), cvx,
+                          _exact_hull(cvx), pose)
+
+
+def _capsule_entities(name: str, r: float, h: float, f: Transform) -> Solid:
     side = Entity(Cylinder(r), Region(v_range=(-h / 2, h / 2)), name=f"{name}/side", frame=f)
     caps = [Entity(Sphere(r), Region(v_range=rng), name=f"{name}/{tag}",
                    frame=f @ Transform.from_translation([0, 0, z]))
             for tag, rng, z in (("top", (0.0, np.pi / 2), h / 2),
                                 ("bottom", (-np.pi / 2, 0.0), -h / 2))]
-    return Solid(name, [side, *caps], pose, convex=CapsuleSupport(r, h / 2, f.matrix3[:, 2]))
+    return Solid(name, [side, *caps])
 
 
 def torus_solid(name: str, major_radius: float = 1.0, minor_radius: float = 0.25,

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from itertools import pairwise
 
 import numpy as np
@@ -15,6 +16,38 @@ from .tessellate import tessellate_solid
 from .transform import Transform
 
 __all__ = ["Solid"]
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """A solid's entities, their shells (positive entities of each) and
+    shell sizes, and the negative entities cut in each host (by its id)."""
+
+    entities: tuple[Entity, ...]
+    shells: tuple[tuple[Entity, ...], ...]
+    counts: tuple[int, ...]
+    holes: dict[int, tuple[Entity, ...]]
+
+
+def _parts(name: str, entities: tuple[Entity, ...], shells: Sequence[int] | None) -> _Parts:
+    counts = [len(entities)] if shells is None else [int(n) for n in shells]
+    if sum(counts) != len(entities) or min(counts, default=0) < 1:
+        raise GeometryError(f"shells {counts} do not partition the {len(entities)} "
+                            f"entities of solid {name!r}", "shells")
+    if not entities:
+        raise GeometryError(f"solid {name!r} has no entities", "entities")
+    ends = np.cumsum([0, *counts])
+    shell_tuple = tuple(tuple(e for e in entities[a:b] if not e.is_negative)
+                        for a, b in pairwise(ends))
+    ids = {id(e) for e in entities}
+    holes: dict[int, list[Entity]] = {}
+    for e in entities:
+        if e.is_negative:
+            if id(e.host) not in ids:
+                raise GeometryError(f"host {e.host.name!r} is not an entity of solid {name!r}",
+                                    "host", e.name)
+            holes.setdefault(id(e.host), []).append(e)
+    return _Parts(entities, shell_tuple, tuple(counts), {k: tuple(v) for k, v in holes.items()})
 
 
 class Solid:
@@ -46,33 +79,42 @@ class Solid:
                  shells: Sequence[int] | None = None):
         self.name = name
         self.convex = convex
-        self.entities: tuple[Entity, ...] = tuple(entities)
-        counts = [len(self.entities)] if shells is None else [int(n) for n in shells]
-        if sum(counts) != len(self.entities) or min(counts, default=0) < 1:
-            raise GeometryError(f"shells {counts} do not partition the {len(self.entities)} "
-                                f"entities of solid {name!r}", "shells")
-        ends = np.cumsum([0, *counts])
-        #: The positive entities of each shell (one shell unless a union).
-        self.shells: tuple[tuple[Entity, ...], ...] = tuple(
-            tuple(e for e in self.entities[a:b] if not e.is_negative)
-            for a, b in pairwise(ends))
-        self._counts = tuple(counts)
-        self.pose = Transform() if pose is None else pose
+        self.pose = Transform.identity() if pose is None else pose
         self.closed = bool(closed)
-        if not self.entities:
-            raise GeometryError(f"solid {name!r} has no entities", "entities")
-        ids = {id(e) for e in self.entities}
-        holes: dict[int, list[Entity]] = {}
-        for e in self.entities:
-            if e.is_negative:
-                if id(e.host) not in ids:
-                    raise GeometryError(
-                        f"host {e.host.name!r} is not an entity of solid {name!r}", "host",
-                        e.name)
-                holes.setdefault(id(e.host), []).append(e)
-        self._holes = {k: tuple(v) for k, v in holes.items()}
-        self._cache: dict = {}           # shared by every posed copy
-        self._at_pose: dict = {}         # this copy's pose only
+        # shared by every posed copy (entities, hull), and this copy's pose only
+        self._cache: dict = {"parts": _parts(name, tuple(entities), shells)}
+        self._at_pose: dict = {}
+
+    @classmethod
+    def deferred(cls, name: str, build: Callable[[], Solid], convex: ConvexSupport, hull: Hull,
+                 pose: Transform | None = None) -> Solid:
+        """A closed convex primitive whose entities ``build()`` makes (a solid
+        of them in the same frame) when they are first used, given its
+        ``hull`` (that of those entities): the hull, boxes and GJK need no
+        entities, so a scene of many primitives builds them only for the
+        pairs its bounds cannot separate."""
+        solid = object.__new__(cls)
+        solid.name, solid.convex, solid.closed = name, convex, True
+        solid.pose = Transform.identity() if pose is None else pose
+        solid._cache = {"build": build, "hull": hull}
+        solid._at_pose = {}
+        return solid
+
+    def _parts(self) -> _Parts:
+        parts = self._cache.get("parts")
+        if parts is None:
+            parts = self._cache["parts"] = self._cache.pop("build")()._parts()
+        return parts
+
+    @property
+    def entities(self) -> tuple[Entity, ...]:
+        """Every entity, positive and negative."""
+        return self._parts().entities
+
+    @property
+    def shells(self) -> tuple[tuple[Entity, ...], ...]:
+        """The positive entities of each shell (one shell unless a union)."""
+        return self._parts().shells
 
     @classmethod
     def union(cls, name: str, parts: Sequence[tuple[Solid, Transform]],
@@ -90,7 +132,7 @@ class Solid:
             for e in sorted(part.entities, key=lambda e: e.is_negative):  # hosts first
                 placed[id(e)] = e.placed(frame, placed.get(id(e.host)))
             entities.extend(placed[id(e)] for e in part.entities)
-            counts.extend(part._counts)
+            counts.extend(part._parts().counts)
         convex = None
         if len(parts) == 1 and parts[0][0].convex is not None:
             frame = parts[0][1]
@@ -128,7 +170,7 @@ class Solid:
 
     def holes(self, entity: Entity) -> tuple[Entity, ...]:
         """The negative entities cut in ``entity``."""
-        return self._holes.get(id(entity), ())
+        return self._parts().holes.get(id(entity), ())
 
     def posed(self, pose: Transform) -> Solid:
         """The same solid at another world pose (entities are shared)."""
@@ -157,11 +199,10 @@ class Solid:
         if self.convex is not None:
             # exact and cheaper: the support points along the world axes
             R, t, cvx = pose.matrix3, pose.translation, self.convex
-            hi = np.array([R[k] @ cvx.support(R[k]) for k in range(3)]) + t
+            hi = cvx.extents(R) + t
             if cvx.symmetric:
                 return 2.0 * pose.apply(cvx.centre) - hi, hi
-            lo = np.array([R[k] @ cvx.support(-R[k]) for k in range(3)]) + t
-            return lo, hi
+            return t - cvx.extents(-R), hi
         boxes = [e.bounds(pose) for e in self.positives]
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
