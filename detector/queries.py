@@ -11,9 +11,10 @@ Collision and distance queries take a request and answer with a result
 
 Every multi-pair query runs the same pipeline, written once here
 (:func:`decide_pairs`): the unfiltered pairs (:func:`unfiltered_pairs`), a
-broad phase on the world boxes of the solids' hulls (sweep and prune over
-all pairs, or a box test over a given pair list), then per surviving pair
-the hull culling and exact verdict of :func:`detector.solids.decide`
+broad phase on world boxes holding the solids' hulls (sweep and prune over
+all pairs, or a box test over a given pair list; vectorized over the
+solids, :func:`entities.hull.world_boxes`), then per surviving pair the
+hull culling and exact verdict of :func:`detector.solids.decide`
 (annotated with its distance query when the request has a margin), sorted
 by ``(a, b)`` with ``a < b``. ``cadlink check``, the planning loop
 (:mod:`detector.trajectories`) and the continuous check all call it.
@@ -26,6 +27,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from cadlink.entities import Solid, Transform
+from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
 from .distance import free_distance
@@ -110,19 +112,30 @@ def unfiltered_pairs(names: Sequence[str], filtered: Iterable[Iterable[str]] = (
 
 
 def broad_phase(lo: np.ndarray, hi: np.ndarray, pad: float,
-                pairs: np.ndarray | None = None) -> np.ndarray:
+                pairs: np.ndarray | None = None, block: int = 1 << 20) -> np.ndarray:
     """Index pairs ``(m, 2)`` of boxes ``lo, hi (n, 3)`` that overlap within
     ``pad``: among ``pairs`` when given (one vectorized box test), else over
-    all pairs by sweep and prune along x."""
-    if pairs is None:
-        order = np.argsort(lo[:, 0], kind="stable")
-        start = lo[order, 0]
-        end = np.searchsorted(start, hi[order, 0] + pad, side="right")
-        count = np.maximum(end - np.arange(len(order)) - 1, 0)
-        first = np.repeat(np.arange(len(order)), count)
-        offset = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
-        pairs = np.column_stack([order[first], order[first + 1 + offset]])
-    pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+    all pairs by sweep and prune along x (the pairs overlapping along x
+    made and tested about ``block`` at a time, which bounds the memory)."""
+    if pairs is not None:
+        return _overlapping(lo, hi, pad, np.asarray(pairs, dtype=int).reshape(-1, 2))
+    order = np.argsort(lo[:, 0], kind="stable")
+    start = lo[order, 0]
+    end = np.searchsorted(start, hi[order, 0] + pad, side="right")
+    count = np.maximum(end - np.arange(len(order)) - 1, 0)
+    total = np.cumsum(count)
+    cuts = np.unique(np.searchsorted(total, np.arange(block, int(total[-1:].sum()), block)))
+    out = []
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(order)], strict=True):
+        n = count[a:b]
+        first = np.repeat(np.arange(a, b), n)
+        offset = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        out.append(_overlapping(lo, hi, pad,
+                                np.column_stack([order[first], order[first + 1 + offset]])))
+    return np.vstack(out)
+
+
+def _overlapping(lo: np.ndarray, hi: np.ndarray, pad: float, pairs: np.ndarray) -> np.ndarray:
     i, j = pairs[:, 0], pairs[:, 1]
     near = np.all((lo[i] <= hi[j] + pad) & (lo[j] <= hi[i] + pad), axis=1)
     return pairs[near]
@@ -138,8 +151,7 @@ def decide_pairs(solids: Sequence[Solid], ctx: Context, request: CollisionReques
     solids = list(solids)
     if not solids:
         return []
-    hulls = [s.world_hull() for s in solids]
-    lo, hi = np.array([h.lo for h in hulls]), np.array([h.hi for h in hulls])
+    lo, hi = world_boxes([s.hull for s in solids], [s.pose for s in solids])
     pad = ctx.tol.geometric + (request.margin or 0.0)
     near = broad_phase(lo, hi, pad, pairs)
     if pairs is None:
