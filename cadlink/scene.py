@@ -54,6 +54,8 @@ _SIGNS = ("positive", "negative")
 _PREDICATE = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 _RIGID_TOL = 1e-9
 _SCALE_TOL = 1e-6  # float (quatf, float3) transforms: scale within this is none
+_EYE = np.eye(3)
+_EYE.flags.writeable = False
 
 
 @dataclass
@@ -132,6 +134,7 @@ class Scene:
     filter_reasons: dict[frozenset[str], list[str]] = field(default_factory=dict)
     disabled: list[str] = field(default_factory=list)
     _caches: dict = field(default_factory=dict, repr=False, compare=False)
+    _loaded_poses: dict | None = field(default=None, repr=False, compare=False)
 
     def _cache(self, time: float | None) -> UsdGeom.XformCache:
         key = None if time is None else float(time)
@@ -163,13 +166,15 @@ class Scene:
             When a solid's world transform is singular or mirrored, or its
             scale at ``time`` is not the one its shapes were built with.
         """
+        if time is None and self._loaded_poses is not None:
+            return dict(self._loaded_poses)   # read at load from the same XformCache
         cache = self._cache(time)
         out = {}
         for s in self.solids:
             prim = self._prim(s.path)
             pose, K = _polar(self.file, _matrix(cache.GetLocalToWorldTransform(prim)), prim,
                              time)
-            if not np.allclose(K, s.stretch, rtol=0, atol=_SCALE_TOL * np.abs(s.stretch).max()):
+            if not np.abs(K - s.stretch).max() <= _SCALE_TOL * np.abs(s.stretch).max():
                 raise SceneError(
                     f"the scale of the solid changes over time (singular values "
                     f"{np.round(np.linalg.svd(K)[1], 9).tolist()} at time {time}, "
@@ -310,9 +315,11 @@ def _polar(file: str, M: np.ndarray, prim: Usd.Prim, time) -> tuple[Transform, n
 def _scales(B: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """``B = Q @ diag(s)`` with ``Q`` a rotation (scale along the shape's own
     axes), as ``(Q, s)``; None when ``B`` shears them."""
+    if (B == _EYE).all():   # unscaled (the common case)
+        return _EYE, np.ones(3)
     s = np.linalg.norm(B, axis=0)
     Q = B / s
-    if not np.allclose(Q.T @ Q, np.eye(3), rtol=0, atol=_SCALE_TOL) or np.linalg.det(Q) <= 0:
+    if not np.abs(Q.T @ Q - np.eye(3)).max() <= _SCALE_TOL or np.linalg.det(Q) <= 0:
         return None
     s = np.where(np.abs(s - 1.0) <= _SCALE_TOL, 1.0, s)
     U, _, Vt = np.linalg.svd(Q)
@@ -560,7 +567,7 @@ def _native_shape(file: str, prim: Usd.Prim, B: np.ndarray) -> tuple[Solid, np.n
         raise SceneError(f"scale {np.round(sc, 9).tolist()} in its solid: {why}", file, path,
                          "xformOp:scale")
 
-    uniform = bool(np.allclose(sc, sc[0], rtol=_SCALE_TOL, atol=0))
+    uniform = bool(np.abs(sc - sc[0]).max() <= _SCALE_TOL * sc[0])
     try:
         if prim.IsA(UsdGeom.Cube):
             solid = box_solid(path, val("size") * sc)
@@ -576,7 +583,7 @@ def _native_shape(file: str, prim: Usd.Prim, B: np.ndarray) -> tuple[Solid, np.n
             axis = str(val("axis"))
             k = "XYZ".index(axis) if axis in ("X", "Y", "Z") else 2
             across = np.delete(sc, k)
-            if not np.isclose(across[0], across[1], rtol=_SCALE_TOL, atol=0):
+            if not abs(across[0] - across[1]) <= _SCALE_TOL * across[1]:
                 refuse_scale(f"a {kind} stays circular only under an equal scale across its "
                              f"axis ({axis})")
             fn = cylinder_solid if prim.IsA(UsdGeom.Cylinder) else cone_solid
@@ -681,7 +688,6 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
     owner's world transform, its shapes carry the rest (scale) exactly."""
     prim = stage.GetPrimAtPath(owner)
     pose, K = _polar(file, _matrix(cache.GetLocalToWorldTransform(prim)), prim, None)
-    to_solid = pose.inverse().as_matrix()
     parts, meshes = [], []
     for kind, shape in items:
         sp = str(shape.GetPath())
@@ -689,7 +695,7 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
             L = np.eye(4)
             L[:3, :3] = K
         else:
-            L = to_solid @ _matrix(cache.GetLocalToWorldTransform(shape))
+            L = pose.inverse().as_matrix() @ _matrix(cache.GetLocalToWorldTransform(shape))
         if kind == "solid":
             split = _scales(L[:3, :3])
             if split is None:
@@ -699,11 +705,13 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
             solid, own, mesh = _cadlink_shape(file, shape, cache, split[1])
         else:
             (solid, Q), own, mesh = _native_shape(file, shape, L[:3, :3]), [sp], None
-        frame = Transform(Q, L[:3, 3])
+        # a shape alone, unscaled: its frame is the solid's
+        frame = Transform.identity() if Q is _EYE and shape == prim else Transform(Q, L[:3, 3])
         parts.append((solid, frame))
         meshes.append(_placed_mesh(mesh, frame))
         gprims.extend(g for g in own if g not in gprims)
-    if len(parts) == 1 and parts[0][0].name == owner and parts[0][1].isclose(Transform(), 1e-12):
+    if (len(parts) == 1 and parts[0][0].name == owner
+            and parts[0][1].isclose(Transform.identity(), 1e-12)):
         solid = parts[0][0].posed(pose)
     else:
         try:
@@ -862,4 +870,5 @@ def _read(stage: Usd.Stage, file: str, allow_incomplete: bool = False) -> Scene:
                   filter_reasons={p: sorted(r) for p, r in reasons.items()},
                   disabled=found.disabled)
     scene._caches[None] = cache
+    scene._loaded_poses = {s.path: s.solid.pose for s in solids}
     return scene

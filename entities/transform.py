@@ -19,6 +19,15 @@ from .errors import GeometryError
 
 __all__ = ["Transform"]
 
+_EYE = np.eye(3)
+_W = np.array([0.0, 0.0, 0.0, 1.0])
+_ORTHONORMAL = 1e-9 + 1e-5 * _EYE     # np.allclose(R @ R.T, I, atol=1e-9)
+
+
+def _close(a: np.ndarray, b: np.ndarray, atol: float, rtol: float = 1e-5) -> bool:
+    """``np.allclose`` for finite arrays, at a fraction of its cost on 3x3s."""
+    return bool((np.abs(a - b) <= atol + rtol * np.abs(b)).all())
+
 
 class Transform:
     """A rigid motion ``x -> R x + t`` (rotation, then translation).
@@ -42,7 +51,7 @@ class Transform:
             R = np.array(rotation, dtype=float)
             if R.shape != (3, 3) or not np.all(np.isfinite(R)):
                 raise GeometryError("rotation must be a finite 3x3 matrix", "rotation")
-            if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+            if not (np.abs(R @ R.T - _EYE) <= _ORTHONORMAL).all() or np.linalg.det(R) < 0:
                 raise GeometryError("rotation must be orthonormal with determinant +1",
                                     "rotation")
         t = np.zeros(3) if translation is None else np.array(translation, dtype=float)
@@ -56,14 +65,14 @@ class Transform:
     # construction -----------------------------------------------------------
     @classmethod
     def identity(cls) -> Transform:
-        """The identity motion."""
-        return cls()
+        """The identity motion (one shared instance: transforms are immutable)."""
+        return _IDENTITY
 
     @classmethod
     def from_matrix(cls, matrix) -> Transform:
         """From a 4x4 homogeneous matrix acting on column vectors."""
         M = np.asarray(matrix, dtype=float)
-        if M.shape != (4, 4) or not np.allclose(M[3], [0, 0, 0, 1]):
+        if M.shape != (4, 4) or not _close(M[3], _W, 1e-8):
             raise GeometryError("expected a 4x4 rigid homogeneous matrix", "matrix")
         return cls(M[:3, :3], M[:3, 3])
 
@@ -82,15 +91,18 @@ class Transform:
         """
         M = np.asarray(matrix, dtype=float)
         if (M.shape != (4, 4) or not np.all(np.isfinite(M))
-                or not np.allclose(M[3], [0, 0, 0, 1], rtol=0, atol=1e-9)
+                or not _close(M[3], _W, 1e-9, 0.0)
                 or np.linalg.det(M[:3, :3]) <= 1e-300):
             raise GeometryError("expected a finite 4x4 affine matrix that neither mirrors nor "
                                 "collapses space", "matrix")
-        U, S, Vt = np.linalg.svd(M[:3, :3])
+        R = M[:3, :3]
+        if _close(R @ R.T, _EYE, 1e-14, 0.0):   # rigid to round-off: its own polar factor
+            return cls._raw(R, M[:3, 3]), np.eye(3)
+        U, S, Vt = np.linalg.svd(R)
         K = (Vt.T * S) @ Vt
-        if np.allclose(K, np.eye(3), rtol=0, atol=tol):
+        if _close(K, _EYE, tol, 0.0):
             K = np.eye(3)
-        return cls(U @ Vt, M[:3, 3]), K
+        return cls._raw(U @ Vt, M[:3, 3]), K   # a proper rotation: det M > 0
 
     @classmethod
     def from_translation(cls, translation: Sequence[float]) -> Transform:
@@ -189,9 +201,11 @@ class Transform:
 
     def isclose(self, other: Transform, atol: float = 1e-12) -> bool:
         """True when both motions agree to ``atol`` entry-wise."""
-        return bool(np.allclose(self._R, other._R, atol=atol)
-                    and np.allclose(self._t, other._t, atol=atol))
+        return _close(self._R, other._R, atol) and _close(self._t, other._t, atol)
 
     def __repr__(self) -> str:
         rv = np.round(self.rotation.as_rotvec(), 12).tolist()
         return f"Transform(rotvec={rv}, translation={np.round(self._t, 12).tolist()})"
+
+
+_IDENTITY = Transform()
