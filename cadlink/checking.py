@@ -153,6 +153,11 @@ class CheckRun:
         return dict(sorted(out.items()))
 
     @property
+    def colliding_count(self) -> int:
+        """The number of pairs colliding at some checked time."""
+        return len(self.colliding_pairs())
+
+    @property
     def first_collision_time(self) -> float | None:
         """The first checked time with a collision (None when there is none,
         or when it is the default time)."""
@@ -171,6 +176,13 @@ class CheckRun:
                 if p.near:
                     out.setdefault((p.a, p.b), []).append((f.time, p))
         return dict(sorted(out.items()))
+
+    def nearest(self) -> dict[tuple[str, str], tuple[int, float | None, CollisionResult]]:
+        """Each near pair (:meth:`near_pairs`) -> the number of times it is
+        near, and the time and result of its least distance (the first such
+        time on ties)."""
+        return {pair: (len(hits), *min(hits, key=lambda h: h[1].distance))
+                for pair, hits in self.near_pairs().items()}
 
     def collides_with(self) -> dict[str, list[str]]:
         """Each solid path -> the solids it collides with at any checked time."""

@@ -5,12 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
+import tempfile
 import time
 import traceback
 from collections import Counter
 from collections.abc import Sequence
+from contextlib import nullcontext
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -32,12 +36,12 @@ from .crossvalidation import (
 )
 from .io import Outputs, validate_outputs
 from .layer import annotated_layer, sample_copy, stage_layer
-from .planning import plan, plan_report
+from .planning import ReportStream, plan
 from .program import Program, load_program
 from .report import report
 from .scene import Scene, load_scene
 from .step import import_step, write_usd
-from .trajectory import ANGLES
+from .trajectory import ANGLES, MAX_STEPS, count_text, step_count
 from .usd import EXACT_VOLUME
 
 
@@ -127,8 +131,9 @@ def _incomplete_summary(scene, out) -> None:
         print(f"  {r}", file=out)
 
 
-def _frames(text: str) -> list[float]:
-    """argparse type: ``START:END:STEP`` -> START, START+STEP, ... up to END inclusive."""
+def _frames(text: str) -> tuple[float, float, float]:
+    """argparse type: ``START:END:STEP``, checked (the frames themselves are
+    made by :func:`_frame_times`, against ``--max-steps``)."""
     parts = text.split(":")
     try:
         if len(parts) != 3:
@@ -140,10 +145,31 @@ def _frames(text: str) -> list[float]:
     if not all(np.isfinite([start, end, step])) or step <= 0 or end < start:
         raise argparse.ArgumentTypeError(
             f"need START <= END and STEP > 0, all finite (got {text!r})")
-    n = int(np.floor((end - start) / step + 1e-9))
-    if n > 1_000_000:
-        raise argparse.ArgumentTypeError(f"too many frames ({n + 1})")
-    return [start + k * step for k in range(n + 1)]
+    return start, end, step
+
+
+def _frame_times(frames: tuple[float, float, float], max_steps: int) -> list[float]:
+    """``--frames START:END:STEP`` -> START, START+STEP, ... up to END
+    inclusive, refused before they are made when there are more than
+    ``max_steps``."""
+    start, end, step = frames
+    n = step_count(start, end, step)
+    if n > max_steps:
+        raise SceneError(f"--frames {start:g}:{end:g}:{step:g} gives {count_text(n)} frames, "
+                         "more than "
+                         f"the step limit {max_steps:,} (see --max-steps)")
+    return [start + k * step for k in range(int(n))]
+
+
+def _count(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 (got {n})")
+    return n
 
 
 def _fmt_time(t: float | None) -> str:
@@ -187,13 +213,10 @@ def _near_summary(run, out) -> None:
     """With a safety margin: the pairs closer than it (free), nearest first."""
     if run.margin is None:
         return
-    near = run.near_pairs()
+    near = run.nearest()
     print(f"{len(near)} near pair{'s' if len(near) != 1 else ''} (free, closer than the "
           f"margin {run.margin:g})" + (":" if near else ""), file=out)
-    rows = []
-    for (a, b), hits in near.items():
-        t, r = min(hits, key=lambda h: h[1].distance)
-        rows.append((r.distance, a, b, t, len(hits)))
+    rows = [(r.distance, a, b, t, n) for (a, b), (n, t, r) in near.items()]
     for d, a, b, t, n in sorted(rows, key=lambda r: r[0])[:10]:
         print(f"  {a}  {b}  distance {d:.6g} at time {_fmt_time(t)}; near at {n} "
               f"frame{'s' if n != 1 else ''}", file=out)
@@ -225,7 +248,7 @@ def _check(args: argparse.Namespace) -> int:
     if args.all_times:
         times = list(scene.time_samples()) or [None]
     elif args.frames is not None:
-        times = args.frames
+        times = _frame_times(args.frames, args.max_steps)
     elif args.time is not None:
         times = [args.time]
     else:
@@ -249,17 +272,21 @@ def _json_output(args: argparse.Namespace, written: Outputs, data: dict) -> str 
     return text
 
 
-def _finish(args: argparse.Namespace, written: Outputs, text: str | None, summary,
+def _finish(args: argparse.Namespace, written: Outputs, text: str | TextIO | None, summary,
             status: int) -> int:
     """Print the summary and what was written, and the JSON report on
     standard output for ``--json -`` (the summary then going to standard
-    error); return ``status``."""
+    error; ``text``: the report, or a file holding it); return ``status``."""
     out = _stream(args)
     summary(out)
     for path in written.destinations:
         print(f"wrote {path}", file=out)
     if text is not None and args.json == "-":
-        sys.stdout.write(text)
+        if isinstance(text, str):
+            sys.stdout.write(text)
+        else:
+            text.seek(0)
+            shutil.copyfileobj(text, sys.stdout)
         sys.stdout.flush()
     return status
 
@@ -274,7 +301,7 @@ def _plan_summary(run, scene_label: str, prog: Program, out) -> None:
     print(f"cadlink {__version__}: {scene_label}", file=out)
     print(f"trajectory {source}: {len(times)} steps, times {_fmt_time(times[0])} .. "
           f"{_fmt_time(times[-1])} s; joints {joints}", file=out)
-    print(f"{len(run.scene.solids)} solids ({len(run.link_transforms)} moving links), "
+    print(f"{len(run.scene.solids)} solids ({len(run.moving)} moving links), "
           f"{len(run.filtered)} filtered pairs; tolerance {run.tolerance:g} (x scene size "
           f"{run.scale:g} = {run.geometric:.3g})", file=out)
     exact = run.pairs_checked - run.pairs_culled
@@ -338,16 +365,25 @@ def _plan(args: argparse.Namespace) -> int:
     path, traj, label = _robot_input(args, "planning")
     _outputs(args, [path, traj, Path(path).with_suffix(".csv")])
     prog = load_program(load_scene(path, allow_incomplete=args.allow_incomplete), traj,
-                        args.dt, args.angles)
-    run = plan(prog, _request(args, prog.scene), progress=_progress(args),
-               continuous=args.continuous, resolution=args.resolution)
-    with Outputs() as written:
-        if args.out is not None:
-            stage_layer(written, args.out, annotated_layer(prog.scene, run, args.out,
-                                                           run.link_transforms), prog.scene)
-        text = _json_output(args, written, plan_report(run, prog.source))
-    return _finish(args, written, text, lambda out: _plan_summary(run, label, prog, out),
-                   1 if run.colliding else 0)
+                        args.dt, args.angles, max_steps=args.max_steps)
+    json_file = args.json if args.json != "-" else None
+    # the report is written frame by frame: to its temporary, or to a spool
+    # copied to standard output at the end; no step is kept but, for the
+    # layer, its hits
+    with tempfile.TemporaryFile("w+") if args.json == "-" else nullcontext() as spool:
+        with Outputs() as written:
+            with written.stream(json_file) if json_file else nullcontext(spool) as sink:
+                report = None if sink is None else ReportStream(sink, prog.source)
+                run = plan(prog, _request(args, prog.scene), progress=_progress(args),
+                           continuous=args.continuous, resolution=args.resolution,
+                           keep="none" if args.out is None else "hits", on_frame=report)
+                if report is not None:
+                    report.finish(run)
+            if args.out is not None:
+                stage_layer(written, args.out, annotated_layer(prog.scene, run, args.out,
+                                                               run.link_transforms), prog.scene)
+        return _finish(args, written, spool, lambda out: _plan_summary(run, label, prog, out),
+                       1 if run.colliding else 0)
 
 
 def _tolerances(text: str) -> list[float]:
@@ -458,7 +494,7 @@ def _crossval(args: argparse.Namespace) -> int:
         raise SceneError("no solid to cross-validate", file=path)
     poses, filtered, transforms = None, (), None
     if traj is not None:
-        prog = load_program(scene, traj, args.dt, args.angles)
+        prog = load_program(scene, traj, args.dt, args.angles, max_steps=args.max_steps)
         times = prog.times
         poses = trajectory_poses(scene, prog.kinematics, prog.values)
         filtered = [tuple(p) for p in prog.kinematics.adjacent_pairs()]
@@ -579,7 +615,8 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
                               "summary then goes to standard error)")
     outputs.add_argument("--out", metavar="LAYER.usda",
                          help="write an annotated layer over the scene (the scene is never "
-                              "written)")
+                              "written); it is built in memory, about 2.5 kB a step for a "
+                              "plan of the bundled cell (docs/layer.md#memory)")
     outputs.add_argument("--force", action="store_true", help="replace an existing --out layer")
     geometric = group()
     geometric.add_argument("--tolerance", type=_positive, default=None, metavar="X",
@@ -605,8 +642,13 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
     program.add_argument("--dt", type=_positive, default=None, metavar="DT",
                          help="resample the trajectory every DT seconds (waypoints kept; default: "
                               "the waypoints only)")
+    steps = group()
+    steps.add_argument("--max-steps", type=_count, default=MAX_STEPS, metavar="N",
+                       help="the most steps (--dt, --trajectory) or frames (--frames) a run "
+                            f"may have (default {MAX_STEPS:,}): more is refused before any "
+                            "work")
     return {"common": common, "progress": progress, "reads": reads, "outputs": outputs,
-            "geometric": geometric, "margin": margin, "program": program}
+            "geometric": geometric, "margin": margin, "program": program, "steps": steps}
 
 
 def _times(parser: argparse.ArgumentParser, frames: bool) -> None:
@@ -641,7 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_describe)
     c = sub.add_parser(
         "check", parents=[g["common"], g["progress"], g["reads"], g["outputs"], g["geometric"],
-                          g["margin"]],
+                          g["margin"], g["steps"]],
         help="check a USD scene for collisions (exit 0 free, 1 colliding, 2 bad input)",
         description="Check every unfiltered pair of solids of a USD scene (scene contract) "
                     "for collisions at one or more time codes. Exit status 0: no collision; "
@@ -653,7 +695,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=_check)
     p = sub.add_parser(
         "plan", parents=[g["common"], g["progress"], g["reads"], g["outputs"], g["geometric"],
-                         g["margin"], g["program"]],
+                         g["margin"], g["program"], g["steps"]],
         help="check a robot program along its trajectory (exit 0 free, 1 colliding, "
              "2 bad input)",
         description="Move the robot of a USD scene (UsdPhysics joints) along its program "
@@ -674,7 +716,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_plan)
     x = sub.add_parser(
         "crossval", parents=[g["common"], g["progress"], g["reads"], g["outputs"],
-                             g["geometric"], g["program"]],
+                             g["geometric"], g["program"], g["steps"]],
         help="cross-validate mesh verdicts (manifold3d) against the exact "
              "detector (exit 0 all agree, 1 disagreement, 2 bad input)",
         description="For every unfiltered pair of solids, decide collision exactly and by "

@@ -6,7 +6,8 @@ its folder exists, it is not a folder, not a source, no two outputs are the
 same file, a layer has a USD suffix and replaces an existing file only with
 ``force``. :class:`Outputs` then writes them: each output to a temporary
 file beside its destination (a USD layer by ``Sdf.Layer.Export`` to that
-path, text by ``write``, anything else by a callable given the path), and
+path, text by ``write`` or as it goes by :meth:`Outputs.stream`, anything
+else by a callable given the path), and
 all are renamed into place only when every one of them was written. On any
 failure no destination is changed (an existing one keeps its old content)
 and no temporary is left::
@@ -25,8 +26,9 @@ from __future__ import annotations
 import contextlib
 import os
 import uuid
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import TextIO
 
 from pxr import Sdf, Usd
 
@@ -108,15 +110,20 @@ class Outputs:
         if self._committed:
             raise RuntimeError("the outputs were already committed")
 
-    def file(self, dest: PathLike, write: Callable[[Path], object], what: str = "output"
-             ) -> None:
-        """Stage an output written by ``write(temporary_path)``."""
+    def _stage(self, dest: Path) -> Path:
+        """A new temporary for ``dest``, staged."""
         self._open()
-        dest = Path(dest)
         if dest in self.destinations:
             raise SceneError("is given twice as an output of one run", file=str(dest))
         tmp = _beside(dest, "tmp")
         self._staged.append((tmp, dest))
+        return tmp
+
+    def file(self, dest: PathLike, write: Callable[[Path], object], what: str = "output"
+             ) -> None:
+        """Stage an output written by ``write(temporary_path)``."""
+        dest = Path(dest)
+        tmp = self._stage(dest)
         try:
             if write(tmp) is False:
                 raise OSError("the writer reported a failure")
@@ -127,6 +134,25 @@ class Outputs:
     def text(self, dest: PathLike, text: str, what: str = "report") -> None:
         """Stage a text output (a JSON report)."""
         self.file(dest, lambda tmp: tmp.write_text(text), what)
+
+    @contextlib.contextmanager
+    def stream(self, dest: PathLike, what: str = "report") -> Iterator[TextIO]:
+        """Stage a text output written as it goes: the block writes to the
+        temporary, open for writing, so a long output is never held in
+        memory. When the block raises, every staged temporary is discarded
+        (an ``OSError`` becomes a :class:`SceneError` naming ``dest``) and
+        the exception goes on; nothing is written."""
+        dest = Path(dest)
+        tmp = self._stage(dest)
+        try:
+            with tmp.open("w") as fh:
+                yield fh
+        except OSError as exc:
+            self.abort()
+            raise SceneError(f"could not write the {what}: {exc}", file=str(dest)) from None
+        except BaseException:
+            self.abort()
+            raise
 
     def layer(self, dest: PathLike, layer: Sdf.Layer | Usd.Stage) -> None:
         """Stage a USD layer (or a stage's root layer), exported by USD."""

@@ -33,20 +33,33 @@ pairs), a plan reports
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, TextIO
 
 import numpy as np
 
-from cadlink.detector import CollisionRequest
+from cadlink.detector import CollisionRequest, CollisionResult
 from cadlink.detector.gjk import clearance
-from cadlink.detector.trajectories import certify_motion, moving_bodies, plan_frames, step_pose
+from cadlink.detector.trajectories import (
+    certify_motion,
+    iter_plan_frames,
+    moving_links,
+    step_pose,
+)
+from cadlink.entities import Solid, Transform
 
-from .checking import CheckRun, FrameResult, progress_bar
+from .checking import CheckRun, FrameResult, progress_bar, seconds_to_time_codes
 from .program import Program
-from .report import report
+from .report import frame_dict, report
 
-__all__ = ["ClosestCall", "PairSpan", "PlanRun", "plan", "plan_report"]
+__all__ = ["KEEP", "ClosestCall", "PairSpan", "PlanRun", "PlanTally", "ReportStream", "plan",
+           "plan_document", "plan_frame", "plan_report", "step_results"]
+
+#: what :func:`plan` keeps of each step: every frame, the colliding and near
+#: pairs only (what the annotated layer needs), or nothing (the tally only)
+KEEP = ("all", "hits", "none")
 
 
 @dataclass
@@ -89,6 +102,89 @@ class ClosestCall:
     steps: int
 
 
+class PlanTally:
+    """What a plan's report and summary say of its steps, accumulated step
+    by step (:meth:`add`), so that no step's pairs need be kept: the pairs
+    checked and culled, the colliding spans, the first collision time, the
+    near pairs and the closest calls (their clearances computed at the
+    steps they are listed, as long as they have not collided)."""
+
+    def __init__(self, solids: dict[str, Solid], moving, margin: float | None,
+                 closest: bool = True) -> None:
+        self.steps = 0
+        self.pairs_checked = 0
+        self.pairs_culled = 0
+        self.first_collision_time: float | None = None
+        self._solids, self._moving = solids, set(moving)
+        self._margin, self._closest = margin, closest
+        self._spans: dict[tuple[str, str], PairSpan] = {}
+        self._near: dict[tuple[str, str], list] = {}       # [count, time, result]
+        self._calls: dict[tuple[str, str], ClosestCall] = {}
+
+    def add(self, frame: FrameResult, pose: Callable[[str], Transform]) -> None:
+        """Count one step: its frame and the world pose of each solid there."""
+        self.steps += 1
+        self.pairs_checked += frame.pairs_checked
+        self.pairs_culled += frame.pairs_culled
+        t = frame.time
+        for p in frame.pairs:
+            key = (p.a, p.b)
+            if p.near:
+                near = self._near.setdefault(key, [0, t, p])
+                near[0] += 1
+                if p.distance < near[2].distance:
+                    near[1:] = [t, p]
+            if p.colliding:
+                self._collide(key, t, p)
+            elif self._closest and key not in self._spans and (
+                    p.a in self._moving or p.b in self._moving):
+                self._listed(key, t, p, pose)
+
+    def _collide(self, key, t, p: CollisionResult) -> None:
+        if self.first_collision_time is None:
+            self.first_collision_time = t
+        self._calls.pop(key, None)
+        span = self._spans.get(key)
+        if span is None:
+            self._spans[key] = PairSpan(*key, t, t, 1, [p.kind], bool(p.touching))
+            return
+        span.last_time, span.steps = t, span.steps + 1
+        if p.kind not in span.kinds:
+            span.kinds = sorted([*span.kinds, p.kind])
+        span.touching = span.touching and bool(p.touching)
+
+    def _listed(self, key, t, p: CollisionResult, pose) -> None:
+        call = self._calls.setdefault(key, ClosestCall(*key, None, None, None, None, 0))
+        call.steps += 1
+        if self._margin is not None:
+            # the least exact distance over the listed steps (detector.distance)
+            if call.clearance is None or p.distance < call.clearance:
+                call.clearance, call.time = p.distance, t
+            return
+        a, b = self._solids[p.a], self._solids[p.b]
+        if a.convex is None or b.convex is None:
+            return
+        bounds = clearance(a, b, pose(p.a), pose(p.b))
+        if bounds is not None and (call.upper is None or bounds[1] < call.upper):
+            lo, up = bounds
+            call.clearance, call.lower, call.upper, call.time = 0.5 * (lo + up), lo, up, t
+
+    def spans(self) -> list[PairSpan]:
+        """Each colliding pair's span, pairs sorted."""
+        return [self._spans[k] for k in sorted(self._spans)]
+
+    def nearest(self) -> dict[tuple[str, str], tuple[int, float | None, CollisionResult]]:
+        """As :meth:`cadlink.checking.CheckRun.nearest`."""
+        return {k: tuple(self._near[k]) for k in sorted(self._near)}
+
+    def closest_calls(self) -> list[ClosestCall]:
+        """The pairs with a moving link listed and never colliding: convex
+        pairs (or, with a margin, all) by clearance, then the others by
+        steps listed (decreasing)."""
+        return sorted(self._calls.values(), key=lambda c: (
+            c.clearance is None, c.clearance if c.clearance is not None else -c.steps, c.a, c.b))
+
+
 @dataclass
 class PlanRun(CheckRun):
     """The result of :func:`plan`: a :class:`CheckRun` with one frame per step.
@@ -99,9 +195,17 @@ class PlanRun(CheckRun):
         The moving joints, in the order of ``values`` columns.
     values : ndarray (n, dof)
         Joint values per step.
+    step_times : list of float
+        The step times (seconds): :attr:`times`, whatever ``frames`` holds.
+    moving : list of str
+        The links that move along the program.
     link_transforms : dict of str -> ndarray (n, 4, 4)
         World matrices (column-vector convention) of the links that move,
-        per step.
+        per step (empty when :func:`plan` keeps no frame).
+    tally : PlanTally
+        The summary of every step (counts, spans, near pairs): it holds
+        whether ``frames`` holds every step, its listed hits only, or none
+        (:func:`plan`'s ``keep``).
     closest : list of ClosestCall
         Pairs with a moving link listed free at some step, never colliding:
         convex pairs by
@@ -119,13 +223,45 @@ class PlanRun(CheckRun):
 
     joints: list[str] = field(default_factory=list)
     values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    step_times: list[float] = field(default_factory=list)
+    moving: list[str] = field(default_factory=list)
     link_transforms: dict[str, np.ndarray] = field(default_factory=dict)
+    tally: PlanTally | None = None
     closest: list[ClosestCall] = field(default_factory=list)
     segments: list | None = None
     resolution: float | None = None
     angles: str | None = None
     units: dict[str, str] = field(default_factory=dict)
     in_seconds: ClassVar[bool] = True       # step times are the trajectory's seconds
+
+    @property
+    def times(self) -> list[float]:
+        """The step times (seconds)."""
+        return self.step_times
+
+    @property
+    def pairs_checked(self) -> int:
+        """Unfiltered pairs summed over the steps."""
+        return self.tally.pairs_checked
+
+    @property
+    def pairs_culled(self) -> int:
+        """Pairs separated by bounds summed over the steps."""
+        return self.tally.pairs_culled
+
+    @property
+    def colliding_count(self) -> int:
+        """The number of pairs colliding at some step."""
+        return len(self.tally.spans())
+
+    @property
+    def first_collision_time(self) -> float | None:
+        """The first step time with a collision."""
+        return self.tally.first_collision_time
+
+    def nearest(self) -> dict[tuple[str, str], tuple[int, float | None, CollisionResult]]:
+        """Each near pair -> steps near, and the time and result of its least distance."""
+        return self.tally.nearest()
 
     @property
     def first_contact_time(self) -> float | None:
@@ -138,22 +274,18 @@ class PlanRun(CheckRun):
     @property
     def colliding(self) -> bool:
         """A collision at a step or, with the continuous check, between steps."""
-        return any(f.colliding for f in self.frames) or any(
+        return self.first_collision_time is not None or any(
             s.first_collision is not None for s in self.segments or ())
 
     def spans(self) -> list[PairSpan]:
         """Each colliding pair with its first and last colliding step time."""
-        out = []
-        for (a, b), hits in self.colliding_pairs().items():
-            out.append(PairSpan(a, b, hits[0][0], hits[-1][0], len(hits),
-                                sorted({r.kind for _, r in hits}),
-                                all(r.touching for _, r in hits)))
-        return out
+        return self.tally.spans()
 
 
 def plan(program: Program, request: CollisionRequest | None = None, progress: bool = True,
          closest: bool = True, continuous: bool = False, resolution: float | None = None,
-         results: list | None = None) -> PlanRun:
+         results: list | None = None, keep: str = "all",
+         on_frame: Callable[[PlanRun, int, FrameResult], object] | None = None) -> PlanRun:
     """Check a robot program: every step of it (see the module docs).
 
     Parameters
@@ -177,6 +309,17 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
         The per-step pair results already computed (:func:`step_results`
         on chunks of the steps, by ``cadlink batch``); the run is assembled
         from them.
+    keep : {"all", "hits", "none"}
+        What ``run.frames`` keeps of each step: its frame (and the links'
+        transforms: :func:`plan_report` and the layer need them), its
+        colliding and near pairs only (enough for the annotated layer), or
+        nothing — memory then does not grow with the steps beyond the
+        program's joint values; the summary (:attr:`PlanRun.tally`) is
+        complete either way.
+    on_frame : callable, optional
+        Called as ``on_frame(run, k, frame)`` with each step's whole frame
+        as it is decided (e.g. a :class:`ReportStream`); ``run.segments``
+        is already set then.
 
     Returns
     -------
@@ -190,6 +333,8 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
     >>> run.first_collision_time
     8.0
     """
+    if keep not in KEEP:
+        raise ValueError(f"keep must be one of {KEEP} (got {keep!r})")
     request = request or CollisionRequest()
     scene, kin = program.scene, program.kinematics
     ctx = scene.context(request)
@@ -199,22 +344,12 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
     unfiltered = n * (n - 1) // 2 - len(filtered)
     times, Q = list(program.times), program.values
     solids = {s.path: s.solid for s in scene.solids}
-
-    def wrap(it):
-        return progress_bar(it, len(times), "cadlink plan", "step", progress)
-
-    if results is None:
-        results = plan_frames(solids, kin, times, Q, skip, ctx, request, progress=wrap)
-    world = {b: W for b, W in kin.fk(Q).items() if b in solids} if times else {}
-    moving = moving_bodies(world)
+    moving = moving_links(kin, Q, solids) if times else []
     run = PlanRun(scene, request.relative, ctx.tol.geometric,
                   ctx.tol.geometric / request.relative, filtered=filtered, margin=request.margin,
                   joints=list(kin.joint_names), values=Q, angles=program.angles,
-                  units=dict(program.units),
-                  link_transforms={b: world[b] for b in moving})
-    for t, listed in zip(times, results, strict=True):
-        run.frames.append(FrameResult(t, listed, unfiltered, unfiltered - len(listed)))
-    run.closest = _closest_calls(run, solids, world) if closest else []
+                  units=dict(program.units), step_times=times, moving=moving,
+                  tally=PlanTally(solids, moving, request.margin, closest))
     if continuous and len(times) > 1:
         run.resolution = (float(resolution) if resolution is not None
                           else float(np.min(np.diff(times))) / 16.0)
@@ -225,7 +360,42 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
 
         run.segments = certify_motion(solids, kin, times, Q, skip, ctx, run.resolution,
                                       progress=seg_wrap)
+    world = ({b: W for b, W in kin.fk(Q).items() if b in solids}
+             if times and (keep != "none" or results is not None) else {})
+    run.link_transforms = {b: world[b] for b in moving} if keep != "none" else {}
+    for k, (t, (listed, pose)) in enumerate(zip(times, _steps(program, solids, skip, ctx,
+                                                               request, progress, results,
+                                                               world), strict=True)):
+        frame = FrameResult(t, listed, unfiltered, unfiltered - len(listed))
+        run.tally.add(frame, pose)
+        if on_frame is not None:
+            on_frame(run, k, frame)
+        if keep == "all":
+            run.frames.append(frame)
+        elif keep == "hits":
+            run.frames.append(FrameResult(t, [p for p in listed if p.colliding or p.near],
+                                          frame.pairs_checked, frame.pairs_culled))
+    run.closest = run.tally.closest_calls() if closest else []
     return run
+
+
+def _steps(program: Program, solids, skip, ctx, request, progress: bool, results, world):
+    """Per step, its listed pairs and the world pose of a solid by name:
+    decided here (:func:`iter_plan_frames`) or the ``results`` given."""
+    if results is None:
+        def wrap(it):
+            return progress_bar(it, len(program.times), "cadlink plan", "step", progress)
+
+        for listed, poses in iter_plan_frames(solids, program.kinematics, program.times,
+                                              program.values, skip, ctx, request,
+                                              progress=wrap):
+            yield listed, poses.__getitem__
+        return
+    for k, listed in enumerate(results):
+        def pose(name: str, k: int = k) -> Transform:
+            return step_pose(world[name][k]) if name in world else solids[name].pose
+
+        yield listed, pose
 
 
 def step_results(program: Program, start: int, stop: int,
@@ -238,69 +408,23 @@ def step_results(program: Program, start: int, stop: int,
     ctx = scene.context(request)
     skip = {frozenset(p) for p in scene.skipped_pairs(kin.adjacent_pairs())}
     solids = {s.path: s.solid for s in scene.solids}
-    return plan_frames(solids, kin, program.times[start:stop], program.values[start:stop],
-                       skip, ctx, request)
+    return [listed for listed, _ in iter_plan_frames(
+        solids, kin, program.times[start:stop], program.values[start:stop], skip, ctx,
+        request)]
 
 
-def _closest_calls(run: PlanRun, solids, world) -> list[ClosestCall]:
-    colliding = set(run.colliding_pairs())
-    moving = set(run.link_transforms)
-    seen: dict[tuple[str, str], list[int]] = {}
-    for k, f in enumerate(run.frames):
-        for p in f.pairs:
-            if (p.a, p.b) not in colliding and (p.a in moving or p.b in moving):
-                seen.setdefault((p.a, p.b), []).append(k)
-
-    def pose(name: str, k: int):
-        return step_pose(world[name][k]) if name in world else solids[name].pose
-
-    out = []
-    for (a, b), steps in seen.items():
-        best = None
-        if run.margin is not None:
-            # the least exact distance over the listed steps (detector.distance)
-            d, k = min((p.distance, k) for k in steps for p in run.frames[k].pairs
-                       if (p.a, p.b) == (a, b))
-            out.append(ClosestCall(a, b, d, None, None, run.frames[k].time, len(steps)))
-            continue
-        if solids[a].convex is not None and solids[b].convex is not None:
-            for k in steps:
-                bounds = clearance(solids[a], solids[b], pose(a, k), pose(b, k))
-                if bounds is not None and (best is None or bounds[1] < best[1][1]):
-                    best = (k, bounds)
-        if best is None:
-            out.append(ClosestCall(a, b, None, None, None, None, len(steps)))
-        else:
-            k, (lo, up) = best
-            out.append(ClosestCall(a, b, 0.5 * (lo + up), lo, up, run.frames[k].time,
-                                   len(steps)))
-    out.sort(key=lambda c: (c.clearance is None,
-                            c.clearance if c.clearance is not None else -c.steps, c.a, c.b))
-    return out
-
-
-def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
-    """The JSON report of a plan: :func:`cadlink.report.report` (one frame per
-    step), each frame with its time code (``timeCode``, the layer's time:
-:attr:`PlanRun.time_codes`) and joint values, plus a ``plan`` section."""
-    out = report(run)
+def plan_document(run: PlanRun, trajectory_file: str | None = None) -> dict:
+    """The JSON report of a plan without its frames (``frames`` is empty):
+    :func:`cadlink.report.report` and the ``plan`` section, from the run's
+    tally."""
+    out = report(run, frames=False)
     out["command"] = "plan"
-    for f, q, code in zip(out["frames"], run.values, run.time_codes, strict=True):
-        f["timeCode"] = code
-        f["joints"] = {j: float(v) for j, v in zip(run.joints, q, strict=True)}
-    if run.segments is not None:
-        # the motion from each step to the next one
-        for f, seg in zip(out["frames"], run.segments, strict=False):
-            f["segment"] = {"to": seg.t1, "certified": seg.certified,
-                            "first_collision": seg.first_collision,
-                            "pairs": [[a, b] for a, b in seg.pairs],
-                            "samples": seg.samples}
     out["plan"] = {
         "trajectory": trajectory_file,
         "joints": list(run.joints),
         "angles": run.angles,
         "units": dict(run.units),
-        "steps": len(run.frames),
+        "steps": len(run.times),
         "first_collision_time": run.first_collision_time,
         "colliding_pairs": [
             {"a": s.a, "b": s.b, "first_time": s.first_time, "last_time": s.last_time,
@@ -316,7 +440,7 @@ def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
             "clearance: certified GJK distance bounds for convex pairs; null for other "
             "pairs, ranked by steps_listed (steps their hulls were not separated), which is "
             "not a distance (use --margin for exact distances)"),
-        "moving_links": sorted(run.link_transforms),
+        "moving_links": sorted(run.moving),
     }
     if run.segments is not None:
         segs = run.segments
@@ -329,3 +453,68 @@ def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
             "first_contact_time": run.first_contact_time,
         }
     return out
+
+
+def plan_frame(run: PlanRun, k: int, frame: FrameResult) -> dict:
+    """Step ``k`` of a plan's report: :func:`cadlink.report.frame_dict`
+    with its time code (``timeCode``, the layer's time), joint values and,
+    with the continuous check, the motion to the next step (``segment``)."""
+    out = frame_dict(frame, run.scene)
+    out["timeCode"] = seconds_to_time_codes(run.scene, [frame.time])[0]
+    out["joints"] = {j: float(v) for j, v in zip(run.joints, run.values[k], strict=True)}
+    if run.segments is not None and k < len(run.segments):
+        seg = run.segments[k]
+        out["segment"] = {"to": seg.t1, "certified": seg.certified,
+                          "first_collision": seg.first_collision,
+                          "pairs": [[a, b] for a, b in seg.pairs],
+                          "samples": seg.samples}
+    return out
+
+
+def plan_report(run: PlanRun, trajectory_file: str | None = None) -> dict:
+    """The JSON report of a plan: :func:`cadlink.report.report` (one frame per
+    step), each frame with its time code (``timeCode``, the layer's time:
+:attr:`PlanRun.time_codes`) and joint values, plus a ``plan`` section.
+    Needs every frame (:func:`plan` with ``keep="all"``); a long program's
+    report is written frame by frame by a :class:`ReportStream`."""
+    if len(run.frames) != len(run.times):
+        raise ValueError("plan_report needs every frame of the run (plan(keep='all')); "
+                         "write a long program's report with a ReportStream")
+    out = plan_document(run, trajectory_file)
+    out["frames"] = [plan_frame(run, k, f) for k, f in enumerate(run.frames)]
+    return out
+
+
+def _dumps(data) -> str:
+    return json.dumps(data, indent=2, allow_nan=False)
+
+
+class ReportStream:
+    """A plan's JSON report written to ``fh`` frame by frame, as :func:`plan`
+    decides them (its ``on_frame``), then :meth:`finish`-ed with the
+    summary: the text is byte for byte ``json.dumps(plan_report(run),
+    indent=2) + "\n"`` (strict JSON: no NaN), and no frame is kept."""
+
+    _FRAMES = '\n  "frames": []'
+
+    def __init__(self, fh: TextIO, trajectory_file: str | None = None) -> None:
+        self._fh, self._file, self._count = fh, trajectory_file, 0
+
+    def _parts(self, run: PlanRun) -> tuple[str, str]:
+        """The report's text before and after its (empty) frames list."""
+        head, _, tail = (_dumps(plan_document(run, self._file)) + "\n").partition(self._FRAMES)
+        return head, tail
+
+    def __call__(self, run: PlanRun, k: int, frame: FrameResult) -> None:
+        """Write step ``k``'s frame (after the report's head, at the first)."""
+        if self._count == 0:
+            self._fh.write(self._parts(run)[0] + self._FRAMES[:-1])
+        self._fh.write(("," if self._count else "") + "\n    "
+                       + _dumps(plan_frame(run, k, frame)).replace("\n", "\n    "))
+        self._count += 1
+
+    def finish(self, run: PlanRun) -> None:
+        """Close the frames list and write the rest of the report."""
+        head, tail = self._parts(run)
+        self._fh.write("\n  ]" if self._count else head + self._FRAMES)
+        self._fh.write(tail)

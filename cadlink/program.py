@@ -27,9 +27,12 @@ from .io import USD_SUFFIXES
 from .scene import Scene
 from .trajectory import (
     ANGLES,
+    JOINT_TRAJECTORY_SUFFIXES,
+    MAX_STEPS,
     STAGE,
     USD_ATTRIBUTES,
     JointSpec,
+    StepLimitError,
     Trajectory,
     load_trajectory,
     usd_trajectory,
@@ -102,9 +105,11 @@ def joint_values(trajectory: Trajectory, kin: Kinematics) -> np.ndarray:
 
 
 def load_program(scene: Scene, trajectory: str | os.PathLike | Trajectory | None = None,
-                 dt: float | None = None, angles: str | None = None) -> Program:
+                 dt: float | None = None, angles: str | None = None,
+                 max_steps: int = MAX_STEPS) -> Program:
     """The robot of ``scene`` along ``trajectory``, resampled every ``dt``
-    (None: the waypoints only).
+    (None: the waypoints only), at most ``max_steps`` steps (checked before
+    the steps are made).
 
     ``trajectory`` is a CSV or a JointTrajectory JSON/YAML file, read
     against the robot's joints and limits (:func:`cadlink.trajectory.load_trajectory`;
@@ -119,7 +124,9 @@ def load_program(scene: Scene, trajectory: str | os.PathLike | Trajectory | None
     ------
     SceneError
         When the scene has no moving joint between solids, when there is no
-        program, or the trajectory is unreadable or does not fit the robot.
+        program, or the trajectory is unreadable or does not fit the robot;
+        when it has more than ``max_steps`` steps, or a time that is not a
+        finite time code of the stage (naming the file and the waypoint).
     """
     kin = scene.kinematics()
     if kin.dof == 0:
@@ -129,9 +136,32 @@ def load_program(scene: Scene, trajectory: str | os.PathLike | Trajectory | None
     given = {kin.index(n): u for n, u in zip(trajectory.joints, trajectory.units, strict=False)}
     units = {j.name: given.get(i, "deg" if j.kind == "revolute" else STAGE)
              for i, j in enumerate(kin.joint(n) for n in kin.joint_names)}
-    sampled = trajectory.sample(dt)
+    try:
+        sampled = trajectory.sample(dt, max_steps)
+    except StepLimitError as exc:
+        raise SceneError(exc.message, source or scene.file,
+                         *_waypoint(source, exc.waypoint)) from None
+    rate = float(scene.stage.GetTimeCodesPerSecond())
+    codes = np.abs(trajectory.times) * rate
+    if not np.all(np.isfinite(codes)):
+        k = int(np.argmax(~np.isfinite(codes)))
+        raise SceneError(f"time {float(trajectory.times[k]):g} s is not a finite time code "
+                         f"at {rate:g} timeCodesPerSecond", source or scene.file,
+                         *_waypoint(source, k))
     return Program(scene, kin, sampled, [float(t) for t in sampled.times],
                    joint_values(sampled, kin), source, units)
+
+
+def _waypoint(source: str | None, k: int) -> tuple[str | None, str | None]:
+    """Where waypoint ``k`` of a program file is, as a prim and attribute of
+    a :class:`SceneError`: its line and time column in a CSV, its point in a
+    JointTrajectory; nothing for time samples."""
+    suffix = Path(source).suffix.lower() if source is not None else ""
+    if source is None or suffix in USD_SUFFIXES:
+        return None, None
+    if suffix in JOINT_TRAJECTORY_SUFFIXES:
+        return f"points[{k}]", "time_from_start"
+    return f"line {k + 2}", "column 'time'"
 
 
 def _read(scene: Scene, trajectory: str | os.PathLike | Trajectory | None,

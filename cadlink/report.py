@@ -17,11 +17,11 @@ import json
 from cadlink.detector import CollisionResult
 
 from . import __version__
-from .checking import CheckRun
+from .checking import CheckRun, FrameResult
 from .scene import Scene
 from .schema import report_schema, validate_report
 
-__all__ = ["pair_dict", "report", "report_json", "report_schema", "scene_fields",
+__all__ = ["frame_dict", "pair_dict", "report", "report_json", "report_schema", "scene_fields",
            "validate_report", "with_incomplete"]
 
 
@@ -55,10 +55,15 @@ def with_incomplete(out: dict, scene: Scene) -> dict:
     out["summary"]["incomplete"] = len(scene.incomplete)
     partial = {r.path for r in scene.incomplete}
     for frame in out["frames"]:
-        for pair in frame["pairs"]:
-            if pair["a"] in partial or pair["b"] in partial:
-                pair["complete"] = False
+        _mark_incomplete(frame["pairs"], partial)
     return out
+
+
+def _mark_incomplete(pairs: list[dict], partial: set[str]) -> None:
+    """``"complete": false`` on the pair verdicts involving a ``partial`` solid."""
+    for pair in pairs:
+        if pair["a"] in partial or pair["b"] in partial:
+            pair["complete"] = False
 
 
 def scene_fields(scene: Scene, filtered) -> dict:
@@ -78,36 +83,45 @@ def scene_fields(scene: Scene, filtered) -> dict:
 
 
 def _in_metres(out: dict, meters_per_unit: float) -> dict:
-    """``distance_m`` beside every pair's ``distance`` and ``margin_m``
-    beside the summary's ``margin``: the lengths in metres, stage units
-    alongside. Returns ``out``, completed in place."""
-    for frame in out["frames"]:
-        for pair in frame["pairs"]:
-            if "distance" in pair:
-                pair["distance_m"] = pair["distance"] * meters_per_unit
+    """``margin_m`` beside the summary's ``margin`` (as ``distance_m``
+    beside each pair's ``distance``, :func:`frame_dict`): the length in
+    metres, stage units alongside. Returns ``out``, completed in place."""
     if "margin" in out["summary"]:
         out["summary"]["margin_m"] = out["summary"]["margin"] * meters_per_unit
     return out
 
 
-def report(run: CheckRun) -> dict:
-    """The report as a JSON-ready dictionary."""
+def frame_dict(frame: FrameResult, scene: Scene) -> dict:
+    """One frame of a report of ``scene``: its time and listed pairs, as
+    :func:`report` gives them (``complete``, ``distance_m`` included), so
+    that a long run's frames can be written one by one."""
+    pairs = [pair_dict(p) for p in frame.pairs]
+    _mark_incomplete(pairs, {r.path for r in scene.incomplete})
+    for d in pairs:
+        if "distance" in d:
+            d["distance_m"] = d["distance"] * scene.meters_per_unit
+    return {"time": frame.time, "pairs": pairs}
+
+
+def report(run: CheckRun, frames: bool = True) -> dict:
+    """The report as a JSON-ready dictionary (``frames=False``: its
+    ``frames`` list left empty, for frames given one by one by
+    :func:`frame_dict`)."""
     return _in_metres(with_incomplete({
         "command": "check",
         "scene": run.scene.file,
         "tool": {"name": "cadlink", "version": __version__},
         "tolerance": run.tolerance,
-        "frames": [{"time": f.time, "pairs": [pair_dict(p) for p in f.pairs]}
-                   for f in run.frames],
+        "frames": [frame_dict(f, run.scene) for f in run.frames] if frames else [],
         "filtered": [[a, b] for a, b in run.filtered],
         **scene_fields(run.scene, run.filtered),
         "summary": {
-            "frames": len(run.frames),
+            "frames": len(run.times),
             "pairs_checked": run.pairs_checked,
             "pairs_culled": run.pairs_culled,
-            "colliding_pairs": len(run.colliding_pairs()),
+            "colliding_pairs": run.colliding_count,
             "first_collision_time": run.first_collision_time,
-            **({"margin": run.margin, "near_pairs": len(run.near_pairs())}
+            **({"margin": run.margin, "near_pairs": len(run.nearest())}
                if run.margin is not None else {}),
         },
         "geometric_tolerance": run.geometric,

@@ -42,8 +42,9 @@ from pxr import Usd
 
 from cadlink.entities import SceneError
 
-__all__ = ["ANGLES", "JOINT_TRAJECTORY_SUFFIXES", "LENGTHS", "STAGE", "USD_ATTRIBUTES",
-           "JointSpec", "Trajectory", "load_trajectory", "usd_trajectory"]
+__all__ = ["ANGLES", "JOINT_TRAJECTORY_SUFFIXES", "LENGTHS", "MAX_STEPS", "STAGE",
+           "USD_ATTRIBUTES", "JointSpec", "StepLimitError", "Trajectory", "load_trajectory",
+           "count_text", "step_count", "usd_trajectory"]
 
 #: the angle units of revolute values (``--angles``, CSV header suffixes)
 ANGLES = ("deg", "rad")
@@ -61,6 +62,10 @@ USD_ATTRIBUTES = {
 # a value this close outside a limit is on it (unit conversions round), as the
 # kinematics' own limit check allows
 _LIMIT_SLACK = 1e-9
+#: the default step limit of a program (``--max-steps``): a sampled
+#: trajectory, or ``--frames``, with more steps is refused before any of its
+#: arrays is made
+MAX_STEPS = 10_000_000
 _SUFFIX = re.compile(r"^(.*?)\s*\[([^\[\]]*)\]$")
 
 
@@ -93,18 +98,65 @@ class Trajectory:
     joints: tuple[str, ...]
     units: tuple[str, ...] = ()
 
-    def sample(self, dt: float | None = None) -> Trajectory:
-        """The trajectory resampled every ``dt`` (waypoints kept exactly)."""
+    def sample(self, dt: float | None = None, max_steps: int = MAX_STEPS) -> Trajectory:
+        """The trajectory resampled every ``dt`` (waypoints kept exactly).
+
+        Raises
+        ------
+        StepLimitError
+            Before any array of them is made, when there would be more
+            than ``max_steps`` steps (naming the first waypoint beyond it).
+        """
+        if dt is not None and (not np.isfinite(dt) or dt <= 0):
+            raise SceneError(f"--dt must be a number > 0 (got {dt!r})")
+        n = len(self.times)
+        t0, t1 = float(self.times[0]), float(self.times[-1])
+        count = float(n) if dt is None else step_count(t0, t1, dt)
+        if count > max_steps:
+            # the first waypoint at which the steps pass the limit
+            upto = (np.arange(1, n + 1) if dt is None
+                    else (self.times - t0) / dt + 1)
+            k = int(np.argmax(upto > max_steps))
+            what = (f"{n:,} waypoints" if dt is None else
+                    f"--dt {dt:g} over times {t0:g} .. {t1:g} s gives {count_text(count)} "
+                    "steps")
+            raise StepLimitError(f"{what}, more than the step limit {max_steps:,} (see "
+                                 f"--max-steps); the limit is passed at waypoint {k + 1}, "
+                                 f"time {float(self.times[k]):g}", k)
         if dt is None:
             return self
-        if not np.isfinite(dt) or dt <= 0:
-            raise SceneError(f"--dt must be a number > 0 (got {dt!r})")
-        t0, t1 = float(self.times[0]), float(self.times[-1])
-        grid = t0 + dt * np.arange(int(np.floor((t1 - t0) / dt + 1e-9)) + 1)
+        grid = t0 + dt * np.arange(int(count))
         times = np.union1d(np.round(grid, 12), self.times)
+        if len(times) > max_steps:
+            raise StepLimitError(f"--dt {dt:g} with the {n} waypoints gives {len(times):,} "
+                                 f"steps, more than the step limit {max_steps:,} (see "
+                                 "--max-steps)", n - 1)
         values = np.column_stack([np.interp(times, self.times, self.values[:, k])
                                   for k in range(self.values.shape[1])])
         return Trajectory(times, values.reshape(len(times), -1), self.joints, self.units)
+
+
+def step_count(start: float, end: float, step: float) -> float:
+    """How many times ``start, start + step, ...`` up to ``end`` inclusive
+    are (``inf`` when too many to count), computed before any of them is."""
+    span = (end - start) / step
+    return float(np.floor(span + 1e-9)) + 1.0 if np.isfinite(span) else float("inf")
+
+
+def count_text(count: float) -> str:
+    """A step count for a message (huge ones in scientific notation)."""
+    if not np.isfinite(count):
+        return "more than 1e308"
+    return f"{int(count):,}" if count < 1e15 else f"{count:.3g}"
+
+
+class StepLimitError(SceneError):
+    """A program with more steps than the step limit; ``waypoint`` is the
+    index of the first waypoint beyond it (to name its row)."""
+
+    def __init__(self, message: str, waypoint: int) -> None:
+        super().__init__(message)
+        self.waypoint = waypoint
 
 
 def _resolve(column: str, joints: Sequence[JointSpec]) -> int:
@@ -241,8 +293,10 @@ def load_trajectory(path: str | Path, joints: Sequence[JointSpec], angles: str |
             vals = [float(c) for c in row]
         except ValueError:
             raise SceneError(f"line {line}: not a number in {row}", file) from None
-        if not all(np.isfinite(vals)):
-            raise SceneError(f"line {line}: values must be finite", file)
+        bad = [c for c, v in enumerate(vals) if not np.isfinite(v)]
+        if bad:
+            raise SceneError(f"{row[bad[0]].strip()!r}: values must be finite numbers", file,
+                             f"line {line}", f"column {header[bad[0]]!r}")
         times[r] = vals[0]
         raw[r] = vals[1:]
     return _assemble(file, joints, index, times, raw, units, meters_per_unit, "column")

@@ -34,7 +34,7 @@ same queries.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,7 +46,8 @@ from .kinematics import orthonormal
 from .queries import decide_pairs, pair_distance, unfiltered_pairs
 from .solids import decide
 
-__all__ = ["Segment", "certify_motion", "moving_bodies", "plan_frames", "step_pose"]
+__all__ = ["FK_CHUNK", "Segment", "certify_motion", "iter_plan_frames", "moving_bodies",
+           "moving_links", "plan_frames", "step_pose"]
 
 Progress = Callable[[Iterable[int]], Iterable[int]]
 
@@ -64,6 +65,63 @@ def moving_bodies(world: Mapping[str, np.ndarray], atol: float = 0.0) -> list[st
     """The bodies whose world matrices ``(n, 4, 4)`` change along the steps."""
     return [b for b, W in world.items()
             if len(W) > 1 and np.max(np.abs(W - W[:1])) > atol]
+
+
+#: steps whose forward kinematics is evaluated at once (vectorized) by
+#: :func:`iter_plan_frames`: memory per chunk, not per program
+FK_CHUNK = 4096
+
+
+def moving_links(kin, q, bodies: Iterable[str], chunk: int = FK_CHUNK) -> list[str]:
+    """The bodies among ``bodies`` whose world matrices change along the
+    joint values ``q (n, dof)`` (:func:`moving_bodies` of every step), with
+    forward kinematics evaluated ``chunk`` steps at a time."""
+    Q = np.asarray(q, dtype=float).reshape(-1, kin.dof)
+    keep = set(bodies)
+    first = {b: W[0] for b, W in kin.fk(Q[:1]).items() if b in keep}
+    moving: set[str] = set()
+    for start in range(0, len(Q), chunk):
+        for b, W in kin.fk(Q[start:start + chunk]).items():
+            if b in first and b not in moving and np.max(np.abs(W - first[b])) > 0.0:
+                moving.add(b)
+    return [b for b in first if b in moving]
+
+
+def iter_plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
+                     filtered: Iterable[frozenset[str]], ctx: Context,
+                     request: CollisionRequest | None = None,
+                     progress: Progress | None = None, chunk: int = FK_CHUNK
+                     ) -> Iterator[tuple[list[CollisionResult], dict[str, Transform]]]:
+    """:func:`plan_frames` one step at a time: yields per step its listed
+    pairs and the world pose of every solid at that step. Forward kinematics
+    runs ``chunk`` steps at a time, so memory does not grow with the steps."""
+    n = len(times)
+    if n == 0:
+        return
+    request = request or CollisionRequest()
+    Q = np.asarray(q, dtype=float).reshape(n, kin.dof)
+    names = sorted(solids)
+    moving = set(moving_links(kin, Q, names, chunk))
+    skip = {frozenset(p) for p in filtered} | set(kin.adjacent_pairs())
+    pairs = unfiltered_pairs(names, skip)
+    live = np.array([names[i] in moving or names[j] in moving for i, j in pairs], dtype=bool)
+    first = {b: W[0] for b, W in kin.fk(Q[:1]).items() if b in solids}
+    base = [solids[name].posed(step_pose(first[name])) if name in first else solids[name]
+            for name in names]
+    static_results = decide_pairs(base, ctx, request, pairs[~live])
+    steps: Iterable[int] = range(n)
+    if progress is not None:
+        steps = progress(steps)
+    world: dict[str, np.ndarray] = {}
+    for k in steps:
+        if k % chunk == 0:
+            world = {b: W for b, W in kin.fk(Q[k:k + chunk]).items() if b in moving}
+        posed = base if k == 0 else [
+            solids[name].posed(step_pose(world[name][k % chunk])) if name in moving else s
+            for name, s in zip(names, base, strict=True)]
+        listed = static_results + decide_pairs(posed, ctx, request, pairs[live])
+        listed.sort(key=lambda r: (r.a, r.b))
+        yield listed, {name: s.pose for name, s in zip(names, posed, strict=True)}
 
 
 def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
@@ -101,32 +159,8 @@ def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
         static solids are checked at the first step only and the same result
         objects are repeated at every step (see the module docs).
     """
-    n = len(times)
-    if n == 0:
-        return []
-    request = request or CollisionRequest()
-    Q = np.asarray(q, dtype=float).reshape(n, kin.dof)
-    world = {b: W for b, W in kin.fk(Q).items() if b in solids}
-    moving = set(moving_bodies(world))
-    names = sorted(solids)
-    skip = {frozenset(p) for p in filtered} | set(kin.adjacent_pairs())
-    pairs = unfiltered_pairs(names, skip)
-    live = np.array([names[i] in moving or names[j] in moving for i, j in pairs], dtype=bool)
-    base = [solids[name].posed(step_pose(world[name][0])) if name in world else solids[name]
-            for name in names]
-    static_results = decide_pairs(base, ctx, request, pairs[~live])
-    steps: Iterable[int] = range(n)
-    if progress is not None:
-        steps = progress(steps)
-    out: list[list[CollisionResult]] = []
-    for k in steps:
-        posed = base if k == 0 else [
-            solids[name].posed(step_pose(world[name][k])) if name in moving else s
-            for name, s in zip(names, base, strict=True)]
-        listed = static_results + decide_pairs(posed, ctx, request, pairs[live])
-        listed.sort(key=lambda r: (r.a, r.b))
-        out.append(listed)
-    return out
+    return [listed for listed, _ in iter_plan_frames(solids, kin, times, q, filtered, ctx,
+                                                     request, progress)]
 
 
 @dataclass
@@ -187,7 +221,7 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     Q = np.asarray(q, dtype=float).reshape(n, kin.dof)
     T = np.asarray(times, dtype=float)
     names = sorted(solids)
-    moving = set(moving_bodies({b: W for b, W in kin.fk(Q).items() if b in solids}))
+    moving = set(moving_links(kin, Q, solids))
     skip = {frozenset(p) for p in filtered} | set(kin.adjacent_pairs())
     pairs = [(names[i], names[j]) for i, j in unfiltered_pairs(names, skip, moving)]
     if resolution is None:

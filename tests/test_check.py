@@ -15,12 +15,13 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
 from cadlink.checking import check
-from cadlink.cli import _frames, main
+from cadlink.cli import _frame_times, _frames, main
 from cadlink.detector import CollisionRequest
 from cadlink.entities import CadlinkError, Transform, cylinder_solid, sphere_solid
 from cadlink.layer import write_layer
 from cadlink.report import report
 from cadlink.scene import Scene, SceneSolid
+from cadlink.trajectory import MAX_STEPS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -132,9 +133,12 @@ def test_tolerance_is_relative_and_scaled():
 
 
 def test_frames_option():
-    assert _frames("0:48:4") == [float(t) for t in range(0, 49, 4)]
-    assert _frames("1:2:0.5") == [1.0, 1.5, 2.0]
-    assert _frames("0:10:4") == [0.0, 4.0, 8.0]
+    def frames(text):
+        return _frame_times(_frames(text), MAX_STEPS)
+
+    assert frames("0:48:4") == [float(t) for t in range(0, 49, 4)]
+    assert frames("1:2:0.5") == [1.0, 1.5, 2.0]
+    assert frames("0:10:4") == [0.0, 4.0, 8.0]
 
 
 class _Terminal(io.StringIO):
