@@ -156,8 +156,7 @@ def _frame_times(frames: tuple[float, float, float], max_steps: int) -> list[flo
     n = step_count(start, end, step)
     if n > max_steps:
         raise SceneError(f"--frames {start:g}:{end:g}:{step:g} gives {count_text(n)} frames, "
-                         "more than "
-                         f"the step limit {max_steps:,} (see --max-steps)")
+                         f"more than the step limit {max_steps:,} (see --max-steps)")
     return [start + k * step for k in range(int(n))]
 
 
@@ -615,7 +614,7 @@ def _parents() -> dict[str, argparse.ArgumentParser]:
                               "summary then goes to standard error)")
     outputs.add_argument("--out", metavar="LAYER.usda",
                          help="write an annotated layer over the scene (the scene is never "
-                              "written); it is built in memory, about 2.5 kB a step for a "
+                              "written); it is built in memory, about 3 kB a step for a "
                               "plan of the bundled cell (docs/layer.md#memory)")
     outputs.add_argument("--force", action="store_true", help="replace an existing --out layer")
     geometric = group()

@@ -29,6 +29,13 @@ pairs), a plan reports
   they are ranked by how many steps they came within the broad phase (their
   hulls — k-DOPs of exact extents, :mod:`entities.hull` — were not
   separated) — a proximity count, not a distance.
+
+Long programs. The summary is accumulated step by step
+(:class:`PlanTally`), so :func:`plan` need not keep the steps
+(``keep="none"``; ``"hits"`` keeps the colliding and near pairs the layer
+needs) and a :class:`ReportStream` writes the JSON report frame by frame as
+they are decided, byte for byte :func:`plan_report`'s: ``cadlink plan``'s
+memory does not grow with the steps beyond the program's joint values.
 """
 
 from __future__ import annotations

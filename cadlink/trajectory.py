@@ -43,8 +43,8 @@ from pxr import Usd
 from cadlink.entities import SceneError
 
 __all__ = ["ANGLES", "JOINT_TRAJECTORY_SUFFIXES", "LENGTHS", "MAX_STEPS", "STAGE",
-           "USD_ATTRIBUTES", "JointSpec", "StepLimitError", "Trajectory", "load_trajectory",
-           "count_text", "step_count", "usd_trajectory"]
+           "USD_ATTRIBUTES", "JointSpec", "StepLimitError", "Trajectory", "count_text",
+           "load_trajectory", "step_count", "usd_trajectory"]
 
 #: the angle units of revolute values (``--angles``, CSV header suffixes)
 ANGLES = ("deg", "rad")
