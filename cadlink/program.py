@@ -142,7 +142,8 @@ def load_program(scene: Scene, trajectory: str | os.PathLike | Trajectory | None
         raise SceneError(exc.message, source or scene.file,
                          *_waypoint(source, exc.waypoint)) from None
     rate = float(scene.stage.GetTimeCodesPerSecond())
-    codes = np.abs(trajectory.times) * rate
+    with np.errstate(over="ignore"):            # an overflow is the bad time named below
+        codes = np.abs(trajectory.times) * rate
     if not np.all(np.isfinite(codes)):
         k = int(np.argmax(~np.isfinite(codes)))
         raise SceneError(f"time {float(trajectory.times[k]):g} s is not a finite time code "
