@@ -318,14 +318,18 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-_LOADED: dict = {}          # per worker process: the jobs' scenes, loaded once
+_LOADED: dict = {}          # per process: the jobs' scenes and programs, loaded once
 
 
 def _load(job: Job) -> Program:
+    """The job's program, on its scene loaded once for every job of that
+    scene (so the parent tessellates its display meshes once)."""
     key = (job.scene, job.trajectory, job.dt, job.allow_incomplete)
     if key not in _LOADED:
-        scene = load_scene(job.scene, allow_incomplete=job.allow_incomplete)
-        _LOADED[key] = load_program(scene, job.trajectory, job.dt)
+        where = ("scene", job.scene, job.allow_incomplete)
+        if where not in _LOADED:
+            _LOADED[where] = load_scene(job.scene, allow_incomplete=job.allow_incomplete)
+        _LOADED[key] = load_program(_LOADED[where], job.trajectory, job.dt)
     return _LOADED[key]
 
 

@@ -261,6 +261,15 @@ _TEMPORARY = re.compile(r"\.(?P<dest>.+)\.(?:tmp|old)\.(?P<pid>[0-9]+)\.[0-9a-f]
                         r"(?P<suffix>(?:\.[^.]*)?)")
 
 
+def _temporary_suffix(dest: str, suffix: str) -> bool:
+    """Whether a temporary of a destination with suffix ``dest`` may end in
+    ``suffix``: the destination's own, or — for a USD layer — the six
+    characters USD's own safe writer puts in place of it (``Export`` writes
+    a temporary of our temporary, ``.<name>.tmp.<pid>.<hex>.Ab12Cd``)."""
+    return suffix == dest or (dest.lower() in USD_SUFFIXES
+                              and re.fullmatch(r"\.[A-Za-z0-9]{6}", suffix) is not None)
+
+
 def _running(pid: int) -> bool:
     """Whether a process of that pid may be running (when unsure: yes)."""
     if pid == os.getpid() or os.name == "nt":    # os.kill(pid, 0) terminates it on Windows
@@ -283,8 +292,8 @@ def remove_stale_temporaries(folder: PathLike) -> list[Path]:
     removed = []
     for path in sorted(Path(folder).iterdir()):
         m = _TEMPORARY.fullmatch(path.name)
-        if m is None or Path(m["dest"]).suffix != m["suffix"] or path.is_symlink() \
-                or not path.is_file() or _running(int(m["pid"])):
+        if m is None or not _temporary_suffix(Path(m["dest"]).suffix, m["suffix"]) \
+                or path.is_symlink() or not path.is_file() or _running(int(m["pid"])):
             continue
         with contextlib.suppress(FileNotFoundError):
             path.unlink()

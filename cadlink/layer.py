@@ -45,13 +45,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import weakref
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
-from cadlink.entities import CadlinkError, GeometryError, SceneError, Transform
+from cadlink.entities import CadlinkError, GeometryError, SceneError, Solid, Transform
 
 from . import __version__
 from .bundled import bundled_sample
@@ -182,6 +183,19 @@ def _uninstance(stage: Usd.Stage, scene: Scene) -> None:
             prim = prim.GetParent()
 
 
+_DISPLAY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _display_mesh(solid: Solid, tolerance: float):
+    """The solid's tessellation in its own frame, made once per solid and
+    tolerance (every layer of one scene, e.g. a batch's jobs, shows the
+    same meshes)."""
+    meshes = _DISPLAY.setdefault(solid, {})
+    if tolerance not in meshes:
+        meshes[tolerance] = solid.tessellate(tolerance, Transform())
+    return meshes[tolerance]
+
+
 def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str, list[str]]:
     """A drawable ``Mesh`` ``<solid>/cadlink_display`` (the solid's
     tessellation at chordal ``tolerance``, in the solid's frame, so it moves
@@ -196,7 +210,7 @@ def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str
             out[s.path] = list(s.gprims)
             continue
         try:
-            mesh = s.solid.tessellate(tolerance, Transform())
+            mesh = _display_mesh(s.solid, tolerance)
         except GeometryError as exc:
             stage.OverridePrim(s.path).CreateAttribute(
                 "cadlink:displayError", Sdf.ValueTypeNames.String, custom=True).Set(str(exc))

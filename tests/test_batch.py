@@ -489,11 +489,13 @@ def test_stale_temporaries_of_dead_writers_are_removed_and_nothing_else(tmp_path
 
     dead, alive = _dead_pid(), os.getpid()
     stale = [f".a.usda.tmp.{dead}.0123abcd.usda", f".a.json.tmp.{dead}.89abcdef.json",
-             f".a.usda.old.{dead}.00ff00ff.usda"]
+             f".a.usda.old.{dead}.00ff00ff.usda",
+             f".a.usda.tmp.{dead}.0123abcd.Vam01A"]     # USD's own temporary of ours
     others = [f".a.usda.tmp.{alive}.0123abcd.usda",         # a live writer's
               f"a.usda.tmp.{dead}.0123abcd.usda",            # not hidden
               f".a.usda.tmp.{dead}.0123abcd.json",           # not its destination's suffix
-              f".a.usda.tmp.{dead}.0123abcz.usda", ".keep", "a.json"]
+              f".a.usda.tmp.{dead}.0123abcz.usda", ".keep", "a.json",
+              f".a.json.tmp.{dead}.89abcdef.Vam01A"]   # USD writes no report
     for name in stale + others:
         (tmp_path / name).write_text("x")
     removed = remove_stale_temporaries(tmp_path)
