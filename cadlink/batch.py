@@ -230,10 +230,14 @@ def _request(job: Job, scene: Scene) -> CollisionRequest:
     return CollisionRequest(margin=scene.stage_length(job.margin))
 
 
+def _sha256(file: str | os.PathLike) -> str:
+    with open(file, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
 def _file_record(file: str) -> dict:
     path = os.path.realpath(file)
-    with open(path, "rb") as f:
-        return {"file": path, "sha256": hashlib.file_digest(f, "sha256").hexdigest()}
+    return {"file": path, "sha256": _sha256(path)}
 
 
 def provenance(job: Job, scene: Scene) -> dict:
@@ -288,6 +292,8 @@ def _kept(job: Job, rep: Path, lay: Path, record: dict) -> tuple[JobResult | Non
         return None, "its report was computed from other inputs or options (provenance)"
     if not lay.is_file():
         return None, "its layer is missing"
+    if data.get("layer") != {"file": lay.name, "sha256": _sha256(lay)}:
+        return None, "its layer is not the one written with the report"
     return JobResult(job, "resumed", len(data["frames"]), data["plan"]["first_collision_time"],
                      [(p["a"], p["b"]) for p in data["plan"]["colliding_pairs"]],
                      report=str(rep), layer=str(lay),
@@ -542,6 +548,7 @@ def _write_job(r: JobResult, parts: dict[int, list], out: Path, record: dict) ->
     with Outputs() as written:
         stage_layer(written, lay, annotated_layer(prog.scene, run, lay, run.link_transforms),
                     prog.scene)
+        report["layer"] = {"file": lay.name, "sha256": _sha256(written.staged(lay))}
         written.text(rep, json.dumps(report, indent=2, allow_nan=False) + "\n")
     r.incomplete = len(prog.scene.incomplete)
     r.first_collision_time = run.first_collision_time

@@ -158,6 +158,15 @@ class Outputs:
         self._staged.append((tmp, dest))
         return tmp
 
+    def staged(self, dest: PathLike) -> Path:
+        """The temporary a staged destination was written to (its bytes are
+        the destination's once committed), e.g. to record its digest in
+        another output of the run."""
+        for tmp, d in self._staged:
+            if d == Path(dest):
+                return tmp
+        raise KeyError(f"{dest} is not staged")
+
     def file(self, dest: PathLike, write: Callable[[Path], object], what: str = "output"
              ) -> None:
         """Stage an output written by ``write(temporary_path)``."""

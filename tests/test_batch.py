@@ -402,7 +402,7 @@ def test_resume_keeps_only_reports_whose_provenance_matches(tmp_path):
     are now; a forged, foreign, stale or layer-less one runs again, saying why."""
     d = _cell(tmp_path / "cell")
     shutil.copy(d / "short.csv", d / "own.csv")
-    jobs = [*_jobs(d, "kept", "forged", "foreign", "nolayer", "margin"),
+    jobs = [*_jobs(d, "kept", "forged", "foreign", "nolayer", "planted", "margin"),
             *_jobs(d, "edited", trajectory="own.csv")]
     out = _out(tmp_path, "out")
     first = run_batch(jobs, out, workers=1)
@@ -424,8 +424,12 @@ def test_resume_keeps_only_reports_whose_provenance_matches(tmp_path):
     (out / "foreign.json").write_text(json.dumps(
         {"frames": [], "plan": {"first_collision_time": None, "colliding_pairs": []}}))
     (out / "nolayer.usda").unlink()
+    layer = json.loads(text["planted"])["layer"]
+    assert layer == {"file": "planted.usda",
+                     "sha256": hashlib.sha256((out / "planted.usda").read_bytes()).hexdigest()}
+    (out / "planted.usda").write_text("#usda 1.0\n")          # a genuine report, another layer
     # the job changed since (its margin), and so did another job's trajectory (its bytes)
-    jobs[4] = Job("margin", jobs[4].scene, jobs[4].trajectory, 2.0, margin=0.01)
+    jobs[5] = Job("margin", jobs[5].scene, jobs[5].trajectory, 2.0, margin=0.01)
     (d / "own.csv").write_bytes((d / "own.csv").read_bytes().replace(b"\n", b"\r\n"))
 
     second = run_batch(jobs, out, workers=1, resume=True)
@@ -433,11 +437,12 @@ def test_resume_keeps_only_reports_whose_provenance_matches(tmp_path):
     assert by["kept"].status == "resumed" and by["kept"].rerun is None
     assert (out / "kept.json").stat().st_mtime_ns == stamp
     for name, why in (("forged", "provenance"), ("foreign", "not a cadlink report"),
-                      ("nolayer", "layer is missing"), ("margin", "provenance"),
+                      ("nolayer", "layer is missing"), ("planted", "not the one written"),
+                      ("margin", "provenance"),
                       ("edited", "provenance")):
         assert by[name].status == "ok", (name, by[name].error)
         assert why in by[name].rerun, (name, by[name].rerun)
-    for name in ("forged", "foreign", "nolayer"):
+    for name in ("forged", "foreign", "nolayer", "planted"):
         assert (out / f"{name}.json").read_text() == text[name]
     assert json.loads((out / "margin.json").read_text())["provenance"]["options"]["margin"] \
         == 0.01
