@@ -333,9 +333,10 @@ def _context(relative: float, absolute: float | None, scale: float, **kw) -> Con
     ``scale``: an absolute tolerance is every pair's; a relative one is
     scaled by ``scale`` here and by each pair's size in :meth:`Context.pair`."""
     tol = TOL.replace(geometric=relative)
+    ctx = Context.for_scale(scale, tol, **kw)      # numerical zero: of the solids' size
     if absolute is not None:
-        return Context.for_scale(absolute / relative, tol, **kw)
-    return replace(Context.for_scale(scale, tol, **kw), relative=tol)
+        return replace(ctx, tol=ctx.tol.replace(geometric=absolute))
+    return replace(ctx, relative=tol)
 
 
 @dataclass(frozen=True)
