@@ -45,17 +45,6 @@ from .trajectory import ANGLES, MAX_STEPS, count_text, step_count
 from .usd import EXACT_VOLUME
 
 
-def _positive(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not np.isfinite(x) or x <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0 (got {text})")
-    return x
-
-
 def _finite(text: str) -> float:
     """argparse type: a finite number (a time code)."""
     try:
@@ -65,6 +54,13 @@ def _finite(text: str) -> float:
     if not np.isfinite(x):
         raise argparse.ArgumentTypeError(f"must be a finite number (got {text})")
     return x
+
+
+def _positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    if _finite(text) <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0 (got {text})")
+    return float(text)
 
 
 def _relative(text: str) -> float:
