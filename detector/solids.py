@@ -31,6 +31,7 @@ from .core import (
 )
 from .distance import free_distance
 from .gjk import gjk_verdict
+from .meshes import mesh_shells, mesh_verdict, tree_box, triangle_entity, triangle_name
 from .pairs import entity_pair
 from .rays import point_in_solid
 
@@ -108,6 +109,8 @@ def _verdict(a: Solid, b: Solid, ctx: Context, first_only: bool,
         if v is not None and first_only and not _nested((la, ha), (lb, hb), pad):
             # they meet and neither box holds the other: the surfaces cross
             return CollisionResult(a.name, b.name, True, "surface", v[1], points=v[2][None])
+    if any(m is not None for m in (*a.meshes, *b.meshes)):
+        return _with_meshes(a, b, ctx, first_only)
     res = CollisionResult(a.name, b.name, False)
     ents_b = _candidates(b, hull_a, pad)
     touching = True
@@ -117,30 +120,123 @@ def _verdict(a: Solid, b: Solid, ctx: Context, first_only: bool,
                 continue
             r = entity_pair(pa, pb, ctx)
             if r.colliding:
-                res.colliding, res.kind = True, "surface"
                 touching &= r.touching
-                res.entities.append((ea.name, eb.name))
-                res.points = np.vstack([res.points, r.points])
-                res.polylines.extend(r.polylines)
+                _record(res, [(ea.name, eb.name)], r.points, r.polylines)
                 if first_only:
                     res.touching = touching
                     return res
     if res.colliding:
         res.touching = touching and not shares_volume(a, b, res.points, ctx)
         return res
-    if a.closed and b.closed:
-        # no surfaces meet: a shell of one lies wholly inside the other or
-        # outside it, as one of its points does
-        for inner, outer in ((a, b), (b, a)):
-            box_o = outer.bounds()
-            for k in range(len(inner.shells)):
-                if _nested(inner.shell_bounds(k), box_o, pad, one_way=True):
-                    p = _material_point(inner, inner.pose, k)
-                    if point_in_solid(p, outer, ctx):
-                        res.colliding, res.kind, res.inside = True, "containment", inner.name
-                        res.points = p[None]
-                        return res
+    return _containment(a, b, ctx, res)
+
+
+def _record(res: CollisionResult, names: list[tuple[str, str]], points: np.ndarray,
+            polylines: list[np.ndarray] = ()) -> None:
+    """Add interfering pairs of entities (or triangles) to a surface verdict."""
+    res.colliding, res.kind = True, "surface"
+    res.entities.extend(names)
+    res.points = np.vstack([res.points, np.asarray(points, float).reshape(-1, 3)])
+    res.polylines.extend(polylines)
+
+
+def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> CollisionResult:
+    """No surfaces meet: when both solids are closed, a shell of one lies
+    wholly inside the other or outside it, as one of its points does (a
+    mesh shell's point: one of its vertices)."""
+    if not (a.closed and b.closed):
+        return res
+    pad = ctx.tol.geometric
+    for inner, outer in ((a, b), (b, a)):
+        box_o = outer.bounds()
+        for k, mesh in enumerate(inner.meshes):
+            if _nested(inner.shell_bounds(k), box_o, pad, one_way=True):
+                p = inner.pose.apply(mesh.vertices[:1])[0] if mesh is not None else \
+                    _material_point(inner, inner.pose, k)
+                if point_in_solid(p, outer, ctx):
+                    res.colliding, res.kind, res.inside = True, "containment", inner.name
+                    res.points = p[None]
+                    return res
     return res
+
+
+def _posed_entities(solid: Solid) -> list[tuple[Entity, PosedEntity, PosedHull]]:
+    """The positive entities of the solid's analytic shells, posed, with
+    their world hulls (a mesh shell's faces are not built)."""
+    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), e.hull.posed(solid.pose))
+            for e in solid.analytic_positives]
+
+
+def _triangles_entity(mesh, pose: Transform, offset: int, name: str, pe: PosedEntity,
+                      hull: PosedHull, ctx: Context, first_only: bool):
+    """The mesh triangles (near the entity's world box) that interfere
+    with a posed entity: ``[(triangle name, EntityPairResult)]``."""
+    inv = pose.inverse()
+    tris = tree_box(mesh.bvh, hull.lo, hull.hi, inv.matrix3, inv.translation,
+                    ctx.tol.geometric)
+    out = []
+    for i in tris:
+        tname = triangle_name(name, offset, [i])[0]
+        r = entity_pair(PosedEntity(triangle_entity(mesh, int(i), tname), pose), pe, ctx)
+        if r.colliding:
+            out.append((tname, r))
+            if first_only:
+                break
+    return out
+
+
+def _with_meshes(a: Solid, b: Solid, ctx: Context, first_only: bool) -> CollisionResult:
+    """The verdict of two solids of which one at least has a mesh shell:
+    mesh shells against mesh shells on their hierarchies and triangles
+    (:func:`detector.meshes.mesh_verdict`), mesh shells against the other's
+    analytic entities on the triangles near each entity's box, analytic
+    entities against analytic entities as for any solids; then shared
+    volume or containment as for any solids."""
+    tol = ctx.tol.geometric
+    res = CollisionResult(a.name, b.name, False)
+    touching = True
+    for _, ma, oa in mesh_shells(a):
+        for _, mb, ob in mesh_shells(b):
+            h = mesh_verdict(ma, a.pose, mb, b.pose, tol, first_only)
+            if len(h):
+                touching &= not bool(h.crossing.any())
+                _record(res, list(zip(triangle_name(a.name, oa, h.ia),
+                                      triangle_name(b.name, ob, h.ib), strict=True)), h.points)
+                if first_only:
+                    res.touching = touching
+                    return res
+    ents_a, ents_b = _posed_entities(a), _posed_entities(b)
+    hull_b = b.world_hull()
+    for mesh_side, ents, swap in ((a, ents_b, False), (b, ents_a, True)):
+        for _, mesh, offset in mesh_shells(mesh_side):
+            for e, pe, h in ents:
+                if h.separated(mesh_side.world_hull(), tol):
+                    continue
+                for tname, r in _triangles_entity(mesh, mesh_side.pose, offset, mesh_side.name,
+                                                  pe, h, ctx, first_only):
+                    touching &= r.touching
+                    names = (e.name, tname) if swap else (tname, e.name)
+                    _record(res, [names], r.points, r.polylines)
+                    if first_only:
+                        res.touching = touching
+                        return res
+    for ea, pa, h1 in ents_a:
+        if h1.separated(hull_b, tol):
+            continue
+        for eb, pb, h2 in ents_b:
+            if h1.separated(h2, tol):
+                continue
+            r = entity_pair(pa, pb, ctx)
+            if r.colliding:
+                touching &= r.touching
+                _record(res, [(ea.name, eb.name)], r.points, r.polylines)
+                if first_only:
+                    res.touching = touching
+                    return res
+    if res.colliding:
+        res.touching = touching and not shares_volume(a, b, res.points, ctx)
+        return res
+    return _containment(a, b, ctx, res)
 
 
 def _nested(box_i, box_o, pad: float, one_way: bool = False) -> bool:

@@ -1,0 +1,575 @@
+"""Mesh solids in the detector: box hierarchies traversed pairwise, batched triangle geometry.
+
+A shell made of a triangle mesh (:attr:`entities.Solid.meshes`) is decided on
+its triangles, never on its merged planar faces (which generic code builds
+only when it asks for them):
+
+- :func:`tree_pairs` traverses two hierarchies (:class:`entities.Bvh`, exact
+  triangle extents in each mesh's frame) level by level over arrays of node
+  pairs, with a conservative box test: each box's extents in the other's
+  frame, both ways — the six face axes of the separating axis theorem —
+  padded by the tolerance. :func:`tree_box` does the same against one box
+  in another frame (an analytic entity's world box).
+- :func:`triangle_distance` is the exact distance of triangle pairs
+  ``(n, 3, 3)``, batched: 0 when an edge of one crosses the other, else the
+  least of the 6 vertex–face and 9 edge–edge distances (the closest points
+  of two disjoint triangles are always one of those).
+  :func:`triangle_contacts` classifies pairs within a tolerance: colliding
+  when the distance is at most ``tol``; *crossing* (penetrating) when an
+  edge of one has its ends more than ``tol`` on either side of the other's
+  plane and meets that plane more than ``tol`` inside the other triangle;
+  else *touching* (they meet only within the tolerance).
+- :func:`points_in_mesh` is the generalized winding number of a closed
+  mesh (the sum of the triangles' solid angles over 4π: 1 inside, 0
+  outside, exact up to rounding away from the surface).
+- :func:`mesh_verdict` is the surface part of the solid-level verdict for two
+  meshes; :func:`mesh_distance` the certified branch and bound on the
+  distance of two meshes (box lower bounds per node pair, exact triangle
+  distances at the leaves); :func:`self_intersections` the properly
+  crossing triangle pairs of one mesh.
+
+Triangles of a mesh shell are named ``f"{solid}/tri{index}"`` in results
+(:func:`triangle_name`): the index of the triangle in the cleaned mesh, offset
+by the triangles of the solid's earlier mesh shells.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cadlink.entities import Entity, Loop, Plane, Region, Transform
+
+if TYPE_CHECKING:
+    from cadlink.entities import Bvh, TriangleMesh
+
+__all__ = ["MeshDistance", "MeshHits", "closest_on_segments", "closest_on_triangles",
+           "mesh_distance", "mesh_probes", "mesh_shells", "mesh_verdict", "points_in_mesh",
+           "relative_pose", "self_intersections", "tree_box", "tree_pairs", "triangle_contacts",
+           "triangle_distance", "triangle_entity", "triangle_name"]
+
+#: Half-size of an empty (padding) node: it overlaps nothing and is never near.
+_EMPTY = -1e150
+#: Triangle pairs tested exactly at once (bounds the memory of a batch).
+_BATCH = 1 << 16
+#: Node pairs whose representative triangles give the branch and bound its
+#: upper bounds, per level.
+_PROBES = 4
+
+_NODES: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+
+
+def _nodes(bvh: Bvh) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Centres and half-sizes of every level's boxes (empty nodes: centre 0,
+    half-size -1e150), computed once per hierarchy."""
+    key = id(bvh)
+    if key not in _NODES:
+        cs, hs = [], []
+        for lo, hi in zip(bvh.lo, bvh.hi, strict=True):
+            empty = ~np.all(hi >= lo, axis=1)
+            with np.errstate(invalid="ignore"):
+                c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            c[empty], h[empty] = 0.0, _EMPTY
+            cs.append(c)
+            hs.append(h)
+        _NODES[key] = (cs, hs)
+        weakref.finalize(bvh, _NODES.pop, key, None)
+    return _NODES[key]
+
+
+def relative_pose(pose_a: Transform, pose_b: Transform) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, t)`` placing b's frame in a's: ``x_a = R x_b + t``."""
+    rel = pose_a.inverse() @ pose_b
+    return rel.matrix3, rel.translation
+
+
+def _split(NA: np.ndarray, NB: np.ndarray, la: int, lb: int, da: int, db: int):
+    """The children of node pairs: both sides split while both have levels
+    left, then the deeper one alone."""
+    if la < da and lb < db:
+        return ((2 * NA[:, None] + np.array([0, 0, 1, 1])).ravel(),
+                (2 * NB[:, None] + np.array([0, 1, 0, 1])).ravel(), la + 1, lb + 1)
+    if la < da:
+        return (2 * NA[:, None] + np.array([0, 1])).ravel(), np.repeat(NB, 2), la + 1, lb
+    return np.repeat(NA, 2), (2 * NB[:, None] + np.array([0, 1])).ravel(), la, lb + 1
+
+
+def _gaps(ca, ha, cb, hb, R, Ra, t):
+    """Per node pair, the gaps along a's axes and along b's axes ``(k, 3)``
+    each: ``|centre offset| - both half extents`` (positive: separated by it
+    along that axis)."""
+    d = cb @ R.T + t - ca                       # b's centre in a's frame, from a's
+    ga = np.abs(d) - ha - hb @ Ra.T
+    gb = np.abs(d @ R) - hb - ha @ Ra
+    return ga, gb
+
+
+def tree_pairs(a: Bvh, b: Bvh, R: np.ndarray, t: np.ndarray,
+               pad: float) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate triangle pairs ``(ia, ib)`` of two hierarchies whose leaf
+    boxes are within ``pad`` of each other, b's frame placed in a's by
+    ``x_a = R x_b + t``: every pair of triangles closer than ``pad`` is
+    among them (the box test is conservative)."""
+    (ca, ha), (cb, hb) = _nodes(a), _nodes(b)
+    R, t = np.asarray(R, float), np.asarray(t, float)
+    Ra = np.abs(R)
+    NA = NB = np.zeros(1, dtype=np.int64)
+    la = lb = 0
+    while True:
+        ga, gb = _gaps(ca[la][NA], ha[la][NA], cb[lb][NB], hb[lb][NB], R, Ra, t)
+        keep = np.all(ga <= pad, axis=1) & np.all(gb <= pad, axis=1)
+        NA, NB = NA[keep], NB[keep]
+        if not len(NA) or (la == a.depth and lb == b.depth):
+            break
+        NA, NB, la, lb = _split(NA, NB, la, lb, a.depth, b.depth)
+    return _leaf_pairs(a, b, NA, NB)
+
+
+def _leaf_pairs(a: Bvh, b: Bvh, NA: np.ndarray, NB: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every triangle pair of the leaf pairs ``(NA, NB)`` (padding dropped)."""
+    ta, tb = a.leaf_triangles(NA), b.leaf_triangles(NB)
+    ia = np.repeat(ta, tb.shape[1], axis=1).ravel()
+    ib = np.tile(tb, (1, ta.shape[1])).ravel()
+    ok = (ia >= 0) & (ib >= 0)
+    return ia[ok], ib[ok]
+
+
+def tree_box(bvh: Bvh, lo: np.ndarray, hi: np.ndarray, R: np.ndarray, t: np.ndarray,
+             pad: float) -> np.ndarray:
+    """The triangles (sorted indices) of leaves within ``pad`` of the box
+    ``[lo, hi]`` given in another frame, placed in the mesh's frame by
+    ``x_mesh = R x_box + t``: every triangle closer than ``pad`` to the box
+    is among them."""
+    cs, hs = _nodes(bvh)
+    R, t = np.asarray(R, float), np.asarray(t, float)
+    lo, hi = np.asarray(lo, float).reshape(1, 3), np.asarray(hi, float).reshape(1, 3)
+    cb, hb = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    Ra = np.abs(R)
+    NA = np.zeros(1, dtype=np.int64)
+    for level in range(bvh.depth + 1):
+        ga, gb = _gaps(cs[level][NA], hs[level][NA], cb, hb, R, Ra, t)
+        NA = NA[np.all(ga <= pad, axis=1) & np.all(gb <= pad, axis=1)]
+        if not len(NA):
+            return np.zeros(0, dtype=np.int64)
+        if level < bvh.depth:
+            NA = (2 * NA[:, None] + np.array([0, 1])).ravel()
+    tri = bvh.leaf_triangles(NA).ravel()
+    return np.sort(tri[tri >= 0])
+
+
+# ---------------------------------------------------------------------------
+# batched triangle geometry
+# ---------------------------------------------------------------------------
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", x, y)
+
+
+def closest_on_triangles(P: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """The closest points of triangles ``T (n, 3, 3)`` to points ``P (n, 3)``
+    (Ericson's Voronoi-region form: a vertex, an edge or the interior)."""
+    a, b, c = T[:, 0], T[:, 1], T[:, 2]
+    ab, ac, ap = b - a, c - a, P - a
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    bp = P - b
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    cp = P - c
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    with np.errstate(invalid="ignore", divide="ignore"):
+        on_ab = a + (d1 / (d1 - d3))[:, None] * ab
+        on_ac = a + (d2 / (d2 - d6))[:, None] * ac
+        w_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        on_bc = b + w_bc[:, None] * (c - b)
+        s = 1.0 / (va + vb + vc)
+        inner = a + (vb * s)[:, None] * ab + (vc * s)[:, None] * ac
+    conds = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+             (d6 >= 0) & (d5 <= d6), (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+             (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
+    choice = np.select(conds, np.arange(6), 6)
+    out = np.where((choice == 6)[:, None], inner, 0.0)
+    for k, q in enumerate((a, b, on_ab, c, on_ac, on_bc)):
+        out = np.where((choice == k)[:, None], q, out)
+    return out
+
+
+def closest_on_segments(p1, q1, p2, q2) -> tuple[np.ndarray, np.ndarray]:
+    """The closest points ``(x1, x2)`` of segment pairs ``p1 q1`` and
+    ``p2 q2`` (``(n, 3)`` each; Ericson's clamped form, segments of
+    positive length)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
+    c, b = _dot(d1, r), _dot(d1, d2)
+    denom = a * e - b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # parallel segments (denom ~ 0): any s; start from p1
+        s = np.where(denom > 1e-14 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        tt = (b * s + f) / e
+        s = np.where(tt < 0, np.clip(-c / a, 0.0, 1.0), np.where(tt > 1, np.clip((b - c) / a,
+                                                                                 0.0, 1.0), s))
+    tt = np.clip(tt, 0.0, 1.0)
+    return p1 + s[:, None] * d1, p2 + tt[:, None] * d2
+
+
+_EDGES = np.array([[0, 1], [1, 2], [2, 0]])
+
+
+def _edge_crossings(A: np.ndarray, B: np.ndarray, tol: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the edges of triangles ``A`` cross triangles ``B`` (``(n, 3, 3)``
+    each). Returns ``(hit, proper, x)``, ``(n, 3)``, ``(n, 3)`` and
+    ``(n, 3, 3)``: edge ``k`` of ``A[i]`` meets ``B[i]`` at ``x[i, k]``
+    (``hit``: ends on opposite sides of B's plane, or one on it, and the
+    crossing point in the closed triangle); ``proper``: its ends more than
+    ``tol`` on either side and the crossing point more than ``tol`` inside
+    the triangle."""
+    nb = np.cross(B[:, 1] - B[:, 0], B[:, 2] - B[:, 0])
+    area2 = np.linalg.norm(nb, axis=1)
+    nb = nb / area2[:, None]
+    s = _dot(A - B[:, :1], nb[:, None, :])                       # (n, 3) heights of A's corners
+    sp, sq = s[:, _EDGES[:, 0]], s[:, _EDGES[:, 1]]
+    P, Q = A[:, _EDGES[:, 0]], A[:, _EDGES[:, 1]]
+    straddle = ((sp <= 0) & (sq >= 0) | (sp >= 0) & (sq <= 0)) & (sp != sq)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lam = np.where(straddle, sp / (sp - sq), 0.0)
+    x = P + lam[..., None] * (Q - P)
+    # in-plane signed distances of x to B's three edge lines (inside: > 0)
+    e = B[:, _EDGES[:, 1]] - B[:, _EDGES[:, 0]]                 # (n, 3, 3) B's edges
+    inward = np.cross(nb[:, None, :], e)                        # (n, 3, 3)
+    inward /= np.linalg.norm(inward, axis=2, keepdims=True)
+    rel = x[:, :, None, :] - B[:, None, _EDGES[:, 0], :]        # (n, 3 edges of A, 3 of B, 3)
+    margin = np.min(_dot(rel, inward[:, None, :, :]), axis=2)   # (n, 3)
+    scale = np.sqrt(area2)[:, None]
+    hit = straddle & (margin >= -1e-12 * scale)
+    proper = straddle & (np.minimum(-np.minimum(sp, sq), np.maximum(sp, sq)) > tol) & \
+        (margin > tol)
+    return hit, proper, x
+
+
+def triangle_distance(A: np.ndarray, B: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The exact distance of triangle pairs ``A, B (n, 3, 3)`` with the
+    closest points ``(d (n,), pa (n, 3), pb (n, 3))``: 0 (one crossing point
+    twice) when an edge of one meets the other, else the least of the 6
+    vertex–face and 9 edge–edge distances."""
+    A, B = np.asarray(A, float).reshape(-1, 3, 3), np.asarray(B, float).reshape(-1, 3, 3)
+    n = len(A)
+    if not n:
+        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    # vertex-face: A's corners on B, B's corners on A
+    VA = closest_on_triangles(A.reshape(-1, 3), np.repeat(B, 3, axis=0)).reshape(n, 3, 3)
+    VB = closest_on_triangles(B.reshape(-1, 3), np.repeat(A, 3, axis=0)).reshape(n, 3, 3)
+    # edge-edge: 9 pairs
+    ia, ib = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
+    ea0, ea1 = A[:, _EDGES[ia, 0]].reshape(-1, 3), A[:, _EDGES[ia, 1]].reshape(-1, 3)
+    eb0, eb1 = B[:, _EDGES[ib, 0]].reshape(-1, 3), B[:, _EDGES[ib, 1]].reshape(-1, 3)
+    xa, xb = closest_on_segments(ea0, ea1, eb0, eb1)
+    xa, xb = xa.reshape(n, 9, 3), xb.reshape(n, 9, 3)
+    cand_a = np.concatenate([A, VB, xa], axis=1)                # (n, 15, 3)
+    cand_b = np.concatenate([VA, B, xb], axis=1)
+    d2 = _dot(cand_a - cand_b, cand_a - cand_b)
+    k = np.argmin(d2, axis=1)
+    rows = np.arange(n)
+    pa, pb = cand_a[rows, k], cand_b[rows, k]
+    d = np.sqrt(d2[rows, k])
+    # an edge of one crossing the other: they meet
+    for X, Y in ((A, B), (B, A)):
+        hit, _, x = _edge_crossings(X, Y, 0.0)
+        any_hit = hit.any(axis=1)
+        if any_hit.any():
+            first = np.argmax(hit, axis=1)
+            p = x[rows, first]
+            d = np.where(any_hit, 0.0, d)
+            pa = np.where(any_hit[:, None], p, pa)
+            pb = np.where(any_hit[:, None], p, pb)
+    return d, pa, pb
+
+
+def _plane_separated(A: np.ndarray, B: np.ndarray, pad: float) -> np.ndarray:
+    """Pairs whose corners of one lie all more than ``pad`` on one side of
+    the other's plane (a sufficient test for a distance above ``pad``)."""
+    out = np.zeros(len(A), dtype=bool)
+    for X, Y in ((A, B), (B, A)):
+        n = np.cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        s = _dot(X - Y[:, :1], n[:, None, :])
+        out |= np.all(s > pad, axis=1) | np.all(s < -pad, axis=1)
+    return out
+
+
+def triangle_contacts(A: np.ndarray, B: np.ndarray, tol: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Classify triangle pairs ``A, B (n, 3, 3)`` within ``tol``: returns
+    ``(colliding, crossing, points)`` — distance at most ``tol``; crossing
+    properly (see the module docs: penetration beyond the tolerance); a
+    witness point per pair (a crossing point, or the middle of the closest
+    points)."""
+    A, B = np.asarray(A, float).reshape(-1, 3, 3), np.asarray(B, float).reshape(-1, 3, 3)
+    n = len(A)
+    colliding, crossing = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    points = np.full((n, 3), np.nan)
+    near = np.flatnonzero(~_plane_separated(A, B, tol))
+    if not len(near):
+        return colliding, crossing, points
+    a, b = A[near], B[near]
+    d, pa, pb = triangle_distance(a, b)
+    colliding[near] = d <= tol
+    points[near] = 0.5 * (pa + pb)
+    for X, Y in ((a, b), (b, a)):
+        _, proper, x = _edge_crossings(X, Y, tol)
+        hit = proper.any(axis=1)
+        rows = np.flatnonzero(hit & ~crossing[near])
+        crossing[near[rows]] = True
+        points[near[rows]] = x[rows, np.argmax(proper[rows], axis=1)]
+    return colliding, crossing, points
+
+
+# ---------------------------------------------------------------------------
+# point in mesh
+# ---------------------------------------------------------------------------
+def points_in_mesh(points: np.ndarray, mesh: TriangleMesh, chunk: int = 1 << 21) -> np.ndarray:
+    """Whether points ``(k, 3)`` (the mesh's frame) lie inside a closed mesh:
+    its generalized winding number ``Σ Ω / 4π`` over the triangles' solid
+    angles (Van Oosterom and Strackee's formula) is above 1/2.
+
+    The winding number is 1 inside and 0 outside up to rounding, however the
+    mesh is triangulated (no ray can graze an edge). A point on the surface
+    has 1/2 and is an edge case: within rounding of the surface either
+    answer may come (callers probe off the surface, or a material point of
+    a surface that does not meet the mesh's)."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    C = mesh.corners
+    out = np.zeros(len(P), dtype=bool)
+    step = max(1, chunk // max(len(C), 1))
+    for s in range(0, len(P), step):
+        V = C[None, :, :, :] - P[s:s + step, None, None, :]       # (p, m, 3, 3)
+        L = np.linalg.norm(V, axis=3)
+        a, b, c = V[:, :, 0], V[:, :, 1], V[:, :, 2]
+        num = _dot(a, np.cross(b, c))
+        den = (L[..., 0] * L[..., 1] * L[..., 2] + _dot(a, b) * L[..., 2]
+               + _dot(a, c) * L[..., 1] + _dot(b, c) * L[..., 0])
+        w = np.arctan2(num, den).sum(axis=1) / (2.0 * np.pi)
+        out[s:s + step] = w > 0.5
+    return out
+
+
+# ---------------------------------------------------------------------------
+# solids
+# ---------------------------------------------------------------------------
+def triangle_name(solid: str, offset: int, index: np.ndarray) -> list[str]:
+    """Result names of mesh triangles: ``f"{solid}/tri{offset + index}"``."""
+    return [f"{solid}/tri{offset + int(i)}" for i in np.asarray(index).ravel()]
+
+
+def mesh_shells(solid) -> list[tuple[int, TriangleMesh, int]]:
+    """The solid's mesh shells as ``(shell, mesh, offset)``: ``offset`` is
+    the number of triangles of its earlier mesh shells (result names)."""
+    out, offset = [], 0
+    for k, m in enumerate(solid.meshes):
+        if m is not None:
+            out.append((k, m, offset))
+            offset += len(m.triangles)
+    return out
+
+
+_TRIANGLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def triangle_entity(mesh: TriangleMesh, index: int, name: str) -> Entity:
+    """Triangle ``index`` of a mesh as a planar entity (solid frame), for the
+    generic entity algorithms (built once per triangle)."""
+    cache = _TRIANGLES.setdefault(mesh, {})
+    if index not in cache:
+        c = mesh.corners[index]
+        n = np.cross(c[1] - c[0], c[2] - c[0])
+        frame = Transform.from_frame(c[0], n / np.linalg.norm(n), c[1] - c[0])
+        loop = Loop(frame.inverse().apply(c)[:, :2])
+        cache[index] = Entity(Plane(), Region(loops=[loop]), name=name, frame=frame)
+    return cache[index]
+
+
+def mesh_probes(mesh: TriangleMesh, pose: Transform, points: np.ndarray, tol: float,
+                band: float, depth: float, most: int = 64) -> list[np.ndarray]:
+    """Probe points for shared volume at contact witnesses (see
+    :mod:`detector.contact`): each world point within ``2 tol`` of a
+    triangle's plane and more than ``band`` inside the triangle is moved
+    ``depth`` along the triangle's normal, both ways (at most ``most``
+    points looked at)."""
+    pts = np.asarray(points, float).reshape(-1, 3)[:most]
+    if not len(pts):
+        return []
+    local = pose.inverse().apply(pts)
+    R = pose.matrix3
+    out = []
+    eye = np.eye(3)
+    for p in local:
+        tri = tree_box(mesh.bvh, p, p, eye, np.zeros(3), 2.0 * tol)
+        if not len(tri):
+            continue
+        C, n = mesh.corners[tri], mesh.normals[tri]
+        h = np.abs(_dot(p - C[:, 0], n))
+        e = C[:, _EDGES[:, 1]] - C[:, _EDGES[:, 0]]
+        inward = np.cross(n[:, None, :], e)
+        inward /= np.linalg.norm(inward, axis=2, keepdims=True)
+        margin = np.min(_dot(p - C[:, _EDGES[:, 0]], inward), axis=1)
+        ok = (h <= 2.0 * tol) & (margin > band)
+        if ok.any():
+            w = n[ok] @ R.T
+            q = pose.apply(p[None])[0]
+            out += [q + depth * w, q - depth * w]
+    return out
+
+
+@dataclass
+class MeshHits:
+    """Interfering triangle pairs of two mesh shells (world witness points).
+
+    Attributes
+    ----------
+    ia, ib : (k,) ndarray
+        Triangle indices in each mesh.
+    crossing : (k,) ndarray of bool
+        Penetrating beyond the tolerance (the others only touch).
+    points : (k, 3) ndarray
+        World witness points.
+    """
+
+    ia: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    ib: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    crossing: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    def __len__(self) -> int:
+        return len(self.ia)
+
+
+def mesh_verdict(ma: TriangleMesh, pose_a: Transform, mb: TriangleMesh, pose_b: Transform,
+                 tol: float, first_only: bool = False) -> MeshHits:
+    """The interfering triangle pairs of two posed meshes (within ``tol``):
+    candidates from :func:`tree_pairs`, classified by
+    :func:`triangle_contacts`. With ``first_only`` a proper crossing found
+    is returned alone (the verdict needs no more)."""
+    R, t = relative_pose(pose_a, pose_b)
+    ia, ib = tree_pairs(ma.bvh, mb.bvh, R, t, tol)
+    out = []
+    for s in range(0, len(ia), _BATCH):
+        ja, jb = ia[s:s + _BATCH], ib[s:s + _BATCH]
+        B = mb.corners[jb] @ R.T + t
+        col, cross, pts = triangle_contacts(ma.corners[ja], B, tol)
+        if first_only and cross.any():
+            k = int(np.argmax(cross))
+            return MeshHits(ja[k:k + 1], jb[k:k + 1], cross[k:k + 1],
+                            pose_a.apply(pts[k:k + 1]))
+        out.append((ja[col], jb[col], cross[col], pts[col]))
+    if not out:
+        return MeshHits()
+    ja, jb, cross, pts = (np.concatenate(x) for x in zip(*out, strict=True))
+    return MeshHits(ja, jb, cross, pose_a.apply(pts) if len(pts) else pts)
+
+
+def self_intersections(mesh: TriangleMesh, tol: float = 0.0) -> np.ndarray:
+    """The pairs ``(k, 2)`` of triangles of one mesh that cross properly
+    (an edge of one through the inside of the other, beyond ``tol``),
+    ``i < j``; triangles sharing a vertex are left out (they meet by
+    construction)."""
+    ia, ib = tree_pairs(mesh.bvh, mesh.bvh, np.eye(3), np.zeros(3), tol)
+    keep = ia < ib
+    ia, ib = ia[keep], ib[keep]
+    T = mesh.triangles
+    shared = np.any(T[ia][:, :, None] == T[ib][:, None, :], axis=(1, 2))
+    ia, ib = ia[~shared], ib[~shared]
+    found = []
+    for s in range(0, len(ia), _BATCH):
+        ja, jb = ia[s:s + _BATCH], ib[s:s + _BATCH]
+        A, B = mesh.corners[ja], mesh.corners[jb]
+        near = ~_plane_separated(A, B, tol)
+        ja, jb, A, B = ja[near], jb[near], A[near], B[near]
+        cross = _edge_crossings(A, B, tol)[1].any(axis=1) | \
+            _edge_crossings(B, A, tol)[1].any(axis=1)
+        found.append(np.column_stack([ja[cross], jb[cross]]))
+    return np.vstack(found) if found else np.zeros((0, 2), dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------
+# distance
+# ---------------------------------------------------------------------------
+def _first_triangles(bvh: Bvh, nodes: np.ndarray, level: int) -> np.ndarray:
+    """A triangle of each (non-empty) node of a level: its first leaf's first."""
+    leaves = nodes << (bvh.depth - level)
+    return bvh.leaf_triangles(leaves)[:, 0]
+
+
+@dataclass
+class MeshDistance:
+    """The certified bounds of :func:`mesh_distance` (world witness points)."""
+
+    lower: float
+    upper: float
+    points: np.ndarray
+    ia: int = -1
+    ib: int = -1
+
+
+def mesh_distance(ma: TriangleMesh, pose_a: Transform, mb: TriangleMesh, pose_b: Transform,
+                  eps: float = 0.0, threshold: float | None = None) -> MeshDistance:
+    """Certified bounds ``lower <= d <= upper`` on the distance of two posed
+    meshes (their triangles), by branch and bound over node pairs: a pair's
+    lower bound is the distance of one box to the other's box in its frame
+    (the larger of the two ways); representative triangles of the nearest
+    pairs give exact upper bounds; pairs whose bound reaches the best
+    distance (less ``eps``) are dropped; surviving leaf pairs are measured
+    exactly (:func:`triangle_distance`). With a ``threshold``, pairs are
+    also dropped once their bound reaches it, and the search stops as soon
+    as a distance below it is found: only ``upper < threshold`` or
+    ``lower >= threshold`` is decided."""
+    A, B = ma.bvh, mb.bvh
+    (ca, ha), (cb, hb) = _nodes(A), _nodes(B)
+    R, t = relative_pose(pose_a, pose_b)
+    Ra = np.abs(R)
+    cap = np.inf if threshold is None else float(threshold)
+    NA = NB = np.zeros(1, dtype=np.int64)
+    la = lb = 0
+    best, pa, pb, wa, wb = np.inf, np.full(3, np.nan), np.full(3, np.nan), -1, -1
+    floor = np.inf
+
+    def measure(ta: np.ndarray, tb: np.ndarray):
+        nonlocal best, pa, pb, wa, wb
+        ok = (ta >= 0) & (tb >= 0)
+        ta, tb = ta[ok], tb[ok]
+        for s in range(0, len(ta), _BATCH):
+            xa, xb = ta[s:s + _BATCH], tb[s:s + _BATCH]
+            d, p, q = triangle_distance(ma.corners[xa], mb.corners[xb] @ R.T + t)
+            k = int(np.argmin(d)) if len(d) else -1
+            if k >= 0 and d[k] < best:
+                best, pa, pb, wa, wb = float(d[k]), p[k], q[k], int(xa[k]), int(xb[k])
+
+    while True:
+        ga, gb = _gaps(ca[la][NA], ha[la][NA], cb[lb][NB], hb[lb][NB], R, Ra, t)
+        bound = np.maximum(np.linalg.norm(np.maximum(ga, 0.0), axis=1),
+                           np.linalg.norm(np.maximum(gb, 0.0), axis=1))
+        near = np.argsort(bound)[:_PROBES] if len(bound) > _PROBES else np.arange(len(bound))
+        measure(_first_triangles(A, NA[near], la), _first_triangles(B, NB[near], lb))
+        if threshold is not None and best < cap:      # below the threshold: decided
+            floor = min(floor, float(bound.min()))
+            break
+        cut = min(best - eps, cap)
+        keep = bound < cut
+        dropped = bound[~keep]
+        dropped = dropped[dropped < best]
+        if len(dropped):
+            floor = min(floor, float(dropped.min()))
+        NA, NB = NA[keep], NB[keep]
+        if not len(NA):
+            break
+        if la == A.depth and lb == B.depth:
+            measure(*_leaf_pairs(A, B, NA, NB))
+            break
+        NA, NB, la, lb = _split(NA, NB, la, lb, A.depth, B.depth)
+    lower = max(0.0, min(best, floor))
+    pts = np.vstack([pose_a.apply(pa[None])[0], pose_a.apply(pb[None])[0]]) \
+        if np.isfinite(best) else np.full((2, 3), np.nan)
+    return MeshDistance(lower, best, pts, wa, wb)
