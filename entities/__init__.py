@@ -9,12 +9,14 @@ from .bicubic import Bicubic
 from .edges import Edges
 from .entity import Entity, Sign
 from .errors import CadlinkError, GeometryError, SceneError, UnsupportedError, entity_context
+from .mesh import Bvh, TriangleMesh
 from .primitives import (
     box_solid,
     capsule_solid,
     circle_loop,
     cone_solid,
     cylinder_solid,
+    mesh_solid,
     plate_with_holes,
     rectangle_loop,
     sphere_solid,
@@ -43,6 +45,7 @@ __all__ = [
     "SURFACES",
     "TOL",
     "Bicubic",
+    "Bvh",
     "CadlinkError",
     "Catenoid",
     "Cone",
@@ -65,6 +68,7 @@ __all__ = [
     "Tolerance",
     "Torus",
     "Transform",
+    "TriangleMesh",
     "UnsupportedError",
     "boundary_distance",
     "box_solid",
@@ -79,6 +83,7 @@ __all__ = [
     "make_entity",
     "make_surface",
     "mapped_attributes",
+    "mesh_solid",
     "plate_with_holes",
     "rectangle_loop",
     "scaled_attributes",

@@ -22,7 +22,7 @@ import numpy as np
 
 from .transform import Transform
 
-__all__ = ["Hull", "PosedHull", "hull_of", "hull_of_extents", "world_boxes"]
+__all__ = ["Hull", "PosedHull", "hull_of", "hull_of_extents", "hull_of_points", "world_boxes"]
 
 
 def _canonical() -> np.ndarray:
@@ -180,6 +180,13 @@ def hull_of_extents(extents: Callable[[np.ndarray], np.ndarray], inside: np.ndar
     ``extents(D)`` giving its entities' extents along the rows of ``D``
     (closed forms), ``inside`` a point inside it."""
     return _padded(_CANONICAL_BOTH, extents(_CANONICAL_BOTH), inside)
+
+
+def hull_of_points(points: np.ndarray) -> Hull:
+    """The 26-DOP of a point set (the exact hull of a polyhedron from its
+    vertices), ``inside`` their centroid."""
+    P = np.asarray(points, dtype=float)
+    return _padded(_CANONICAL_BOTH, (P @ _CANONICAL_BOTH.T).max(axis=0), P.mean(axis=0))
 
 
 def _padded(D: np.ndarray, h: np.ndarray, inside: np.ndarray) -> Hull:

@@ -26,6 +26,7 @@ from .convex import (
 from .entity import Entity, Sign
 from .errors import GeometryError
 from .hull import Hull, hull_of_extents
+from .mesh import TriangleMesh
 from .regions import Loop, Region
 from .solid import Solid
 from .surface import positive
@@ -37,6 +38,7 @@ __all__ = [
     "circle_loop",
     "cone_solid",
     "cylinder_solid",
+    "mesh_solid",
     "plate_with_holes",
     "rectangle_loop",
     "sphere_solid",
@@ -200,3 +202,10 @@ def plate_with_holes(name: str, size: Sequence[float] = (2.0, 1.0), thickness: f
         ents.append(Entity(Cylinder(r), Region(v_range=(-t, t)), name=f"{name}/wall{i}",
                            frame=Transform.from_translation([x, y, 0.0])))
     return Solid(name, ents, pose)
+
+
+def mesh_solid(name: str, vertices, triangles, pose: Transform | None = None) -> Solid:
+    """A solid of a triangle mesh (solid frame; :class:`entities.mesh.TriangleMesh`
+    cleans it): closed when the mesh is, else a surface; its entities are the
+    mesh's planar faces, built on first use."""
+    return Solid.of_mesh(name, TriangleMesh(vertices, triangles, name), pose)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from itertools import pairwise
 
 import numpy as np
@@ -11,7 +12,8 @@ import numpy as np
 from .convex import ConvexSupport, PlacedSupport
 from .entity import Entity
 from .errors import GeometryError
-from .hull import Hull, PosedHull, hull_of
+from .hull import Hull, PosedHull, hull_of, hull_of_points
+from .mesh import TriangleMesh
 from .tessellate import tessellate_solid
 from .transform import Transform
 
@@ -50,6 +52,30 @@ def _parts(name: str, entities: tuple[Entity, ...], shells: Sequence[int] | None
     return _Parts(entities, shell_tuple, tuple(counts), {k: tuple(v) for k, v in holes.items()})
 
 
+def _mesh_faces(name: str, mesh: TriangleMesh) -> Solid:
+    """The solid of a mesh's planar faces (what a mesh solid builds)."""
+    return Solid(name, mesh.entities(name), closed=mesh.closed)
+
+
+def _eager_union(cls, name: str, parts: Sequence[tuple[Solid, Transform]],
+                 pose: Transform | None = None) -> Solid:
+    """:meth:`Solid.union` with every part's entities placed now."""
+    entities: list[Entity] = []
+    counts: list[int] = []
+    for part, frame in parts:
+        placed: dict[int, Entity] = {}
+        for e in sorted(part.entities, key=lambda e: e.is_negative):  # hosts first
+            placed[id(e)] = e.placed(frame, placed.get(id(e.host)))
+        entities.extend(placed[id(e)] for e in part.entities)
+        counts.extend(part._parts().counts)
+    convex = None
+    if len(parts) == 1 and parts[0][0].convex is not None:
+        frame = parts[0][1]
+        convex = PlacedSupport(parts[0][0].convex, frame.matrix3, frame.translation)
+    return cls(name, entities, pose, closed=all(p.closed for p, _ in parts),
+               convex=convex, shells=counts)
+
+
 class Solid:
     """A rigid body enveloped by positive entities and their negative ones.
 
@@ -82,23 +108,58 @@ class Solid:
         self.pose = Transform.identity() if pose is None else pose
         self.closed = bool(closed)
         # shared by every posed copy (entities, hull), and this copy's pose only
-        self._cache: dict = {"parts": _parts(name, tuple(entities), shells)}
+        parts = _parts(name, tuple(entities), shells)
+        self._cache: dict = {"parts": parts, "meshes": (None,) * len(parts.counts)}
         self._at_pose: dict = {}
 
     @classmethod
-    def deferred(cls, name: str, build: Callable[[], Solid], convex: ConvexSupport, hull: Hull,
-                 pose: Transform | None = None) -> Solid:
-        """A closed convex primitive whose entities ``build()`` makes (a solid
-        of them in the same frame) when they are first used, given its
-        ``hull`` (that of those entities): the hull, boxes and GJK need no
-        entities, so a scene of many primitives builds them only for the
-        pairs its bounds cannot separate."""
+    def deferred(cls, name: str, build: Callable[[], Solid], convex: ConvexSupport | None,
+                 hull: Hull, pose: Transform | None = None, closed: bool = True,
+                 meshes: tuple[TriangleMesh | None, ...] = (None,)) -> Solid:
+        """A solid whose entities ``build()`` makes (a solid of them in the
+        same frame) when they are first used, given its ``hull`` (that of
+        those entities) and the mesh of each shell: the hull, boxes, GJK and
+        the mesh algorithms need no entities, so a scene of many primitives
+        or of large meshes builds them only where generic code asks."""
         solid = object.__new__(cls)
-        solid.name, solid.convex, solid.closed = name, convex, True
+        solid.name, solid.convex, solid.closed = name, convex, bool(closed)
         solid.pose = Transform.identity() if pose is None else pose
-        solid._cache = {"build": build, "hull": hull}
+        solid._cache = {"build": build, "hull": hull, "meshes": tuple(meshes)}
         solid._at_pose = {}
         return solid
+
+    @classmethod
+    def of_mesh(cls, name: str, mesh: TriangleMesh, pose: Transform | None = None) -> Solid:
+        """The solid of one triangle mesh (solid frame): closed when the mesh
+        is, its entities the mesh's planar faces (built on first use)."""
+        return cls.deferred(name, partial(_mesh_faces, name, mesh), None,
+                            hull_of_points(mesh.vertices), pose, mesh.closed, (mesh,))
+
+    @property
+    def meshes(self) -> tuple[TriangleMesh | None, ...]:
+        """The triangle mesh each shell is made of (solid frame), None for a
+        shell of analytic entities (known without building entities)."""
+        return self._cache["meshes"]
+
+    @property
+    def mesh_only(self) -> bool:
+        """Whether every shell is a triangle mesh."""
+        return all(m is not None for m in self.meshes)
+
+    @property
+    def analytic_positives(self) -> tuple[Entity, ...]:
+        """The positive entities of the shells that are not meshes (none,
+        and nothing built, for a mesh-only solid)."""
+        if self.mesh_only:
+            return ()
+        return tuple(e for shell, m in zip(self.shells, self.meshes, strict=True) if m is None
+                     for e in shell)
+
+    def _mesh_box(self, meshes, pose: Transform) -> tuple[np.ndarray, np.ndarray]:
+        """The exact world box of some of the solid's meshes (their convex
+        hulls' vertices) at a pose."""
+        P = pose.apply(np.vstack([m.support_points for m in meshes]))
+        return P.min(axis=0), P.max(axis=0)
 
     def _parts(self) -> _Parts:
         parts = self._cache.get("parts")
@@ -125,28 +186,26 @@ class Solid:
         every part is; a single convex part keeps its support mapping."""
         if not parts:
             raise GeometryError(f"solid {name!r} has no shapes", "entities")
-        entities: list[Entity] = []
-        counts: list[int] = []
-        for part, frame in parts:
-            placed: dict[int, Entity] = {}
-            for e in sorted(part.entities, key=lambda e: e.is_negative):  # hosts first
-                placed[id(e)] = e.placed(frame, placed.get(id(e.host)))
-            entities.extend(placed[id(e)] for e in part.entities)
-            counts.extend(part._parts().counts)
-        convex = None
-        if len(parts) == 1 and parts[0][0].convex is not None:
-            frame = parts[0][1]
-            convex = PlacedSupport(parts[0][0].convex, frame.matrix3, frame.translation)
-        return cls(name, entities, pose, closed=all(p.closed for p, _ in parts),
-                   convex=convex, shells=counts)
+        meshes = tuple(None if m is None else m.placed(frame)
+                       for part, frame in parts for m in part.meshes)
+        if all(m is not None for m in meshes):
+            # meshes only: the faces are built on first use, as for one mesh
+            return cls.deferred(name, partial(_eager_union, cls, name, parts), None,
+                                hull_of_points(np.vstack([m.vertices for m in meshes])), pose,
+                                all(p.closed for p, _ in parts), meshes)
+        solid = _eager_union(cls, name, parts, pose)
+        solid._cache["meshes"] = meshes
+        return solid
 
     def shell_bounds(self, shell: int, pose: Transform | None = None
                      ) -> tuple[np.ndarray, np.ndarray]:
         """World axis-aligned box of one shell's entities (the solid's box
         when it has one shell)."""
+        pose = self.pose if pose is None else pose
+        if self.meshes[shell] is not None:
+            return self._mesh_box([self.meshes[shell]], pose)
         if len(self.shells) == 1:
             return self.bounds(pose)
-        pose = self.pose if pose is None else pose
         boxes = [e.bounds(pose) for e in self.shells[shell]]
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
@@ -155,7 +214,13 @@ class Solid:
         """A k-DOP containing the positive entities, in the solid frame (built
         once for the solid and all its posed copies)."""
         if "hull" not in self._cache:
-            self._cache["hull"] = hull_of(self.positives)
+            meshes = [m for m in self.meshes if m is not None]
+            hull = hull_of(self.analytic_positives) if len(meshes) < len(self.meshes) else None
+            if meshes:   # the mesh shells' 26-DOP, widened to the analytic shells'
+                points = [m.support_points for m in meshes] + ([] if hull is None else
+                                                               [hull.vertices])
+                hull = hull_of_points(np.vstack(points))
+            self._cache["hull"] = hull
         return self._cache["hull"]
 
     @property
@@ -212,7 +277,10 @@ class Solid:
             if cvx.symmetric:
                 return 2.0 * pose.apply(cvx.centre) - hi, hi
             return t - cvx.extents(-R), hi
-        boxes = [e.bounds(pose) for e in self.positives]
+        meshes = [m for m in self.meshes if m is not None]
+        boxes = [e.bounds(pose) for e in self.analytic_positives]
+        if meshes:
+            boxes.append(self._mesh_box(meshes, pose))
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
     def tessellate(self, tolerance: float, pose: Transform | None = None):
@@ -221,5 +289,8 @@ class Solid:
         return tessellate_solid(self, tolerance, pose)
 
     def __repr__(self) -> str:
+        if self.mesh_only:
+            n = sum(len(m.triangles) for m in self.meshes)
+            return f"Solid({self.name!r}, a mesh of {n:,} triangles)"
         return (f"Solid({self.name!r}, {len(self.positives)} positive, "
                 f"{len(self.negatives)} negative entities)")

@@ -402,12 +402,17 @@ def tessellate_solid(solid, tolerance: float, pose: Transform | None = None) -> 
     watertight, oriented outward. Check ``mesh.is_watertight``: it is True
     exactly when the entities close up. The shells of a union
     (:meth:`entities.Solid.union`) are meshed each on its own and
-    concatenated (they may overlap).
+    concatenated (they may overlap); a triangle-mesh shell
+    (:mod:`entities.mesh`) is its own mesh, whatever the tolerance.
     """
     pose = solid.pose if pose is None else pose
     meshes = []
-    for shell in solid.shells:  # a union's shells are stitched each on its own
-        parts = [tessellate_entity(e, tolerance, solid.holes(e), pose) for e in shell]
+    for k, own in enumerate(solid.meshes):  # a union's shells are stitched each on its own
+        if own is not None:   # a mesh shell is its own mesh at every tolerance
+            meshes.append(trimesh.Trimesh(pose.apply(own.vertices), own.triangles,
+                                          process=False))
+            continue
+        parts = [tessellate_entity(e, tolerance, solid.holes(e), pose) for e in solid.shells[k]]
         verts, faces = _stitch([p.vertices for p in parts], [p.faces for p in parts], tolerance)
         mesh = trimesh.Trimesh(verts, faces, process=False)
         if mesh.is_watertight:
