@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 __all__ = ["BoxSupport", "CapsuleSupport", "ConeSupport", "ConvexSupport", "CylinderSupport",
-           "PlacedSupport", "SphereSupport"]
+           "PlacedSupport", "SphereSupport", "VertexSupport"]
 
 
 class ConvexSupport:
@@ -113,6 +113,22 @@ class CapsuleSupport(ConvexSupport):
 
     def extents(self, D):
         return self.radius * np.linalg.norm(D, axis=1) + self.half * np.abs(D @ self.axis)
+
+
+class VertexSupport(ConvexSupport):
+    """A convex polytope given by its vertices ``(n, 3)`` (a convex mesh)."""
+
+    symmetric = False
+
+    def __init__(self, points):
+        self.points = np.asarray(points, dtype=float)
+        self.centre = self.points.mean(axis=0)
+
+    def support(self, d):
+        return self.points[int(np.argmax(self.points @ d))]
+
+    def extents(self, D):
+        return (self.points @ np.asarray(D, dtype=float).T).max(axis=0)
 
 
 class PlacedSupport(ConvexSupport):

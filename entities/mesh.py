@@ -219,20 +219,36 @@ class TriangleMesh:
         """The largest edge of the mesh's box."""
         return float(np.max(self.vertices.max(axis=0) - self.vertices.min(axis=0)))
 
-    @cached_property
+    @property
     def support_points(self) -> np.ndarray:
         """The vertices of the mesh's convex hull (where every extent of the
         mesh is attained), or all vertices when the mesh is flat."""
+        return self._convex_hull[0]
+
+    @property
+    def convex(self) -> bool:
+        """A closed mesh that is its own convex hull: their volumes agree
+        within the geometric tolerance times the hull's area (no dent
+        deeper than the tolerance)."""
+        return self._convex_hull[1]
+
+    @cached_property
+    def _convex_hull(self) -> tuple[np.ndarray, bool]:
         try:
-            return self.vertices[ConvexHull(self.vertices).vertices]
+            hull = ConvexHull(self.vertices)
         except (QhullError, ValueError):
-            return self.vertices
+            return self.vertices, False
+        c = self.corners
+        volume = float(np.einsum("ij,ij->i", c[:, 0], np.cross(c[:, 1], c[:, 2])).sum()) / 6.0
+        dent = hull.volume - volume
+        return (self.vertices[hull.vertices],
+                self.closed and dent <= TOL.geometric * self.size * hull.area)
 
     def placed(self, frame: Transform) -> TriangleMesh:
         """The same mesh with its vertices moved by a rigid ``frame``."""
         other = object.__new__(TriangleMesh)
         other.__dict__.update({k: v for k, v in self.__dict__.items()
-                               if k not in ("corners", "normals", "bvh", "support_points")})
+                               if k not in ("corners", "normals", "bvh", "_convex_hull")})
         other.vertices = frame.apply(self.vertices)
         return other
 

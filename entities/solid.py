@@ -9,7 +9,7 @@ from itertools import pairwise
 
 import numpy as np
 
-from .convex import ConvexSupport, PlacedSupport
+from .convex import ConvexSupport, PlacedSupport, VertexSupport
 from .entity import Entity
 from .errors import GeometryError
 from .hull import Hull, PosedHull, hull_of, hull_of_points
@@ -68,12 +68,17 @@ def _eager_union(cls, name: str, parts: Sequence[tuple[Solid, Transform]],
             placed[id(e)] = e.placed(frame, placed.get(id(e.host)))
         entities.extend(placed[id(e)] for e in part.entities)
         counts.extend(part._parts().counts)
-    convex = None
-    if len(parts) == 1 and parts[0][0].convex is not None:
-        frame = parts[0][1]
-        convex = PlacedSupport(parts[0][0].convex, frame.matrix3, frame.translation)
     return cls(name, entities, pose, closed=all(p.closed for p, _ in parts),
-               convex=convex, shells=counts)
+               convex=_union_convex(parts), shells=counts)
+
+
+def _union_convex(parts: Sequence[tuple[Solid, Transform]]) -> ConvexSupport | None:
+    """A single convex part's support mapping, placed (a union of several
+    parts is not known to be convex)."""
+    if len(parts) != 1 or parts[0][0].convex is None:
+        return None
+    frame = parts[0][1]
+    return PlacedSupport(parts[0][0].convex, frame.matrix3, frame.translation)
 
 
 class Solid:
@@ -131,8 +136,10 @@ class Solid:
     @classmethod
     def of_mesh(cls, name: str, mesh: TriangleMesh, pose: Transform | None = None) -> Solid:
         """The solid of one triangle mesh (solid frame): closed when the mesh
-        is, its entities the mesh's planar faces (built on first use)."""
-        return cls.deferred(name, partial(_mesh_faces, name, mesh), None,
+        is, its entities the mesh's planar faces (built on first use), a
+        convex mesh decided by GJK on its vertices."""
+        convex = VertexSupport(mesh.support_points) if mesh.convex else None
+        return cls.deferred(name, partial(_mesh_faces, name, mesh), convex,
                             hull_of_points(mesh.vertices), pose, mesh.closed, (mesh,))
 
     @property
@@ -190,7 +197,7 @@ class Solid:
                        for part, frame in parts for m in part.meshes)
         if all(m is not None for m in meshes):
             # meshes only: the faces are built on first use, as for one mesh
-            return cls.deferred(name, partial(_eager_union, cls, name, parts), None,
+            return cls.deferred(name, partial(_eager_union, cls, name, parts), _union_convex(parts),
                                 hull_of_points(np.vstack([m.vertices for m in meshes])), pose,
                                 all(p.closed for p, _ in parts), meshes)
         solid = _eager_union(cls, name, parts, pose)

@@ -143,3 +143,18 @@ def test_a_mesh_is_its_own_tessellation():
         t = s.tessellate(tol)
         assert len(t.faces) == len(sph.faces)
         np.testing.assert_allclose(t.vertices.mean(axis=0), [1, 2, 3], atol=1e-12)
+
+
+def test_convex_meshes_carry_their_vertex_support():
+    b = mesh_solid("box", _box().vertices, _box().faces)
+    assert b.convex is not None
+    np.testing.assert_allclose(b.convex.extents(np.eye(3)), [0.5, 1.0, 1.5])
+    dent = _box().vertices.copy()
+    faces = _box().faces
+    lshape = trimesh.creation.box((2, 2, 2)).difference(
+        trimesh.creation.box((2, 2, 2), transform=trimesh.transformations.translation_matrix(
+            [1, 1, 0])))
+    assert mesh_solid("l", lshape.vertices, lshape.faces).convex is None
+    assert mesh_solid("open", dent, faces[:-1]).convex is None
+    ico = trimesh.creation.icosphere(2)
+    assert mesh_solid("ball", ico.vertices, ico.faces).convex is not None
