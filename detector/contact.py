@@ -21,6 +21,7 @@ from cadlink.entities import Solid
 
 from .closed_forms.planar_material import strict_material
 from .core import Context, PosedEntity
+from .meshes import mesh_probes, mesh_shells
 from .rays import point_in_solid
 
 __all__ = ["shares_volume"]
@@ -39,7 +40,9 @@ def shares_volume(a: Solid, b: Solid, points: np.ndarray, ctx: Context) -> bool:
     ``points (k, 3)`` share volume next to one of them.
 
     Only witnesses inside a planar face of either solid are probed (the flush
-    and face contacts; contacts between two curved surfaces are not);
+    and face contacts; contacts between two curved surfaces are not); for a
+    mesh shell, witnesses inside one of its triangles (its merged faces are
+    not built);
     False for open solids, whose inside is undefined.
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -49,7 +52,9 @@ def shares_volume(a: Solid, b: Solid, points: np.ndarray, ctx: Context) -> bool:
     depth = PROBE_DEPTH * tol
     probes = []
     for solid in (a, b):
-        for e in solid.positives:
+        for _, mesh, _ in mesh_shells(solid):
+            probes.append(mesh_probes(mesh, solid.pose, pts, tol, INTERIOR_BAND * tol, depth))
+        for e in solid.analytic_positives:
             if e.surface.kind != "plane":
                 continue
             pe = PosedEntity(e, solid.pose, solid.holes(e))

@@ -47,6 +47,7 @@ from .boundary_curves import boundary_curves
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import clearance
+from .meshes import mesh_distance, mesh_shells, tree_box, triangle_entity, triangle_name
 from .newton import closest_pair
 from .subdivision import paired_extent, split
 
@@ -426,6 +427,8 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
     if not request.witness and res.lower >= t:
         res.certified = True
         return res
+    if any(m is not None for m in (*a.meshes, *b.meshes)):
+        return _with_meshes(a, b, ctx, request, res, eps)
     convex = clearance(a, b, rel=request.rel)
     if convex is not None:
         res.lower, res.upper = max(res.lower, convex[0]), convex[1]
@@ -445,4 +448,103 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
         res.lower = lower if res.below or lower >= t else \
             min(max(lower, _bound(pairs, t, 0.0)), dist)
         res.certified = res.decided
+    return res
+
+
+# ---------------------------------------------------------------------------
+# solids with mesh shells
+# ---------------------------------------------------------------------------
+def _analytic_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEntity]]:
+    """:func:`_entity_pairs` of the solids' analytic shells only."""
+    ents_a = [(PosedEntity(e, a.pose, a.holes(e)), e.hull.posed(a.pose))
+              for e in a.analytic_positives]
+    ents_b = [(PosedEntity(e, b.pose, b.holes(e)), e.hull.posed(b.pose))
+              for e in b.analytic_positives]
+    pairs = [(h1.gap(h2), p1, p2) for p1, h1 in ents_a for p2, h2 in ents_b]
+    return sorted(pairs, key=lambda x: x[0])
+
+
+def _near_triangles(solid: Solid, mesh, offset: int, pe: PosedEntity, pad: float
+                    ) -> list[tuple[float, PosedEntity, PosedEntity]]:
+    """The mesh's triangles within ``pad`` of a posed entity's world box, as
+    planar entities paired with it, nearest hulls first."""
+    hull = pe.entity.hull.posed(pe.pose)
+    inv = solid.pose.inverse()
+    tris = tree_box(mesh.bvh, hull.lo, hull.hi, inv.matrix3, inv.translation, pad)
+    pairs = []
+    for i in tris:
+        tri = triangle_entity(mesh, int(i), triangle_name(solid.name, offset, [i])[0])
+        pairs.append((tri.hull.posed(solid.pose).gap(hull), PosedEntity(tri, solid.pose), pe))
+    return sorted(pairs, key=lambda x: x[0])
+
+
+def _mesh_entity(solid: Solid, mesh, offset: int, pe: PosedEntity, cap: float,
+                 witness: bool, eps: float):
+    """Bounds ``(lower, upper, xa, xb, names)`` on the distance of a mesh
+    shell (``solid``'s) and a posed entity: the triangles near the entity's
+    box (within ``cap``, or within a distance found first) measured as
+    planar entities by the generic machinery (``_value`` and ``_bound``)."""
+    none = (np.inf, np.full(3, np.nan), np.full(3, np.nan), None)
+    if np.isfinite(cap):
+        pairs = _near_triangles(solid, mesh, offset, pe, cap)
+        if not pairs:
+            return (cap, *none)
+    else:
+        # some triangles first (the pad grown until there are), then every
+        # triangle that can be closer than the distance they give
+        hull = pe.entity.hull.posed(pe.pose)
+        pad = max(solid.world_hull().gap(hull), 1e-12 * max(solid.size, 1e-300)) * 2.0
+        while not (pairs := _near_triangles(solid, mesh, offset, pe, pad)):
+            pad *= 4.0
+        pairs = _near_triangles(solid, mesh, offset, pe, _value(pairs)[0])
+    best = _value(pairs) if witness else none
+    target = cap if np.isfinite(cap) else best[0]
+    if witness and best[0] < target:
+        return (best[0], *best)
+    return (min(_bound(pairs, target, eps), best[0]), *best)
+
+
+def _with_meshes(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
+                 res: DistanceResult, eps: float) -> DistanceResult:
+    """:func:`free_distance` of solids of which one at least has a mesh
+    shell: mesh shells against mesh shells by the hierarchies' branch and
+    bound (:func:`detector.meshes.mesh_distance`), mesh shells against the
+    other's analytic entities on the triangles near each, analytic entities
+    as for any solids; the least bounds over all of them."""
+    t = request.threshold
+    cap = np.inf if t is None else t
+    exact = t is None
+    lower, best = np.inf, (np.inf, np.full(3, np.nan), np.full(3, np.nan), None)
+    for _, ma, oa in mesh_shells(a):
+        for _, mb, ob in mesh_shells(b):
+            md = mesh_distance(ma, a.pose, mb, b.pose, eps if exact else 0.0, t)
+            lower = min(lower, md.lower)
+            if md.upper < best[0]:
+                best = (md.upper, md.points[0], md.points[1],
+                        (triangle_name(a.name, oa, [md.ia])[0],
+                         triangle_name(b.name, ob, [md.ib])[0]))
+    for mesh_side, other, swap in ((a, b, False), (b, a, True)):
+        for _, mesh, offset in mesh_shells(mesh_side):
+            for e in other.analytic_positives:
+                pe = PosedEntity(e, other.pose, other.holes(e))
+                lo, up, xm, xe, names = _mesh_entity(mesh_side, mesh, offset, pe,
+                                                     min(cap, best[0]), request.witness,
+                                                     eps if exact else 0.0)
+                lower = min(lower, lo)
+                if up < best[0]:
+                    best = (up, xe, xm, names[::-1]) if swap else (up, xm, xe, names)
+    pairs = _analytic_pairs(a, b)
+    if pairs:
+        if request.witness:
+            v = _value(pairs)
+            if v[0] < best[0]:
+                best = v
+        target = min(cap, best[0])
+        if np.isfinite(target):
+            lower = min(lower, _bound(pairs, target, eps if exact else 0.0))
+    res.lower = max(res.lower, min(lower, best[0]), 0.0)
+    if np.isfinite(best[0]):             # attained by two material points
+        res.upper, res.points, res.entities = float(best[0]), np.vstack(best[1:3]), best[3]
+    res.certified = bool(res.upper - res.lower <= eps + ctx.tol.geometric) if exact else \
+        res.decided
     return res

@@ -250,6 +250,20 @@ def _edge_crossings(A: np.ndarray, B: np.ndarray, tol: float
     return hit, proper, x
 
 
+def _candidates(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 15 candidate closest-point pairs of triangle pairs ``(n, 15, 3)``
+    each: A's corners on B, B's corners on A, the 9 edge–edge pairs."""
+    n = len(A)
+    VA = closest_on_triangles(A.reshape(-1, 3), np.repeat(B, 3, axis=0)).reshape(n, 3, 3)
+    VB = closest_on_triangles(B.reshape(-1, 3), np.repeat(A, 3, axis=0)).reshape(n, 3, 3)
+    ia, ib = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
+    ea0, ea1 = A[:, _EDGES[ia, 0]].reshape(-1, 3), A[:, _EDGES[ia, 1]].reshape(-1, 3)
+    eb0, eb1 = B[:, _EDGES[ib, 0]].reshape(-1, 3), B[:, _EDGES[ib, 1]].reshape(-1, 3)
+    xa, xb = closest_on_segments(ea0, ea1, eb0, eb1)
+    return (np.concatenate([A, VB, xa.reshape(n, 9, 3)], axis=1),
+            np.concatenate([VA, B, xb.reshape(n, 9, 3)], axis=1))
+
+
 def triangle_distance(A: np.ndarray, B: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The exact distance of triangle pairs ``A, B (n, 3, 3)`` with the
@@ -257,25 +271,26 @@ def triangle_distance(A: np.ndarray, B: np.ndarray
     twice) when an edge of one meets the other, else the least of the 6
     vertex–face and 9 edge–edge distances."""
     A, B = np.asarray(A, float).reshape(-1, 3, 3), np.asarray(B, float).reshape(-1, 3, 3)
+    d, pa, pb, _ = _distance(A, B)
+    return d, pa, pb
+
+
+def _distance(A: np.ndarray, B: np.ndarray, tol: float = 0.0):
+    """:func:`triangle_distance`, and a contact point per pair: the mean
+    of the candidate pairs' midpoints within ``tol`` (and of the crossing
+    points), which lies inside the contact region of two flush triangles
+    rather than on its boundary."""
     n = len(A)
     if not n:
-        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
-    # vertex-face: A's corners on B, B's corners on A
-    VA = closest_on_triangles(A.reshape(-1, 3), np.repeat(B, 3, axis=0)).reshape(n, 3, 3)
-    VB = closest_on_triangles(B.reshape(-1, 3), np.repeat(A, 3, axis=0)).reshape(n, 3, 3)
-    # edge-edge: 9 pairs
-    ia, ib = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
-    ea0, ea1 = A[:, _EDGES[ia, 0]].reshape(-1, 3), A[:, _EDGES[ia, 1]].reshape(-1, 3)
-    eb0, eb1 = B[:, _EDGES[ib, 0]].reshape(-1, 3), B[:, _EDGES[ib, 1]].reshape(-1, 3)
-    xa, xb = closest_on_segments(ea0, ea1, eb0, eb1)
-    xa, xb = xa.reshape(n, 9, 3), xb.reshape(n, 9, 3)
-    cand_a = np.concatenate([A, VB, xa], axis=1)                # (n, 15, 3)
-    cand_b = np.concatenate([VA, B, xb], axis=1)
+        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
+    cand_a, cand_b = _candidates(A, B)
     d2 = _dot(cand_a - cand_b, cand_a - cand_b)
     k = np.argmin(d2, axis=1)
     rows = np.arange(n)
     pa, pb = cand_a[rows, k], cand_b[rows, k]
     d = np.sqrt(d2[rows, k])
+    w = (d2 <= tol * tol).astype(float)
+    total, count = np.einsum("nk,nkj->nj", w, 0.5 * (cand_a + cand_b)), w.sum(axis=1)
     # an edge of one crossing the other: they meet
     for X, Y in ((A, B), (B, A)):
         hit, _, x = _edge_crossings(X, Y, 0.0)
@@ -286,7 +301,11 @@ def triangle_distance(A: np.ndarray, B: np.ndarray
             d = np.where(any_hit, 0.0, d)
             pa = np.where(any_hit[:, None], p, pa)
             pb = np.where(any_hit[:, None], p, pb)
-    return d, pa, pb
+            total += np.einsum("nk,nkj->nj", hit.astype(float), x)
+            count += hit.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        contact = np.where(count[:, None] > 0, total / count[:, None], 0.5 * (pa + pb))
+    return d, pa, pb, contact
 
 
 def _plane_separated(A: np.ndarray, B: np.ndarray, pad: float) -> np.ndarray:
@@ -306,8 +325,8 @@ def triangle_contacts(A: np.ndarray, B: np.ndarray, tol: float
     """Classify triangle pairs ``A, B (n, 3, 3)`` within ``tol``: returns
     ``(colliding, crossing, points)`` — distance at most ``tol``; crossing
     properly (see the module docs: penetration beyond the tolerance); a
-    witness point per pair (a crossing point, or the middle of the closest
-    points)."""
+    witness point per pair (a crossing point, or the mean of the contact
+    points found, inside the contact of two flush triangles)."""
     A, B = np.asarray(A, float).reshape(-1, 3, 3), np.asarray(B, float).reshape(-1, 3, 3)
     n = len(A)
     colliding, crossing = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
@@ -316,9 +335,9 @@ def triangle_contacts(A: np.ndarray, B: np.ndarray, tol: float
     if not len(near):
         return colliding, crossing, points
     a, b = A[near], B[near]
-    d, pa, pb = triangle_distance(a, b)
+    d, _, _, contact = _distance(a, b, tol)
     colliding[near] = d <= tol
-    points[near] = 0.5 * (pa + pb)
+    points[near] = contact
     for X, Y in ((a, b), (b, a)):
         _, proper, x = _edge_crossings(X, Y, tol)
         hit = proper.any(axis=1)
@@ -393,15 +412,15 @@ def triangle_entity(mesh: TriangleMesh, index: int, name: str) -> Entity:
 
 
 def mesh_probes(mesh: TriangleMesh, pose: Transform, points: np.ndarray, tol: float,
-                band: float, depth: float, most: int = 64) -> list[np.ndarray]:
+                band: float, depth: float, most: int = 64) -> np.ndarray:
     """Probe points for shared volume at contact witnesses (see
     :mod:`detector.contact`): each world point within ``2 tol`` of a
     triangle's plane and more than ``band`` inside the triangle is moved
     ``depth`` along the triangle's normal, both ways (at most ``most``
-    points looked at)."""
+    points looked at); ``(k, 3)``."""
     pts = np.asarray(points, float).reshape(-1, 3)[:most]
     if not len(pts):
-        return []
+        return np.zeros((0, 3))
     local = pose.inverse().apply(pts)
     R = pose.matrix3
     out = []
@@ -421,7 +440,7 @@ def mesh_probes(mesh: TriangleMesh, pose: Transform, points: np.ndarray, tol: fl
             w = n[ok] @ R.T
             q = pose.apply(p[None])[0]
             out += [q + depth * w, q - depth * w]
-    return out
+    return np.vstack(out) if out else np.zeros((0, 3))
 
 
 @dataclass

@@ -13,6 +13,7 @@ from cadlink.entities import Solid, Transform
 
 from .core import Context, PosedEntity
 from .curve_surface import Segment, curve_surface_hits
+from .meshes import points_in_mesh
 
 __all__ = ["point_in_solid", "ray_crossings"]
 
@@ -68,6 +69,8 @@ def point_in_solid(point, solid: Solid, ctx: Context, pose: Transform | None = N
     The parity of the first ray whose crossings are all clean (not grazing an
     edge) decides; the majority of three rays otherwise. A union of shells
     (a rigid body of several shapes) holds the point when any shell does.
+    A shell made of a triangle mesh is decided by its winding number
+    (:func:`detector.meshes.points_in_mesh`) instead.
     """
     pose = solid.pose if pose is None else pose
     p = np.asarray(point, dtype=float)
@@ -79,6 +82,10 @@ def _in_shell(p: np.ndarray, solid: Solid, shell: int, pose: Transform, ctx: Con
     lo, hi = solid.shell_bounds(shell, pose)
     if np.any(p < lo - ctx.tol.geometric) or np.any(p > hi + ctx.tol.geometric):
         return False
+    mesh = solid.meshes[shell]
+    if mesh is not None:
+        # a mesh shell: its winding number (no ray can graze an edge)
+        return bool(points_in_mesh(pose.inverse().apply(p[None]), mesh)[0])
     length = 2.0 * float(np.linalg.norm(hi - lo)) + float(np.linalg.norm(p - 0.5 * (lo + hi)))
     votes = []
     for d in _RAYS:
