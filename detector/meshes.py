@@ -41,15 +41,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+try:
+    import numba
+except ImportError:                     # pragma: no cover - numpy traversal instead
+    numba = None
+
 from cadlink.entities import Entity, Loop, Plane, Region, Transform
 
 if TYPE_CHECKING:
     from cadlink.entities import Bvh, TriangleMesh
 
 __all__ = ["MeshDistance", "MeshHits", "closest_on_segments", "closest_on_triangles",
-           "mesh_distance", "mesh_probes", "mesh_shells", "mesh_verdict", "points_in_mesh",
-           "relative_pose", "self_intersections", "tree_box", "tree_pairs", "triangle_contacts",
-           "triangle_distance", "triangle_entity", "triangle_name"]
+           "mesh_candidates", "mesh_contacts", "mesh_distance", "mesh_probes", "mesh_shells",
+           "mesh_verdict", "points_in_mesh", "relative_pose", "self_intersections", "tree_box",
+           "tree_pairs", "triangle_contacts", "triangle_distance", "triangle_entity",
+           "triangle_name"]
 
 #: Half-size of an empty (padding) node: it overlaps nothing and is never near.
 _EMPTY = -1e150
@@ -113,6 +119,12 @@ def tree_pairs(a: Bvh, b: Bvh, R: np.ndarray, t: np.ndarray,
     boxes are within ``pad`` of each other, b's frame placed in a's by
     ``x_a = R x_b + t``: every pair of triangles closer than ``pad`` is
     among them (the box test is conservative)."""
+    return _tree_pairs_numpy(a, b, R, t, pad)
+
+
+def _tree_pairs_numpy(a: Bvh, b: Bvh, R: np.ndarray, t: np.ndarray,
+                      pad: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tree_pairs` level by level over arrays of node pairs."""
     (ca, ha), (cb, hb) = _nodes(a), _nodes(b)
     R, t = np.asarray(R, float), np.asarray(t, float)
     Ra = np.abs(R)
@@ -126,6 +138,390 @@ def tree_pairs(a: Bvh, b: Bvh, R: np.ndarray, t: np.ndarray,
             break
         NA, NB, la, lb = _split(NA, NB, la, lb, a.depth, b.depth)
     return _leaf_pairs(a, b, NA, NB)
+
+
+_FLAT: dict[int, tuple] = {}
+
+
+def _flat(mesh: TriangleMesh) -> tuple:
+    """The hierarchy of a mesh flattened for the compiled traversal:
+    node centres and half-sizes of every level in one array with the
+    levels' offsets, the leaves' triangles ``(leaves, leaf)``, the corners
+    and the triangles' planes (computed once per mesh)."""
+    key = id(mesh)
+    if key not in _FLAT:
+        bvh = mesh.bvh
+        cs, hs = _nodes(bvh)
+        off = np.cumsum([0] + [len(c) for c in cs]).astype(np.int64)
+        leaves = bvh.leaf_triangles(np.arange(len(bvh.lo[-1])))
+        n = mesh.normals
+        _FLAT[key] = (np.ascontiguousarray(np.vstack(cs)), np.ascontiguousarray(np.vstack(hs)),
+                      off, bvh.depth, np.ascontiguousarray(leaves),
+                      np.ascontiguousarray(mesh.corners), np.ascontiguousarray(n),
+                      np.ascontiguousarray(_dot(n, mesh.corners[:, 0])))
+        weakref.finalize(mesh, _FLAT.pop, key, None)
+    return _FLAT[key]
+
+
+def _near_pairs_kernel(ca, ha, offa, da, leaves_a, Ca, Na, Da,
+                       cb, hb, offb, db, leaves_b, Cb, Nb, Db, R, t, pad, cap):
+    """Depth-first traversal of two flattened hierarchies (see
+    :func:`mesh_candidates`); returns ``(ia, ib, count)``, ``count > cap``
+    when the output arrays were too small."""
+    Ra = np.abs(R) + 1e-12          # parallel axes: no zero cross products
+    stack = np.empty((8 * (da + db + 2), 4), dtype=np.int64)
+    stack[0, 0] = 0
+    stack[0, 1] = 0
+    stack[0, 2] = 0
+    stack[0, 3] = 0
+    sp = 1
+    out_a = np.empty(cap, dtype=np.int64)
+    out_b = np.empty(cap, dtype=np.int64)
+    count = 0
+    q = np.empty((3, 3))
+    d = np.empty(3)
+    while sp > 0:
+        sp -= 1
+        i, la, j, lb = stack[sp, 0], stack[sp, 1], stack[sp, 2], stack[sp, 3]
+        na, nb = offa[la] + i, offb[lb] + j
+        apart = False
+        for k in range(3):
+            d[k] = R[k, 0] * cb[nb, 0] + R[k, 1] * cb[nb, 1] + R[k, 2] * cb[nb, 2] + t[k] \
+                - ca[na, k]
+            ext = ha[na, k] + Ra[k, 0] * hb[nb, 0] + Ra[k, 1] * hb[nb, 1] + Ra[k, 2] * hb[nb, 2]
+            if abs(d[k]) - ext > pad:
+                apart = True
+                break
+        if not apart:
+            for k in range(3):
+                e = R[0, k] * d[0] + R[1, k] * d[1] + R[2, k] * d[2]
+                ext = hb[nb, k] + Ra[0, k] * ha[na, 0] + Ra[1, k] * ha[na, 1] \
+                    + Ra[2, k] * ha[na, 2]
+                if abs(e) - ext > pad:
+                    apart = True
+                    break
+        if not apart:
+            # the 9 edge-edge axes a_k x b_m (pad not divided by |a_k x b_m| <= 1:
+            # conservative)
+            for k in range(3):
+                k1, k2 = (k + 1) % 3, (k + 2) % 3
+                for m in range(3):
+                    m1, m2 = (m + 1) % 3, (m + 2) % 3
+                    ra = ha[na, k1] * Ra[k2, m] + ha[na, k2] * Ra[k1, m]
+                    rb = hb[nb, m1] * Ra[k, m2] + hb[nb, m2] * Ra[k, m1]
+                    if abs(d[k2] * R[k1, m] - d[k1] * R[k2, m]) - ra - rb > pad:
+                        apart = True
+                        break
+                if apart:
+                    break
+        if apart:
+            continue
+        if la < da and lb < db:
+            for u in range(2):
+                for v in range(2):
+                    stack[sp, 0] = 2 * i + u
+                    stack[sp, 1] = la + 1
+                    stack[sp, 2] = 2 * j + v
+                    stack[sp, 3] = lb + 1
+                    sp += 1
+            continue
+        if la < da:
+            for u in range(2):
+                stack[sp, 0] = 2 * i + u
+                stack[sp, 1] = la + 1
+                stack[sp, 2] = j
+                stack[sp, 3] = lb
+                sp += 1
+            continue
+        if lb < db:
+            for v in range(2):
+                stack[sp, 0] = i
+                stack[sp, 1] = la
+                stack[sp, 2] = 2 * j + v
+                stack[sp, 3] = lb + 1
+                sp += 1
+            continue
+        # a leaf pair: every triangle pair not separated by a plane or a box
+        for x in range(leaves_a.shape[1]):
+            ta = leaves_a[i, x]
+            if ta < 0:
+                continue
+            for y in range(leaves_b.shape[1]):
+                tb = leaves_b[j, y]
+                if tb < 0:
+                    continue
+                for v in range(3):
+                    for k in range(3):
+                        q[v, k] = R[k, 0] * Cb[tb, v, 0] + R[k, 1] * Cb[tb, v, 1] \
+                            + R[k, 2] * Cb[tb, v, 2] + t[k]
+                # boxes in a's frame
+                sep = False
+                for k in range(3):
+                    qlo = min(q[0, k], q[1, k], q[2, k])
+                    qhi = max(q[0, k], q[1, k], q[2, k])
+                    alo = min(Ca[ta, 0, k], Ca[ta, 1, k], Ca[ta, 2, k])
+                    ahi = max(Ca[ta, 0, k], Ca[ta, 1, k], Ca[ta, 2, k])
+                    if qlo > ahi + pad or alo > qhi + pad:
+                        sep = True
+                        break
+                if sep:
+                    continue
+                # b's corners against a's plane
+                above = 0
+                below = 0
+                for v in range(3):
+                    h = Na[ta, 0] * q[v, 0] + Na[ta, 1] * q[v, 1] + Na[ta, 2] * q[v, 2] - Da[ta]
+                    if h > pad:
+                        above += 1
+                    elif h < -pad:
+                        below += 1
+                if above == 3 or below == 3:
+                    continue
+                # a's corners against b's plane (b's normal turned into a's frame)
+                n0 = R[0, 0] * Nb[tb, 0] + R[0, 1] * Nb[tb, 1] + R[0, 2] * Nb[tb, 2]
+                n1 = R[1, 0] * Nb[tb, 0] + R[1, 1] * Nb[tb, 1] + R[1, 2] * Nb[tb, 2]
+                n2 = R[2, 0] * Nb[tb, 0] + R[2, 1] * Nb[tb, 1] + R[2, 2] * Nb[tb, 2]
+                off = n0 * q[0, 0] + n1 * q[0, 1] + n2 * q[0, 2]
+                above = 0
+                below = 0
+                for v in range(3):
+                    h = n0 * Ca[ta, v, 0] + n1 * Ca[ta, v, 1] + n2 * Ca[ta, v, 2] - off
+                    if h > pad:
+                        above += 1
+                    elif h < -pad:
+                        below += 1
+                if above == 3 or below == 3:
+                    continue
+                if count < cap:
+                    out_a[count] = ta
+                    out_b[count] = tb
+                count += 1
+    return out_a, out_b, count
+
+
+if numba is not None:
+    _near_pairs_kernel = numba.njit(cache=True, nogil=True)(_near_pairs_kernel)
+
+
+def _closest_point_triangle(p, a, b, c, out):
+    """Scalar :func:`closest_on_triangles` (compiled): the closest point of
+    triangle ``a b c`` to ``p`` into ``out``."""
+    ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    ac0, ac1, ac2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    ap0, ap1, ap2 = p[0] - a[0], p[1] - a[1], p[2] - a[2]
+    d1 = ab0 * ap0 + ab1 * ap1 + ab2 * ap2
+    d2 = ac0 * ap0 + ac1 * ap1 + ac2 * ap2
+    if d1 <= 0 and d2 <= 0:
+        out[:] = a
+        return
+    bp0, bp1, bp2 = p[0] - b[0], p[1] - b[1], p[2] - b[2]
+    d3 = ab0 * bp0 + ab1 * bp1 + ab2 * bp2
+    d4 = ac0 * bp0 + ac1 * bp1 + ac2 * bp2
+    if d3 >= 0 and d4 <= d3:
+        out[:] = b
+        return
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0 and d1 >= 0 and d3 <= 0:
+        v = d1 / (d1 - d3)
+        out[0], out[1], out[2] = a[0] + v * ab0, a[1] + v * ab1, a[2] + v * ab2
+        return
+    cp0, cp1, cp2 = p[0] - c[0], p[1] - c[1], p[2] - c[2]
+    d5 = ab0 * cp0 + ab1 * cp1 + ab2 * cp2
+    d6 = ac0 * cp0 + ac1 * cp1 + ac2 * cp2
+    if d6 >= 0 and d5 <= d6:
+        out[:] = c
+        return
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0 and d2 >= 0 and d6 <= 0:
+        w = d2 / (d2 - d6)
+        out[0], out[1], out[2] = a[0] + w * ac0, a[1] + w * ac1, a[2] + w * ac2
+        return
+    va = d3 * d6 - d5 * d4
+    if va <= 0 and d4 - d3 >= 0 and d5 - d6 >= 0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        for k in range(3):
+            out[k] = b[k] + w * (c[k] - b[k])
+        return
+    s = 1.0 / (va + vb + vc)
+    v, w = vb * s, vc * s
+    out[0], out[1], out[2] = a[0] + ab0 * v + ac0 * w, a[1] + ab1 * v + ac1 * w, \
+        a[2] + ab2 * v + ac2 * w
+
+
+def _segments(p1, q1, p2, q2, x1, x2):
+    """Scalar :func:`closest_on_segments` (compiled) into ``x1, x2``."""
+    a = e = f = c = b = 0.0
+    for k in range(3):
+        d1, d2, r = q1[k] - p1[k], q2[k] - p2[k], p1[k] - p2[k]
+        a += d1 * d1
+        e += d2 * d2
+        f += d2 * r
+        c += d1 * r
+        b += d1 * d2
+    denom = a * e - b * b
+    s = 0.0
+    if denom > 1e-14 * a * e:
+        s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+    tt = (b * s + f) / e
+    if tt < 0:
+        tt, s = 0.0, min(max(-c / a, 0.0), 1.0)
+    elif tt > 1:
+        tt, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
+    for k in range(3):
+        x1[k] = p1[k] + s * (q1[k] - p1[k])
+        x2[k] = p2[k] + tt * (q2[k] - p2[k])
+
+
+def _crossings(X, Y, tol, acc, first):
+    """Scalar :func:`_edge_crossings` of X's edges through Y (compiled):
+    adds the crossing points to ``acc[0:3]`` and their count to ``acc[3]``;
+    the first proper crossing into ``first`` (``first[3] = 1``)."""
+    u0, u1, u2 = Y[1, 0] - Y[0, 0], Y[1, 1] - Y[0, 1], Y[1, 2] - Y[0, 2]
+    v0, v1, v2 = Y[2, 0] - Y[0, 0], Y[2, 1] - Y[0, 1], Y[2, 2] - Y[0, 2]
+    n0, n1, n2 = u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
+    area2 = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    n0, n1, n2 = n0 / area2, n1 / area2, n2 / area2
+    h = np.empty(3)
+    for v in range(3):
+        h[v] = (X[v, 0] - Y[0, 0]) * n0 + (X[v, 1] - Y[0, 1]) * n1 + (X[v, 2] - Y[0, 2]) * n2
+    x = np.empty(3)
+    for k in range(3):
+        i, j = k, (k + 1) % 3
+        sp, sq = h[i], h[j]
+        if sp == sq or not ((sp <= 0 <= sq) or (sq <= 0 <= sp)):
+            continue
+        lam = sp / (sp - sq)
+        for m in range(3):
+            x[m] = X[i, m] + lam * (X[j, m] - X[i, m])
+        margin = np.inf
+        for m in range(3):
+            e0, e1, e2 = (Y[(m + 1) % 3, 0] - Y[m, 0], Y[(m + 1) % 3, 1] - Y[m, 1],
+                          Y[(m + 1) % 3, 2] - Y[m, 2])
+            w0, w1, w2 = n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0
+            wn = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            g = ((x[0] - Y[m, 0]) * w0 + (x[1] - Y[m, 1]) * w1 + (x[2] - Y[m, 2]) * w2) / wn
+            margin = min(margin, g)
+        if margin >= -1e-12 * np.sqrt(area2):
+            acc[0] += x[0]
+            acc[1] += x[1]
+            acc[2] += x[2]
+            acc[3] += 1.0
+            if first[3] == 0 and min(-min(sp, sq), max(sp, sq)) > tol and margin > tol:
+                first[0], first[1], first[2], first[3] = x[0], x[1], x[2], 1.0
+
+
+def _contacts_kernel(ia, ib, Ca, Cb, R, t, tol):
+    """Scalar :func:`triangle_contacts` over candidate pairs (compiled): b's
+    triangles placed in a's frame by ``R, t``; points in a's frame."""
+    n = len(ia)
+    colliding = np.zeros(n, dtype=np.bool_)
+    crossing = np.zeros(n, dtype=np.bool_)
+    points = np.empty((n, 3))
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    y = np.empty(3)
+    z = np.empty(3)
+    acc = np.empty(4)
+    first = np.empty(4)
+    tol2 = tol * tol
+    for r in range(n):
+        for v in range(3):
+            for k in range(3):
+                A[v, k] = Ca[ia[r], v, k]
+                B[v, k] = R[k, 0] * Cb[ib[r], v, 0] + R[k, 1] * Cb[ib[r], v, 1] \
+                    + R[k, 2] * Cb[ib[r], v, 2] + t[k]
+        acc[:] = 0.0
+        first[:] = 0.0
+        best = np.inf
+        mid0 = mid1 = mid2 = 0.0
+        for side in range(2):
+            X, Y = (A, B) if side == 0 else (B, A)
+            for v in range(3):
+                _closest_point_triangle(X[v], Y[0], Y[1], Y[2], y)
+                d2 = (X[v, 0] - y[0]) ** 2 + (X[v, 1] - y[1]) ** 2 + (X[v, 2] - y[2]) ** 2
+                if d2 < best:
+                    best = d2
+                    mid0, mid1, mid2 = (0.5 * (X[v, 0] + y[0]), 0.5 * (X[v, 1] + y[1]),
+                                        0.5 * (X[v, 2] + y[2]))
+                if d2 <= tol2:
+                    acc[0] += 0.5 * (X[v, 0] + y[0])
+                    acc[1] += 0.5 * (X[v, 1] + y[1])
+                    acc[2] += 0.5 * (X[v, 2] + y[2])
+                    acc[3] += 1.0
+        for i in range(3):
+            for j in range(3):
+                _segments(A[i], A[(i + 1) % 3], B[j], B[(j + 1) % 3], y, z)
+                d2 = (y[0] - z[0]) ** 2 + (y[1] - z[1]) ** 2 + (y[2] - z[2]) ** 2
+                if d2 < best:
+                    best = d2
+                    mid0, mid1, mid2 = 0.5 * (y[0] + z[0]), 0.5 * (y[1] + z[1]), \
+                        0.5 * (y[2] + z[2])
+                if d2 <= tol2:
+                    acc[0] += 0.5 * (y[0] + z[0])
+                    acc[1] += 0.5 * (y[1] + z[1])
+                    acc[2] += 0.5 * (y[2] + z[2])
+                    acc[3] += 1.0
+        before = acc[3]
+        _crossings(A, B, tol, acc, first)
+        _crossings(B, A, tol, acc, first)
+        meet = acc[3] > before
+        colliding[r] = meet or best <= tol2
+        crossing[r] = first[3] > 0
+        if crossing[r]:
+            points[r, 0], points[r, 1], points[r, 2] = first[0], first[1], first[2]
+        elif acc[3] > 0:
+            points[r, 0], points[r, 1], points[r, 2] = acc[0] / acc[3], acc[1] / acc[3], \
+                acc[2] / acc[3]
+        else:
+            points[r, 0], points[r, 1], points[r, 2] = mid0, mid1, mid2
+    return colliding, crossing, points
+
+
+if numba is not None:
+    _closest_point_triangle = numba.njit(cache=True, nogil=True)(_closest_point_triangle)
+    _segments = numba.njit(cache=True, nogil=True)(_segments)
+    _crossings = numba.njit(cache=True, nogil=True)(_crossings)
+    _contacts_kernel = numba.njit(cache=True, nogil=True)(_contacts_kernel)
+
+
+def mesh_contacts(ma: TriangleMesh, mb: TriangleMesh, ia: np.ndarray, ib: np.ndarray,
+                  R: np.ndarray, t: np.ndarray, tol: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`triangle_contacts` of the triangle pairs ``(ia, ib)`` of two
+    meshes, b placed in a's frame by ``R, t`` (points in a's frame):
+    compiled when numba is installed, else batched numpy."""
+    if numba is None or not len(ia):
+        return triangle_contacts(ma.corners[ia], mb.corners[ib] @ R.T + t, tol)
+    return _contacts_kernel(np.ascontiguousarray(ia, dtype=np.int64),
+                            np.ascontiguousarray(ib, dtype=np.int64), _flat(ma)[5],
+                            _flat(mb)[5], np.ascontiguousarray(R, dtype=float),
+                            np.ascontiguousarray(t, dtype=float), float(tol))
+
+
+def mesh_candidates(ma: TriangleMesh, mb: TriangleMesh, R: np.ndarray, t: np.ndarray,
+                    pad: float) -> tuple[np.ndarray, np.ndarray]:
+    """The triangle pairs of two meshes (b placed in a's frame by ``R, t``)
+    that can be within ``pad``: the pairs of :func:`tree_pairs` whose
+    triangles' boxes (in a's frame) and planes do not separate them by more
+    than ``pad``. Compiled by numba when it is installed (a depth-first
+    traversal, one pass), else numpy level by level."""
+    R = np.ascontiguousarray(R, dtype=float)
+    t = np.ascontiguousarray(t, dtype=float)
+    if numba is None:
+        ia, ib = tree_pairs(ma.bvh, mb.bvh, R, t, pad)
+        B = mb.corners[ib] @ R.T + t
+        A = ma.corners[ia]
+        keep = ~_plane_separated(A, B, pad) & np.all(
+            (A.min(axis=1) <= B.max(axis=1) + pad) & (B.min(axis=1) <= A.max(axis=1) + pad),
+            axis=1)
+        return ia[keep], ib[keep]
+    fa, fb = _flat(ma), _flat(mb)
+    cap = 4096
+    while True:
+        ia, ib, count = _near_pairs_kernel(*fa, *fb, R, t, float(pad), cap)
+        if count <= cap:
+            return ia[:count], ib[:count]
+        cap = count
 
 
 def _leaf_pairs(a: Bvh, b: Bvh, NA: np.ndarray, NB: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -473,12 +869,11 @@ def mesh_verdict(ma: TriangleMesh, pose_a: Transform, mb: TriangleMesh, pose_b: 
     :func:`triangle_contacts`. With ``first_only`` a proper crossing found
     is returned alone (the verdict needs no more)."""
     R, t = relative_pose(pose_a, pose_b)
-    ia, ib = tree_pairs(ma.bvh, mb.bvh, R, t, tol)
+    ia, ib = mesh_candidates(ma, mb, R, t, tol)
     out = []
     for s in range(0, len(ia), _BATCH):
         ja, jb = ia[s:s + _BATCH], ib[s:s + _BATCH]
-        B = mb.corners[jb] @ R.T + t
-        col, cross, pts = triangle_contacts(ma.corners[ja], B, tol)
+        col, cross, pts = mesh_contacts(ma, mb, ja, jb, R, t, tol)
         if first_only and cross.any():
             k = int(np.argmax(cross))
             return MeshHits(ja[k:k + 1], jb[k:k + 1], cross[k:k + 1],

@@ -99,8 +99,10 @@ def _verdict(a: Solid, b: Solid, ctx: Context, first_only: bool,
     hull_a, hull_b = a.world_hull(), b.world_hull()
     if hull_a.separated(hull_b, pad + margin):
         return CollisionResult(a.name, b.name, False, culled=True)
-    if a.convex is not None and b.convex is not None:
-        # Solid-level closed form: GJK on the exact convex solids.
+    both_meshes = a.mesh_only and b.mesh_only
+    if a.convex is not None and b.convex is not None and not both_meshes:
+        # Solid-level closed form: GJK on the exact convex solids (two meshes:
+        # their hierarchies are faster than GJK on thousands of vertices).
         (la, ha), (lb, hb) = a.bounds(), b.bounds()
         size = float(max(np.max(ha - la), np.max(hb - lb)))
         v = gjk_verdict(a, a.pose, b, b.pose, pad, size)
@@ -148,8 +150,16 @@ def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> Coll
         return res
     pad = ctx.tol.geometric
     for inner, outer in ((a, b), (b, a)):
-        box_o = outer.bounds()
+        hull_o = outer.world_hull()
+        box_o = None
         for k, mesh in enumerate(inner.meshes):
+            if mesh is not None:
+                # a few of its vertices outside the other's hull box: not inside
+                # (cheaper than the exact boxes of large meshes)
+                few = inner.pose.apply(mesh.vertices[::max(1, len(mesh.vertices) // 16)])
+                if np.any(few < hull_o.lo - pad) or np.any(few > hull_o.hi + pad):
+                    continue
+            box_o = outer.bounds() if box_o is None else box_o
             if _nested(inner.shell_bounds(k), box_o, pad, one_way=True):
                 p = inner.pose.apply(mesh.vertices[:1])[0] if mesh is not None else \
                     _material_point(inner, inner.pose, k)

@@ -20,6 +20,8 @@ from cadlink.detector import (
     point_in_solid,
 )
 from cadlink.detector.meshes import (
+    mesh_candidates,
+    mesh_contacts,
     mesh_distance,
     mesh_verdict,
     points_in_mesh,
@@ -354,3 +356,23 @@ def test_self_intersections():
     n = len(s.faces)
     # every reported pair has one triangle of each sphere and truly crosses
     assert np.all((pairs[:, 0] < n) & (pairs[:, 1] >= n))
+
+
+@settings(max_examples=20, deadline=None)
+@given(POSES, st.sampled_from([1e-9, 1e-3]))
+def test_compiled_kernels_agree_with_numpy(pose, tol):
+    """The compiled traversal and triangle tests (numba) against the numpy
+    reference: the same candidates within tol and the same classification."""
+    a = _mesh(SHAPES["torus"]())
+    b = _mesh(SHAPES["ico"]())
+    P = _pose(pose[0], pose[1] * 0.6)
+    R, t = P.matrix3, P.translation
+    ia, ib = mesh_candidates(a, b, R, t, tol)
+    ta, tb = tree_pairs(a.bvh, b.bvh, R, t, tol)
+    col, _, _ = triangle_contacts(a.corners[ta], b.corners[tb] @ R.T + t, tol)
+    assert set(zip(ta[col].tolist(), tb[col].tolist(), strict=True)) <= \
+        set(zip(ia.tolist(), ib.tolist(), strict=True))
+    c2, x2, p2 = mesh_contacts(a, b, ia, ib, R, t, tol)
+    c1, x1, p1 = triangle_contacts(a.corners[ia], b.corners[ib] @ R.T + t, tol)
+    assert np.array_equal(c1, c2) and np.array_equal(x1, x2)
+    np.testing.assert_allclose(p1[c1], p2[c1], atol=1e-12)
