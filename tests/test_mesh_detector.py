@@ -19,6 +19,7 @@ from cadlink.detector import (
     distance,
     point_in_solid,
 )
+from cadlink.detector.kinematics import Kinematics
 from cadlink.detector.meshes import (
     mesh_candidates,
     mesh_contacts,
@@ -32,6 +33,7 @@ from cadlink.detector.meshes import (
     triangle_distance,
 )
 from cadlink.detector.solids import decide
+from cadlink.detector.trajectories import certify_motion, plan_frames
 from cadlink.entities import Transform, TriangleMesh, box_solid, mesh_solid, sphere_solid
 
 POSES = st.tuples(st.integers(0, 2**31 - 1), st.floats(0.0, 1.6))
@@ -376,3 +378,29 @@ def test_compiled_kernels_agree_with_numpy(pose, tol):
     c1, x1, p1 = triangle_contacts(a.corners[ia], b.corners[ib] @ R.T + t, tol)
     assert np.array_equal(c1, c2) and np.array_equal(x1, x2)
     np.testing.assert_allclose(p1[c1], p2[c1], atol=1e-12)
+
+
+def test_continuous_check_of_mesh_solids():
+    """A mesh bar on a revolute joint steps over a thin mesh plate between
+    two free steps: the continuous check finds the collision between them
+    (near the closed-form contact angle), and certifies a free sweep."""
+    kin = Kinematics.from_dh([(0.0, 0.0, 1.0, 0.0)])
+    bar = trimesh.creation.box((1.0, 0.1, 0.1))
+    bar.apply_translation([-0.5, 0.0, 0.0])            # link1's frame is at the bar's tip
+    plate = trimesh.creation.box((0.5, 0.004, 0.3))
+    phi = np.radians(45.0)
+    pose = Transform.from_rotvec([0, 0, phi], [0.65 * np.cos(phi), 0.65 * np.sin(phi), 0])
+    solids = {"link1": mesh_solid("link1", *_arrays(bar)),
+              "plate": mesh_solid("plate", *_arrays(plate), pose=pose)}
+    ctx = context_for(solids.values())
+    steps = plan_frames(solids, kin, [0.0, 9.0], [[0.0], [90.0]], [], ctx,
+                        CollisionRequest(first_only=True))
+    assert not any(r.colliding for frame in steps for r in frame)
+    seg, = certify_motion(solids, kin, [0.0, 9.0], [[0.0], [90.0]], [], ctx)
+    assert not seg.certified and seg.first_collision is not None
+    # the bar's leading face (half-width 0.05) meets the plate's near face
+    # (half-thickness 0.002): first contact a little before 45 degrees
+    hit = 45.0 - np.degrees(np.arcsin(0.05 / 0.65) + np.arctan2(0.002, 0.65))
+    assert seg.first_collision == pytest.approx(hit / 10.0, abs=0.2)
+    free, = certify_motion(solids, kin, [0.0, 3.0], [[0.0], [30.0]], [], ctx)
+    assert free.certified
