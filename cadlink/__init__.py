@@ -12,6 +12,8 @@ that ``import cadlink.entities`` does not pull in USD)::
     d = cadlink.distance(a, b)                               # a certified [lower, upper]
 
 - :func:`load_scene` — a USD or STEP file as a :class:`~cadlink.scene.Scene`;
+- :func:`load_mesh` — a mesh file (STL, OBJ, PLY, OFF, GLB/GLTF) as a mesh
+  solid, checked exactly as its triangles;
 - :func:`check` — every unfiltered pair at each time code (``cadlink check``);
 - :func:`load_program`, :func:`plan` — a robot program step by step
   (``cadlink plan``);
@@ -46,6 +48,7 @@ if not (_HERE / "entities").is_dir() and (_HERE.parent / "entities" / "__init__.
 #: front-door name -> the module that defines it
 _FRONT = {
     "load_scene": "cadlink.scene",
+    "load_mesh": "cadlink.meshfiles",
     "Scene": "cadlink.scene",
     "check": "cadlink.checking",
     "CheckRun": "cadlink.checking",

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TextIO
 
 import numpy as np
+import trimesh
 
 from cadlink.detector import CollisionRequest
 from cadlink.detector.trajectories import moving_bodies
@@ -36,6 +37,7 @@ from .crossvalidation import (
 )
 from .io import Outputs, validate_outputs
 from .layer import annotated_layer, sample_copy, stage_layer
+from .meshfiles import solid_triangles, surface_text
 from .planning import ReportStream, plan
 from .program import Program, load_program
 from .report import report
@@ -74,13 +76,18 @@ def _relative(text: str) -> float:
 
 def _describe(args: argparse.Namespace) -> int:
     """Print the exact model of the bundled sample solids (``shapes.usda``)
-    and check their meshes against the exact volumes authored there."""
-    scene = load_scene(str(sample_path("shapes.usda")), allow_incomplete=args.allow_incomplete)
+    and check their meshes against the exact volumes authored there; or of
+    a SCENE's solids, its mesh shapes listed (exit 0: a scene's meshes may
+    be open by design)."""
+    bundled = args.scene is None
+    path = str(sample_path("shapes.usda")) if bundled else args.scene
+    scene = load_scene(path, allow_incomplete=args.allow_incomplete)
     tol = args.chord
     out = _stream(args)
     _incomplete_summary(scene, out)
-    print(f"cadlink {__version__}: bundled sample solids, tessellated at chordal "
-          f"tolerance {tol:g}", file=out)
+    what = "bundled sample solids" if bundled else f"solids of {path}"
+    print(f"cadlink {__version__}: {what}, tessellated at chordal tolerance {tol:g} (mesh "
+          "solids: their own triangles)", file=out)
     head = (f"{'solid':14s} {'+ent':>4s} {'-ent':>4s} {'type I/II':>9s}  "
             f"{'world box (min .. max)':40s} {'faces':>7s} {'tight':>5s} "
             f"{'mesh vol':>10s} {'exact vol':>10s} {'rel err':>9s} {'ms':>6s}")
@@ -88,23 +95,31 @@ def _describe(args: argparse.Namespace) -> int:
     print("-" * len(head), file=out)
     ok = True
     for s, solid in zip(scene.solids, scene.posed(), strict=True):
-        volume = scene.stage.GetPrimAtPath(s.path).GetAttribute(EXACT_VOLUME).Get()
-        if volume is None:
+        prim = scene.stage.GetPrimAtPath(s.path)
+        attr = prim.GetAttribute(EXACT_VOLUME) if prim else None
+        volume = attr.Get() if attr else None
+        if volume is None and bundled:
             raise SceneError("the sample solid has no exact volume", scene.file, s.path,
                              EXACT_VOLUME)
         t0 = time.perf_counter()
-        mesh = solid.tessellate(tol)
+        if solid.mesh_only:       # its own triangles: no tessellation
+            mesh = trimesh.Trimesh(*solid_triangles(solid), process=False)
+            mesh.apply_transform(solid.pose.as_matrix())
+        else:
+            mesh = solid.tessellate(tol)
         ms = 1e3 * (time.perf_counter() - t0)
         lo, hi = solid.bounds()
         kinds = [e.kind for e in solid.positives]
         box = f"{np.round(lo, 3).tolist()} .. {np.round(hi, 3).tolist()}"
-        rel = (mesh.volume - volume) / volume
+        exact = (f"{volume:10.6f} {(mesh.volume - volume) / volume:9.2e}" if volume
+                 else f"{'-':>10s} {'-':>9s}")
         ok &= bool(mesh.is_watertight)
         print(f"{s.path.rsplit('/', 1)[-1]:14s} {len(solid.positives):4d} "
               f"{len(solid.negatives):4d} {kinds.count('I'):4d}/{kinds.count('II'):<4d}  "
               f"{box:40s} {len(mesh.faces):7d} {'yes' if mesh.is_watertight else 'NO':>5s} "
-              f"{mesh.volume:10.6f} {volume:10.6f} {rel:9.2e} {ms:6.0f}", file=out)
-    return 0 if ok else 1
+              f"{mesh.volume:10.6f} {exact} {ms:6.0f}", file=out)
+    _mesh_summary(scene, out, every=True)
+    return 0 if ok or not bundled else 1
 
 
 class _Null:
@@ -145,6 +160,24 @@ def _incomplete_summary(scene, out) -> None:
           "verdicts involving these solids are decided on what was read:", file=out)
     for r in scene.incomplete:
         print(f"  {r}", file=out)
+
+
+def _mesh_summary(scene, out, every: bool = False) -> None:
+    """The scene's triangle-mesh shapes: how many, and a line for each one
+    checked as a surface (open or non-manifold: no containment) or with
+    something to say (degenerate triangles dropped, self-intersections, a
+    physics approximation); ``every``: a line for each shape."""
+    shapes = scene.mesh_shapes
+    if not shapes:
+        return
+    surfaces = sum(not m.closed for m in shapes)
+    print(f"{len(shapes)} mesh shape{'s' if len(shapes) != 1 else ''} "
+          f"({sum(m.triangles for m in shapes)} triangles, checked exactly as authored)"
+          + (f"; {surfaces} checked as a surface" if surfaces else ""), file=out)
+    for m in shapes:
+        if every or not m.closed or m.dropped or m.self_intersections \
+                or m.approximation not in (None, "none"):
+            print(f"  {surface_text(m)}", file=out)
 
 
 def _frames(text: str) -> tuple[float, float, float]:
@@ -210,6 +243,7 @@ def _summary(run, scene_label: str, out) -> None:
     print(f"cadlink {__version__}: {scene_label}", file=out)
     print(f"{len(run.scene.solids)} solids, {len(run.filtered)} filtered pairs; {when}; "
           f"{_tolerance_text(run)}", file=out)
+    _mesh_summary(run.scene, out)
     exact = run.pairs_checked - run.pairs_culled
     print(f"pairs checked {run.pairs_checked} (over all frames), culled by bounds "
           f"{run.pairs_culled}, decided exactly {exact}", file=out)
@@ -325,6 +359,7 @@ def _plan_summary(run, scene_label: str, prog: Program, out) -> None:
           f"{_fmt_time(times[-1])} s; joints {joints}", file=out)
     print(f"{len(run.scene.solids)} solids ({len(run.moving)} moving links), "
           f"{len(run.filtered)} filtered pairs; {_tolerance_text(run)}", file=out)
+    _mesh_summary(run.scene, out)
     exact = run.pairs_checked - run.pairs_culled
     print(f"pairs checked {run.pairs_checked} (over all steps), culled by bounds "
           f"{run.pairs_culled}, decided exactly {exact}", file=out)
@@ -429,6 +464,7 @@ def _crossval_summary(run, label: str, changes, out) -> None:
           f"{'s' if len(run.frames) != 1 else ''}, {n} pair verdicts listed "
           f"({sum(f.pairs_culled for f in run.frames)} culled by bounds); exact "
           f"{_tolerance_text(run)}", file=out)
+    _mesh_summary(run.scene, out)
     exact = [p.exact_seconds for f in run.frames for p in f.pairs]
     head = ("tolerance", "agree", "mesh false +", "mesh false -", "skipped", "mesh ms",
             "build s")
@@ -704,8 +740,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     g = _parents()
     d = sub.add_parser("describe", parents=[g["common"], g["reads"]],
-                       help="show the bundled sample solids: entities, exact bounds, and "
-                            "their tessellation")
+                       help="show the bundled sample solids (or a SCENE's): entities, exact "
+                            "bounds, their tessellation, mesh shapes")
+    d.add_argument("scene", nargs="?", metavar="SCENE",
+                   help="a USD (or STEP) scene to describe (default: the bundled sample "
+                        "solids, samples/shapes.usda, checked against their exact volumes)")
     d.add_argument("--chord", type=_positive, default=1e-3, metavar="T",
                    help="chordal tolerance of the meshes (stage units, default 1e-3)")
     d.set_defaults(func=_describe)

@@ -7,7 +7,9 @@ For every unfiltered pair of solids at every requested frame, two verdicts:
 - a **mesh** one per chordal tolerance, from manifold3d: the boolean
   intersection of the two solids' meshes — the scene's own
   ``cadlink:role = "mesh"`` mesh when the solid has one (the same at every
-  tolerance), else cadlink's tessellation at that tolerance — colliding
+  tolerance; source ``scene``), a mesh solid's own triangles (it is its
+  own mesh at every tolerance; source ``mesh``), else cadlink's
+  tessellation at that tolerance (source ``tessellation``) — colliding
   when the intersection has volume (more than ``1e-12`` of the scene's
   size cubed: round-off of touching meshes is not a collision), with the
   volume and the time the boolean took.
@@ -217,6 +219,18 @@ def _tessellated(solid: Solid, tolerance: float):
     return manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
 
 
+def _own_mesh(solid: Solid):
+    """The manifold of a mesh solid's own triangles (solid frame; the
+    shells of a rigid body unioned): the same at every chordal tolerance."""
+    import manifold3d
+
+    what = f"{solid.name} (its own triangles)"
+    parts = [_manifold(m.vertices, m.triangles, what) for m in solid.meshes]
+    if len(parts) == 1:
+        return parts[0]
+    return manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
+
+
 def _meshes(scene: Scene, tolerances: Sequence[float], progress: bool):
     """``{(path, tolerance): (manifold, source) or error text}`` and build
     seconds per tolerance."""
@@ -228,7 +242,15 @@ def _meshes(scene: Scene, tolerances: Sequence[float], progress: bool):
     for s, t in it:
         t0 = _time.perf_counter()
         try:
-            if s.mesh is not None:
+            if s.solid.mesh_only:      # a mesh solid is its own mesh
+                if s.path not in scene_mesh:
+                    try:
+                        scene_mesh[s.path] = _own_mesh(s.solid)
+                    except CadlinkError as exc:
+                        scene_mesh[s.path] = str(exc)
+                m = scene_mesh[s.path]
+                out[(s.path, t)] = (m, "mesh") if not isinstance(m, str) else m
+            elif s.mesh is not None:
                 if s.path not in scene_mesh:
                     try:
                         scene_mesh[s.path] = _manifold(*s.mesh, f"{s.path} (its "

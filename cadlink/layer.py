@@ -58,6 +58,7 @@ from . import __version__
 from .bundled import bundled_sample
 from .checking import CheckRun
 from .io import Outputs, validate_outputs
+from .meshfiles import solid_triangles
 from .scene import Scene
 
 __all__ = ["annotated_layer", "colour_gprims", "display_meshes", "finish_layer", "new_layer",
@@ -186,19 +187,25 @@ def _uninstance(stage: Usd.Stage, scene: Scene) -> None:
 _DISPLAY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _display_mesh(solid: Solid, tolerance: float):
-    """The solid's tessellation in its own frame, made once per solid and
-    tolerance (every layer of one scene, e.g. a batch's jobs, shows the
-    same meshes)."""
+def _display_mesh(solid: Solid, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """The solid's display triangles ``(vertices, faces)`` in its own frame:
+    a mesh solid's own triangles (no re-tessellation), else its
+    tessellation at ``tolerance``; made once per solid and tolerance (every
+    layer of one scene, e.g. a batch's jobs, shows the same meshes)."""
     meshes = _DISPLAY.setdefault(solid, {})
     if tolerance not in meshes:
-        meshes[tolerance] = solid.tessellate(tolerance, Transform())
+        if solid.mesh_only:
+            meshes[tolerance] = solid_triangles(solid)
+        else:
+            mesh = solid.tessellate(tolerance, Transform())
+            meshes[tolerance] = (np.asarray(mesh.vertices), np.asarray(mesh.faces))
     return meshes[tolerance]
 
 
 def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str, list[str]]:
     """A drawable ``Mesh`` ``<solid>/cadlink_display`` (the solid's
-    tessellation at chordal ``tolerance``, in the solid's frame, so it moves
+    tessellation at chordal ``tolerance`` or, for a mesh solid, its own
+    triangles, in the solid's frame, so it moves
     with the solid; ``bool cadlink:display = true``; the solid's source
     colour) for each solid with no gprim of its own, such as an entity
     solid. A solid whose tessellation fails gets ``string cadlink:displayError``
@@ -210,7 +217,7 @@ def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str
             out[s.path] = list(s.gprims)
             continue
         try:
-            mesh = _display_mesh(s.solid, tolerance)
+            vertices, faces = _display_mesh(s.solid, tolerance)
         except GeometryError as exc:
             stage.OverridePrim(s.path).CreateAttribute(
                 "cadlink:displayError", Sdf.ValueTypeNames.String, custom=True).Set(str(exc))
@@ -220,9 +227,10 @@ def display_meshes(stage: Usd.Stage, scene: Scene, tolerance: float) -> dict[str
         spec = Sdf.CreatePrimInLayer(stage.GetRootLayer(), path)    # overs above it
         spec.specifier, spec.typeName = Sdf.SpecifierDef, "Mesh"
         m = UsdGeom.Mesh(stage.GetPrimAtPath(path))
-        m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(mesh.vertices, np.float32)))
-        m.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(mesh.faces)))
-        m.CreateFaceVertexIndicesAttr(Vt.IntArray(np.asarray(mesh.faces).reshape(-1).tolist()))
+        m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(vertices, np.float32)))
+        m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, np.int32)))
+        m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(
+            np.ascontiguousarray(np.asarray(faces).reshape(-1), dtype=np.int32)))
         m.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
         m.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(m.GetPointsAttr().Get()))
         m.GetPrim().CreateAttribute("cadlink:display", Sdf.ValueTypeNames.Bool,

@@ -76,15 +76,18 @@ def scene_fields(scene: Scene, filtered) -> dict:
     """What every scene report says of its scene beyond the verdicts: why
     each filtered pair is filtered (``filter_reasons``: ``joint``,
     ``filteredPairs``, ``group``), the collision shapes left out by
-    ``physics:collisionEnabled = false`` (``disabled``) and the stage's
+    ``physics:collisionEnabled = false`` (``disabled``), the stage's
     ``units`` (lengths in reports are in stage units; ``meters_per_unit``
-    converts them)."""
+    converts them) and the triangle-mesh shapes (``meshes``: per shape its
+    triangles, degenerate ones dropped, whether it is closed or checked as
+    a surface and why, :class:`cadlink.meshfiles.MeshShape`)."""
     return {
         "filter_reasons": [{"pair": [a, b],
                             "reasons": scene.filter_reasons.get(frozenset((a, b)), ["joint"])}
                            for a, b in filtered],
         "disabled": list(scene.disabled),
         "units": {"meters_per_unit": scene.meters_per_unit, "up_axis": scene.up_axis},
+        "meshes": [m.as_dict() for m in scene.mesh_shapes],
     }
 
 

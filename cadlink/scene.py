@@ -41,10 +41,12 @@ from cadlink.entities import (
     cylinder_solid,
     make_entity,
     mapped_attributes,
+    mesh_solid,
     sphere_solid,
 )
 
 from .incomplete import Incomplete, refuse
+from .meshfiles import MeshShape, read_mesh_file, triangulate
 from .physics import kinematics_from_scene
 from .step import STEP_SUFFIXES, import_step, step_stage
 
@@ -82,6 +84,10 @@ class SceneSolid:
         The scale of the solid prim's world transform (``world = pose @
         stretch``, polar decomposition), carried exactly by the shapes; it
         must not change over time.
+    mesh_shapes : list of MeshShape
+        The solid's triangle-mesh shapes (collision ``Mesh`` prims,
+        ``cadlink:meshFile`` solids), as the reports describe them
+        (:class:`cadlink.meshfiles.MeshShape`); empty for analytic solids.
     """
 
     path: str
@@ -89,6 +95,7 @@ class SceneSolid:
     gprims: list[str] = field(default_factory=list)
     mesh: tuple[np.ndarray, np.ndarray] | None = None
     stretch: np.ndarray = field(default_factory=lambda: np.eye(3))
+    mesh_shapes: list[MeshShape] = field(default_factory=list)
 
 
 @dataclass
@@ -183,6 +190,11 @@ class Scene:
                     "time); solids are rigid bodies", self.file, s.path, "xformOpOrder")
             out[s.path] = pose
         return out
+
+    @property
+    def mesh_shapes(self) -> list[MeshShape]:
+        """Every mesh shape of the scene's solids, in solid order."""
+        return [m for s in self.solids for m in s.mesh_shapes]
 
     def stage_length(self, metres: float | None) -> float | None:
         """A length given in metres (``--margin``) in stage units."""
@@ -368,6 +380,8 @@ _CONTRACT_TYPES = {
                     _types("double3[]", "float3[]", "half3[]")),
     "loops:counts": _types("int[]", "uint[]", "int64[]", "uint64[]"),
     "closed": _types("bool"),
+    "meshFile": _types("asset"),
+    "meshScale": _types("double3", "float3", "half3"),
 }
 
 
@@ -549,35 +563,155 @@ def _host(file: str, prim: Usd.Prim, built: dict):
 
 
 def _mesh(file: str, meshes, solid_prim: Usd.Prim, cache) -> tuple | None:
+    """The ``cadlink:role = "mesh"`` meshes of a solid, concatenated in the
+    solid prim's frame (polygons triangulated by :func:`triangulate`)."""
     if not meshes:
         return None
     verts, faces, offset = [], [], 0
     for p in meshes:
-        mp = str(p.GetPath())
-        m = UsdGeom.Mesh(p)
-        pts = _get(m.GetPointsAttr())
-        counts = _get(m.GetFaceVertexCountsAttr())
-        idx = _get(m.GetFaceVertexIndicesAttr())
-        pts = np.zeros((0, 3)) if pts is None else np.array(pts, dtype=float).reshape(-1, 3)
-        counts = np.zeros(0, int) if counts is None else np.array(counts, dtype=np.int64)
-        idx = np.zeros(0, int) if idx is None else np.array(idx, dtype=np.int64)
-        if np.any(counts < 3) or counts.sum() != len(idx):
-            raise SceneError("face vertex counts must be >= 3 and sum to the number of "
-                             "indices", file, mp, "faceVertexCounts")
-        if len(idx) and (idx.min() < 0 or idx.max() >= len(pts)):
-            raise SceneError("index out of range of points", file, mp, "faceVertexIndices")
+        pts, tris = _mesh_data(file, p)
         M = _matrix(cache.ComputeRelativeTransform(p, solid_prim)[0])
-        pts = pts @ M[:3, :3].T + M[:3, 3]
-        tris = []
-        start = 0
-        for c in counts.tolist():
-            f = idx[start:start + c]
-            tris.extend([f[0], f[k], f[k + 1]] for k in range(1, c - 1))
-            start += c
-        verts.append(pts)
-        faces.append(np.array(tris, dtype=np.int64).reshape(-1, 3) + offset)
+        verts.append(pts @ M[:3, :3].T + M[:3, 3])
+        faces.append(tris + offset)
         offset += len(pts)
     return np.vstack(verts), np.vstack(faces)
+
+
+# ---------------------------------------------------------------------------
+# mesh solids: collision Mesh prims and cadlink:meshFile
+# ---------------------------------------------------------------------------
+def _static(file: str, attr: Usd.Attribute):
+    """An attribute's value (:func:`_get`) for geometry that cannot move
+    within its solid: every time sample must hold that same value."""
+    value = _get(attr)
+    samples = attr.GetTimeSamples()
+    if samples:
+        first = np.asarray(value)
+        for t in samples:
+            other = np.asarray(attr.Get(t))
+            if other.shape != first.shape or not np.array_equal(other, first):
+                raise SceneError(
+                    f"is time-sampled with different values ({len(samples)} samples, first "
+                    f"differing at time {t:g}); a mesh is rigid in its solid: author one value",
+                    file, str(attr.GetPrim().GetPath()), attr.GetName())
+    return value
+
+
+def _mesh_data(file: str, prim: Usd.Prim) -> tuple[np.ndarray, np.ndarray]:
+    """A Mesh prim's points ``(n, 3)`` (its own frame) and triangles
+    ``(m, 3)``: polygons triangulated, ``leftHanded`` flipped, validated
+    naming the attribute (:func:`cadlink.meshfiles.triangulate`)."""
+    m = UsdGeom.Mesh(prim)
+    pts = _static(file, m.GetPointsAttr())
+    counts = _static(file, m.GetFaceVertexCountsAttr())
+    idx = _static(file, m.GetFaceVertexIndicesAttr())
+    pts = np.zeros((0, 3)) if pts is None else np.array(pts, dtype=float).reshape(-1, 3)
+    counts = np.zeros(0, np.int64) if counts is None else np.array(counts, dtype=np.int64)
+    idx = np.zeros(0, np.int64) if idx is None else np.array(idx, dtype=np.int64)
+    left = m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
+    return pts, triangulate(pts, counts, idx, left, file=file, prim=str(prim.GetPath()))
+
+
+def _empty_mesh(prim: Usd.Prim) -> bool:
+    """Whether a Mesh prim authors no points or no faces."""
+    m = UsdGeom.Mesh(prim)
+    pts, counts = _get(m.GetPointsAttr()), _get(m.GetFaceVertexCountsAttr())
+    return pts is None or len(pts) == 0 or counts is None or len(counts) == 0
+
+
+def _approximation(prim: Usd.Prim) -> str | None:
+    """``physics:approximation`` (``PhysicsMeshCollisionAPI``) when authored
+    or the API is applied, else None: what a physics engine would check
+    instead of the triangles."""
+    attr = prim.GetAttribute("physics:approximation")
+    if prim.HasAPI(UsdPhysics.MeshCollisionAPI) or (attr and attr.HasAuthoredValue()):
+        value = UsdPhysics.MeshCollisionAPI(prim).GetApproximationAttr().Get()
+        return None if value is None else str(value)
+    return None
+
+
+def _mesh_shape(file: str, prim: Usd.Prim, owner: str, name: str, source: str,
+                V: np.ndarray, T: np.ndarray, L: np.ndarray, polygons: int,
+                mesh_file: str | None, attribute: str) -> tuple[Solid, MeshShape]:
+    """A mesh solid named ``name`` of vertices ``V`` (the shape's frame)
+    mapped by ``L`` (4x4: shape frame -> solid frame, any scale or shear,
+    baked into the vertices exactly; a mirror flips the winding), and the
+    report's record of it."""
+    A = L[:3, :3]
+    V = V @ A.T + L[:3, 3]
+    if np.linalg.det(A) < 0:
+        T = T[:, [0, 2, 1]]
+    try:
+        solid = mesh_solid(name, V, T)
+    except GeometryError as exc:
+        raise SceneError(exc.message, file, str(prim.GetPath()), attribute) from None
+    tm = solid.meshes[0]
+    return solid, MeshShape(owner, str(prim.GetPath()), source, mesh_file, polygons,
+                            len(tm.triangles), int(tm.dropped), bool(tm.closed), tm.problem,
+                            _approximation(prim), None)
+
+
+def _mesh_prim_shape(file: str, prim: Usd.Prim, owner: str, L: np.ndarray
+                     ) -> tuple[Solid, MeshShape]:
+    """A collision Mesh prim as a mesh solid in its solid's frame."""
+    V, T = _mesh_data(file, prim)
+    counts = _get(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr())
+    return _mesh_shape(file, prim, owner, str(prim.GetPath()), "prim", V, T, L,
+                       len(counts), None, "faceVertexIndices")
+
+
+def _mesh_file_attr(prim: Usd.Prim) -> Usd.Attribute | None:
+    attr = prim.GetAttribute("cadlink:meshFile")
+    return attr if attr and attr.HasAuthoredValue() else None
+
+
+def _mesh_file_shape(file: str, prim: Usd.Prim, owner: str, L: np.ndarray, cache
+                     ) -> tuple[Solid, list[str], tuple | None, MeshShape]:
+    """A ``cadlink:role = "solid"`` prim with ``asset cadlink:meshFile``: the
+    file's triangles (stage units, times ``cadlink:meshScale``) as a mesh
+    solid in its solid's frame, with the prim's gprims and its
+    ``cadlink:role = "mesh"`` mesh."""
+    path = str(prim.GetPath())
+    attr = _mesh_file_attr(prim)
+    _typed(file, attr)
+    asset = _static(file, attr)
+    where = asset.path if isinstance(asset, Sdf.AssetPath) else str(asset)
+    resolved = asset.resolvedPath if isinstance(asset, Sdf.AssetPath) else ""
+    if not resolved:
+        layer = attr.GetPropertyStack()[0].layer if attr.GetPropertyStack() else None
+        base = f" (relative to {layer.realPath or layer.identifier})" if layer else ""
+        raise SceneError(f"mesh file {where!r} not found{base}", file, path, "cadlink:meshFile")
+    try:
+        V, T = read_mesh_file(resolved)
+    except SceneError as exc:
+        raise SceneError(f"{resolved}: {exc.message}", file, path, "cadlink:meshFile") from None
+    scale_attr = prim.GetAttribute("cadlink:meshScale")
+    if scale_attr and scale_attr.HasAuthoredValue():
+        _typed(file, scale_attr)
+        k = np.asarray(_py(_static(file, scale_attr)), dtype=float)
+        if not (np.isfinite(k).all() and (k > 0).all()):
+            raise SceneError(f"must be three finite numbers > 0 (got {k.tolist()})", file, path,
+                             "cadlink:meshScale")
+        V = V * k
+    gprims = [path] if prim.IsA(UsdGeom.Gprim) else []
+    meshes = []
+    for p in _subtree(prim, file):
+        if _is_entity(p):
+            raise SceneError("a solid is its entity prims or its cadlink:meshFile, not both "
+                             f"(entity {p.GetPath()})", file, path, "cadlink:meshFile")
+        if p.IsA(UsdGeom.Gprim):
+            gprims.append(str(p.GetPath()))
+        if _role(file, p) == "mesh":
+            if not p.IsA(UsdGeom.Mesh):
+                raise SceneError("cadlink:role = \"mesh\" needs a UsdGeom.Mesh prim", file,
+                                 str(p.GetPath()), "cadlink:role")
+            meshes.append(p)
+    solid, record = _mesh_shape(file, prim, owner, path, "file", V, T, L, len(T), resolved,
+                                "cadlink:meshFile")
+    mesh = _mesh(file, meshes, prim, cache)
+    if mesh is not None:
+        mesh = (mesh[0] @ L[:3, :3].T + L[:3, 3], mesh[1])
+    return solid, gprims, mesh, record
 
 
 # ---------------------------------------------------------------------------
@@ -706,13 +840,13 @@ def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) 
             out.disabled.append(path)
         if why is not None:
             continue
-        if mesh:
+        if mesh and _empty_mesh(prim):
             out.incomplete.append(Incomplete(
                 body or path, f"collision Mesh {path}",
-                "cadlink cannot check triangle meshes exactly yet (give the link native "
-                "gprims or cadlink entities, or mark display meshes purpose = \"render\")"))
+                "the Mesh has no points or no faces: nothing to check (author its geometry, "
+                "or mark display meshes purpose = \"render\")"))
             continue
-        out.owners.setdefault(body or path, []).append(("native", prim))
+        out.owners.setdefault(body or path, []).append(("mesh" if mesh else "native", prim))
     return out
 
 
@@ -738,7 +872,7 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
     owner's world transform, its shapes carry the rest (scale) exactly."""
     prim = stage.GetPrimAtPath(owner)
     pose, K = _polar(file, _matrix(cache.GetLocalToWorldTransform(prim)), prim, None)
-    parts, meshes = [], []
+    parts, meshes, records = [], [], []
     for kind, shape in items:
         sp = str(shape.GetPath())
         if shape == prim:  # a shape alone: its solid frame is its rigid frame
@@ -746,6 +880,17 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
             L[:3, :3] = K
         else:
             L = pose.inverse().as_matrix() @ _matrix(cache.GetLocalToWorldTransform(shape))
+        if kind == "mesh" or (kind == "solid" and _mesh_file_attr(shape) is not None):
+            # triangles take any affine map exactly: L is baked into the vertices
+            if kind == "mesh":
+                (solid, record), own, mesh = _mesh_prim_shape(file, shape, owner, L), [sp], None
+            else:
+                solid, own, mesh, record = _mesh_file_shape(file, shape, owner, L, cache)
+            records.append(record)
+            parts.append((solid, Transform.identity()))
+            meshes.append(mesh)
+            gprims.extend(g for g in own if g not in gprims)
+            continue
         if kind == "solid":
             split = _scales(L[:3, :3])
             if split is None:
@@ -773,7 +918,7 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
         counts = np.cumsum([0] + [len(m[0]) for m in meshes])
         mesh = (np.vstack([m[0] for m in meshes]),
                 np.vstack([m[1] + o for m, o in zip(meshes, counts[:-1], strict=True)]))
-    return SceneSolid(owner, solid, gprims, mesh, K)
+    return SceneSolid(owner, solid, gprims, mesh, K, records)
 
 
 # ---------------------------------------------------------------------------
