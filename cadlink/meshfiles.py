@@ -178,7 +178,8 @@ def _ear_clip(P: np.ndarray) -> np.ndarray | None:
     # a simple polygon is tiled by its ears: their areas sum to its own
     # (the ears of a polygon whose edges cross overlap or leave gaps)
     area = 0.5 * abs(_shoelace(q))
-    ears = 0.5 * np.abs(np.cross(q[tris[:, 1]] - q[tris[:, 0]], q[tris[:, 2]] - q[tris[:, 0]]))
+    e1, e2 = q[tris[:, 1]] - q[tris[:, 0]], q[tris[:, 2]] - q[tris[:, 0]]
+    ears = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     if not abs(ears.sum() - area) <= 1e-9 * max(area, np.ptp(q, axis=0).max() ** 2):
         return None
     return tris

@@ -80,12 +80,12 @@ def _verdicts(path: str) -> list[tuple[str, str, bool, str | None]]:
 
 
 def _random_placements(rng, n: int):
-    """Poses of a small cube B around a unit box A (both rotated): free,
-    crossing, and every third draw near A's centre (B inside A)."""
+    """Poses of a small cube B around a unit box A (both rotated): in turn
+    near A's centre (B inside A), about A's faces (crossing), anywhere."""
     out = []
     for k in range(n):
         qa, qb = rng.normal(size=4), rng.normal(size=4)
-        reach = 0.2 if k % 3 == 0 else 1.0
+        reach = (0.2, 0.6, 1.5)[k % 3]
         out.append((qa / np.linalg.norm(qa), reach * rng.uniform(-0.9, 0.9, 3),
                     qb / np.linalg.norm(qb)))
     return out
@@ -143,7 +143,7 @@ def test_a_collision_mesh_box_checks_as_the_cube_does(tmp_path, variant):
                          f"cube{k}.usda")
         got, want = _verdicts(as_mesh), _verdicts(as_cube)
         assert got == want, (k, qa, t, qb)
-        kinds |= {v[3] for v in want}
+        kinds |= {v[3] for v in want} if any(v[2] for v in want) else {None}
     assert {None, "surface"} <= kinds, kinds                 # the draws mean it
     assert scale is not None or "containment" in kinds, kinds
     [shape] = load_scene(as_mesh).mesh_shapes
@@ -239,17 +239,19 @@ def test_the_approximation_is_recorded_and_the_triangles_checked(tmp_path):
 
 # ----------------------------------------------------------- open and degenerate
 def test_an_open_mesh_is_a_surface_solid_said_so(tmp_path, capsys):
-    open_box = TRIANGLES[np.r_[0:5, 6:11]]                      # the +z... quad removed
+    open_box = TRIANGLES[np.r_[0:5, 6:11]]                      # the +x face removed
     inside = cube_prim("B", 0.3)                                # wholly inside the box
-    crossing = cube_prim("C", 0.3, translate=(0.5, 0, 0))
+    crossing = cube_prim("C", 0.3, translate=(-0.5, 0, 0))      # through the -x face
+    through_hole = cube_prim("D", 0.3, translate=(0.5, 0, 0))   # through the missing one
     path = _write(tmp_path, stage_text(mesh_prim("A", CORNERS, [3] * 10, open_box),
-                                       inside, crossing))
+                                       inside, crossing, through_hole))
     scene = load_scene(path)
     [shape] = scene.mesh_shapes
     assert not shape.closed and shape.checked_as == "surface"
     assert "open edge" in shape.problem
     colliding = {(p.a, p.b) for p in check(scene).frames[0].pairs if p.colliding}
     assert ("/A", "/C") in colliding and ("/A", "/B") not in colliding   # no containment
+    assert ("/A", "/D") not in colliding
     out = tmp_path / "r.json"
     assert main(["check", path, "--json", str(out), "--no-progress"]) == 1
     text = capsys.readouterr().out
