@@ -163,10 +163,10 @@ def _incomplete_summary(scene, out) -> None:
 
 
 def _mesh_summary(scene, out, every: bool = False) -> None:
-    """The scene's triangle-mesh shapes: how many, and a line for each one
-    checked as a surface (open or non-manifold: no containment) or with
-    something to say (degenerate triangles dropped, self-intersections, a
-    physics approximation); ``every``: a line for each shape."""
+    """The scene's triangle-mesh shapes: how many, the physics
+    approximations they author (counted), and a line for each one checked
+    as a surface (open or non-manifold: no containment) or with degenerate
+    triangles dropped or self-intersections; ``every``: a line for each."""
     shapes = scene.mesh_shapes
     if not shapes:
         return
@@ -174,9 +174,13 @@ def _mesh_summary(scene, out, every: bool = False) -> None:
     print(f"{len(shapes)} mesh shape{'s' if len(shapes) != 1 else ''} "
           f"({sum(m.triangles for m in shapes)} triangles, checked exactly as authored)"
           + (f"; {surfaces} checked as a surface" if surfaces else ""), file=out)
+    approx = Counter(m.approximation for m in shapes if m.approximation not in (None, "none"))
+    if approx:
+        said = ", ".join(f"{n} {a}" for a, n in sorted(approx.items()))
+        print(f"  physics:approximation authored ({said}): a physics engine would check "
+              "that instead; cadlink checks the triangles", file=out)
     for m in shapes:
-        if every or not m.closed or m.dropped or m.self_intersections \
-                or m.approximation not in (None, "none"):
+        if every or not m.closed or m.dropped or m.self_intersections:
             print(f"  {surface_text(m)}", file=out)
 
 

@@ -310,8 +310,7 @@ def surface_text(shape: MeshShape) -> str:
     if shape.self_intersections:
         bits.append(f"{shape.self_intersections} self-intersecting triangle pairs")
     if shape.approximation not in (None, "none"):
-        bits.append(f"physics:approximation {shape.approximation} (cadlink checks the "
-                    "triangles)")
+        bits.append(f"physics:approximation {shape.approximation}")
     src = f" ({shape.file})" if shape.file else ""
     return f"{shape.shape}{src}: {', '.join(bits)}; {how}"
 
