@@ -191,6 +191,36 @@ def test_a_box_mesh_under_a_rigid_body_joins_its_other_shapes(tmp_path):
     assert pair.colliding and pair.kind == "surface"
 
 
+def test_a_sheared_mesh_is_the_sheared_polyhedron(tmp_path):
+    """A box mesh turned under a non-uniform scale (a shear no gprim takes)
+    is exactly the parallelepiped ``M @ [-0.5, 0.5]^3``: its bounds, and
+    probes clearly inside (containment) or outside (free) it."""
+    q = (np.cos(np.pi / 8), 0.0, 0.0, np.sin(np.pi / 8))            # 45 degrees about z
+    parent = ('def Xform "P"\n{\n' + _xform_ops(scale=(2.0, 1.0, 0.5))
+              + mesh_prim("A", CORNERS, [4] * 6, QUADS, orient=q) + "}\n")
+    c, s_ = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    M = np.diag([2.0, 1.0, 0.5]) @ np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+    rng = np.random.default_rng(11)
+    seen = set()
+    for k, p in enumerate(rng.uniform(-1.3, 1.3, (10, 3)) * [1, 1, 0.4]):
+        u = np.abs(np.linalg.solve(M, p)).max()
+        reach = 0.02 * np.sqrt(3) * np.linalg.norm(np.linalg.inv(M), 2)   # the probe in u
+        if abs(u - 0.5) <= reach:
+            continue                                                   # too close to call
+        path = _write(tmp_path, stage_text(parent, cube_prim("B", 0.04, translate=p)),
+                      f"s{k}.usda")
+        scene = load_scene(path)
+        got = _verdicts(path)
+        want = [("/B", "/P/A", True, "containment")] if u < 0.5 else []
+        assert [v for v in got if v[2]] == want, (p, u)
+        seen.add(u < 0.5)
+    assert seen == {True, False}
+    lo, hi = next(s for s in scene.solids if s.path == "/P/A").solid.bounds()
+    world = CORNERS @ M.T
+    np.testing.assert_allclose(lo, world.min(axis=0), atol=1e-6)   # float orient: 1e-7
+    np.testing.assert_allclose(hi, world.max(axis=0), atol=1e-6)
+
+
 # ----------------------------------------------------------- polygons in scenes
 def _l_prism():
     """An L-shaped prism (area 3, height 1): two 6-gon caps, eight quads."""
