@@ -835,6 +835,8 @@ def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) 
         mesh = prim.IsA(UsdGeom.Mesh)
         if not (mesh or any(prim.IsA(t) for t in _NATIVE)) or _under_role(prim):
             continue
+        if mesh and prim.GetAttribute("cadlink:display").Get() is True:
+            continue              # an annotated layer's display mesh: a picture only
         why = _display_only(prim, collision_api)
         if why == "disabled":
             out.disabled.append(path)

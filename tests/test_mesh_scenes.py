@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 import trimesh
-from pxr import Usd, UsdGeom
+from pxr import Usd, UsdGeom, UsdPhysics
 
 from cadlink import check, load_mesh, load_scene
 from cadlink.cli import main
@@ -21,6 +21,7 @@ from cadlink.entities import SceneError, Transform, box_solid
 from cadlink.meshfiles import solid_triangles, triangulate
 from cadlink.report import report
 from cadlink.schema import validate_report
+from cadlink.usd import author_solid, new_stage
 
 # a cube [-h, h]^3: vertex i has x, y, z = bits 0, 1, 2 of i; quads wound
 # counter-clockwise seen from outside (right-handed outward normals)
@@ -432,3 +433,22 @@ def test_reports_list_mesh_shapes_and_follow_the_schema(tmp_path, capsys):
     assert main(["describe", path]) == 0
     out = capsys.readouterr().out
     assert "/A: 12 triangles" in out and "checked as a solid" in out
+
+
+def test_a_layer_read_back_keeps_its_display_meshes_out_of_the_solids(tmp_path):
+    """A rigid body of entity solids gets a display Mesh in an annotated
+    layer; read back as a scene (no CollisionAPI: every Mesh would be
+    collision geometry) the body is unchanged."""
+    stage = new_stage(str(tmp_path / "cell.usda"))
+    UsdPhysics.RigidBodyAPI.Apply(UsdGeom.Xform.Define(stage, "/Link").GetPrim())
+    author_solid(stage, box_solid("box", [1.0, 1.0, 1.0]), "/Link/box")
+    UsdGeom.Cube.Define(stage, "/B").GetSizeAttr().Set(0.3)
+    stage.GetRootLayer().Save()
+    layer = tmp_path / "out.usda"
+    assert main(["check", str(tmp_path / "cell.usda"), "--out", str(layer), "-q",
+                 "--no-progress"]) == 1
+    assert Usd.Stage.Open(str(layer)).GetPrimAtPath("/Link/cadlink_display").IsA(UsdGeom.Mesh)
+    back = load_scene(str(layer))
+    assert [s.path for s in back.solids] == ["/B", "/Link"] and back.mesh_shapes == []
+    link = next(s for s in back.solids if s.path == "/Link").solid
+    assert len(link.shells) == 1 and not link.mesh_only
