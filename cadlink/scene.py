@@ -646,9 +646,14 @@ def _mesh_shape(file: str, prim: Usd.Prim, owner: str, name: str, source: str,
     except GeometryError as exc:
         raise SceneError(exc.message, file, str(prim.GetPath()), attribute) from None
     tm = solid.meshes[0]
+    # self-intersections (issue 16, the mesh detector's
+    # cadlink.detector.meshes.self_intersections(mesh) -> (k, 2) crossing
+    # triangle pairs): at merge, import it and count len(self_intersections(tm));
+    # None says "not computed" in the reports until then
+    crossings = None
     return solid, MeshShape(owner, str(prim.GetPath()), source, mesh_file, polygons,
                             len(tm.triangles), int(tm.dropped), bool(tm.closed), tm.problem,
-                            _approximation(prim), None)
+                            _approximation(prim), crossings)
 
 
 def _mesh_prim_shape(file: str, prim: Usd.Prim, owner: str, L: np.ndarray

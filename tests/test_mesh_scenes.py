@@ -452,3 +452,17 @@ def test_a_layer_read_back_keeps_its_display_meshes_out_of_the_solids(tmp_path):
     assert [s.path for s in back.solids] == ["/B", "/Link"] and back.mesh_shapes == []
     link = next(s for s in back.solids if s.path == "/Link").solid
     assert len(link.shells) == 1 and not link.mesh_only
+
+
+@pytest.mark.parametrize(("offset", "crossing"), [((0.3, 0.4, 0.2), True), ((1.5, 0, 0), False)])
+def test_self_intersecting_meshes_are_reported(tmp_path, offset, crossing):
+    """Two boxes in one Mesh prim: each watertight, so the mesh is closed
+    edge by edge, but overlapping boxes cross each other's triangles."""
+    pytest.importorskip("cadlink.detector.meshes", reason="the mesh detector (issue 16)")
+    pts = np.vstack([CORNERS, CORNERS + np.asarray(offset)])
+    tris = np.vstack([TRIANGLES, TRIANGLES + 8])
+    path = _write(tmp_path, stage_text(mesh_prim("A", pts, [3] * 24, tris),
+                                       cube_prim("B", 0.3, translate=(5, 0, 0))))
+    [shape] = load_scene(path).mesh_shapes
+    assert shape.self_intersections is not None
+    assert (shape.self_intersections > 0) == crossing
