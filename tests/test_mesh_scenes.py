@@ -13,12 +13,14 @@ import pytest
 import trimesh
 from pxr import Usd, UsdGeom, UsdPhysics
 
-from cadlink import check, load_mesh, load_scene
+from cadlink import check, load_mesh, load_program, load_scene, plan
+from cadlink.batch import Job, run_batch
 from cadlink.cli import main
 from cadlink.crossvalidation import crossval, crossval_report
 from cadlink.detector import check_solids
 from cadlink.entities import SceneError, Transform, box_solid
 from cadlink.meshfiles import solid_triangles, triangulate
+from cadlink.planning import plan_report
 from cadlink.report import report
 from cadlink.schema import validate_report
 from cadlink.usd import author_solid, new_stage
@@ -466,3 +468,61 @@ def test_self_intersecting_meshes_are_reported(tmp_path, offset, crossing):
     [shape] = load_scene(path).mesh_shapes
     assert shape.self_intersections is not None
     assert (shape.self_intersections > 0) == crossing
+
+
+# ----------------------------------------------------------- plan and batch
+def _hinged_cell(folder, link: str) -> str:
+    """A link (a unit box scaled to a 1 x 0.1 x 0.1 bar) hinged at its end
+    on a base, a post in its sweep at 45 degrees: ``link`` is ``"mesh"`` (a
+    collision Mesh) or ``"cube"`` (the same bar as a scaled Cube)."""
+    stage = Usd.Stage.CreateNew(str(folder / f"{link}.usda"))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.Xform.Define(stage, "/World")
+    UsdGeom.Cube.Define(stage, "/World/Base").CreateSizeAttr(0.2)
+    if link == "mesh":
+        m = UsdGeom.Mesh.Define(stage, "/World/Link")
+        m.CreatePointsAttr([tuple(p) for p in CORNERS])
+        m.CreateFaceVertexCountsAttr([4] * 6)
+        m.CreateFaceVertexIndicesAttr(QUADS.ravel().tolist())
+        bar = UsdGeom.Xformable(m)
+    else:
+        cube = UsdGeom.Cube.Define(stage, "/World/Link")
+        cube.CreateSizeAttr(1.0)
+        bar = UsdGeom.Xformable(cube)
+    bar.AddTranslateOp().Set((0.5, 0.0, 0.0))
+    bar.AddScaleOp().Set((1.0, 0.1, 0.1))
+    post = UsdGeom.Cube.Define(stage, "/World/Post")
+    post.CreateSizeAttr(0.1)
+    post.AddTranslateOp().Set((0.7 * np.cos(np.pi / 4), 0.7 * np.sin(np.pi / 4), 0.0))
+    j = UsdPhysics.RevoluteJoint.Define(stage, "/World/J1")
+    j.CreateBody0Rel().SetTargets(["/World/Base"])
+    j.CreateBody1Rel().SetTargets(["/World/Link"])
+    j.CreateLocalPos0Attr((0.0, 0.0, 0.0))
+    j.CreateLocalPos1Attr((-0.5, 0.0, 0.0))
+    j.CreateAxisAttr("Z")
+    stage.GetRootLayer().Save()
+    (folder / "sweep.csv").write_text("time,J1\n0,0\n18,90\n")
+    return str(folder / f"{link}.usda")
+
+
+def test_a_mesh_link_plans_and_batches_as_the_cube_link(tmp_path):
+    runs = {}
+    for link in ("mesh", "cube"):
+        scene = load_scene(_hinged_cell(tmp_path, link))
+        runs[link] = plan(load_program(scene, str(tmp_path / "sweep.csv"), dt=1.0),
+                          progress=False)
+    steps = {k: [sorted((p.a, p.b) for p in f.pairs if p.colliding) for f in r.frames]
+             for k, r in runs.items()}
+    assert steps["mesh"] == steps["cube"]
+    hit = [k for k, s in enumerate(steps["mesh"]) if s]
+    assert hit and hit[0] > 0 and hit[-1] < len(steps["mesh"]) - 1   # it hits, in the middle
+    out = tmp_path / "batch"
+    out.mkdir()
+    job = Job(scene=str(tmp_path / "mesh.usda"), trajectory=str(tmp_path / "sweep.csv"),
+              dt=1.0, margin=None, name="mesh")
+    [res] = run_batch([job], out, workers=1, chunk=4)
+    assert res.status == "ok", res.error
+    got = json.loads((out / "mesh.json").read_text())
+    ref = json.loads(json.dumps(plan_report(runs["mesh"], job.trajectory)))
+    assert got["frames"] == ref["frames"] and got["meshes"] == ref["meshes"]
+    assert got["meshes"][0]["solid"] == "/World/Link"
