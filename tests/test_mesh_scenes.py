@@ -516,6 +516,13 @@ def test_a_mesh_link_plans_and_batches_as_the_cube_link(tmp_path):
     assert steps["mesh"] == steps["cube"]
     hit = [k for k, s in enumerate(steps["mesh"]) if s]
     assert hit and hit[0] > 0 and hit[-1] < len(steps["mesh"]) - 1   # it hits, in the middle
+    first = {}
+    for link in ("mesh", "cube"):
+        scene = load_scene(str(tmp_path / f"{link}.usda"))
+        run = plan(load_program(scene, str(tmp_path / "sweep.csv"), dt=6.0), progress=False,
+                   continuous=True, resolution=0.1)
+        first[link] = [seg.first_collision for seg in run.segments]
+    assert first["mesh"] == first["cube"] and any(t is not None for t in first["mesh"])
     out = tmp_path / "batch"
     out.mkdir()
     job = Job(scene=str(tmp_path / "mesh.usda"), trajectory=str(tmp_path / "sweep.csv"),
