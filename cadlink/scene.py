@@ -1,8 +1,10 @@
 """A USD scene as cadlink sees it: solids, their poses over time, filters.
 
 :func:`load_scene` reads a stage per the scene contract (``docs/scene.md``):
-``cadlink:role = "solid"`` prims with entity descendants, native UsdGeom
-gprims enveloped by exact entities, world poses from ``UsdGeom.XformCache``
+``cadlink:role = "solid"`` prims with entity descendants (or a
+``cadlink:meshFile``), native UsdGeom gprims enveloped by exact entities,
+collision ``Mesh`` prims as mesh solids (their triangles, exactly:
+:mod:`cadlink.meshfiles`), world poses from ``UsdGeom.XformCache``
 at any time code, collision filters from ``UsdPhysicsFilteredPairsAPI`` and
 joints, and ``cadlink:role = "mesh"`` meshes kept for comparisons. Bad data
 raises :class:`entities.SceneError` naming the file, the prim and the
@@ -1007,9 +1009,11 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
     the union of the collision shapes below it down to the next body, and
     outside bodies each collision shape on its own. Collision shapes are the
     ``cadlink:role = "solid"`` Xformables (entities: their descendant prims
-    with ``cadlink:surface``, not entering nested solids) and the native
-    Cube, Sphere, Cylinder, Cone and Capsule gprims with no ``cadlink:role``
-    on them or above them that are collision geometry: on a stage using
+    with ``cadlink:surface``, not entering nested solids; or the triangles
+    of their ``cadlink:meshFile``), the native Cube, Sphere, Cylinder, Cone
+    and Capsule gprims and the Mesh prims (mesh solids: polygons
+    triangulated, transforms baked into the vertices) with no
+    ``cadlink:role`` on them or above them that are collision geometry: on a stage using
     ``PhysicsCollisionAPI`` those with it (and ``physics:collisionEnabled``
     not false), elsewhere those whose purpose is not render or proxy.
     Scale on native gprims is exact where the shape keeps its kind (see
@@ -1017,7 +1021,7 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
     in stage units and axes, unconverted.
 
     Input that cannot be read completely (a STEP face with no cadlink
-    surface, a collision Mesh) is bad input unless ``allow_incomplete``:
+    surface, a collision Mesh with no faces) is bad input unless ``allow_incomplete``:
     then the scene lists it in :attr:`Scene.incomplete`
     (:mod:`cadlink.incomplete`).
 
