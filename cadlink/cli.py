@@ -792,7 +792,8 @@ def build_parser() -> argparse.ArgumentParser:
              "detector (exit 0 all agree, 1 disagreement, 2 bad input)",
         description="For every unfiltered pair of solids, decide collision exactly and by "
                     "manifold3d booleans of meshes at each chordal tolerance (the scene's "
-                    "cadlink:role = \"mesh\" meshes, else cadlink's tessellation), and class "
+                    "cadlink:role = \"mesh\" meshes, a mesh solid's own triangles, else "
+                    "cadlink's tessellation), and class "
                     "each mesh verdict: agree, mesh_false_positive, mesh_false_negative. "
                     "Exit status 0: everything agrees at the finest tolerance; 1: some "
                     "verdict disagrees (or a solid was skipped); 2: bad input or usage, "
