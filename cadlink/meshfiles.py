@@ -216,7 +216,8 @@ def read_mesh_file(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         mesh = trimesh.load(file, force="mesh", process=False)
     except Exception as exc:   # trimesh's loaders raise anything
         text = " ".join(str(exc).split()) or type(exc).__name__
-        extra = " (DAE files need the pycollada package)" if suffix == ".dae" else ""
+        extra = (" (DAE files need the pycollada package: pip install \"cadlink[dae]\")"
+                 if suffix == ".dae" else "")
         raise SceneError(f"cannot read the mesh file{extra}: {text}", file) from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise SceneError("the mesh file has no triangles", file)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+from importlib.util import find_spec
 
 import numpy as np
 import pytest
@@ -533,3 +534,18 @@ def test_a_mesh_link_plans_and_batches_as_the_cube_link(tmp_path):
     ref = json.loads(json.dumps(plan_report(runs["mesh"], job.trajectory)))
     assert got["frames"] == ref["frames"] and got["meshes"] == ref["meshes"]
     assert got["meshes"][0]["solid"] == "/World/Link"
+
+
+def test_a_dae_file_needs_pycollada_and_says_so(tmp_path):
+    """DAE goes through trimesh's pycollada reader (``cadlink[dae]``);
+    without it the error names the package."""
+    f = tmp_path / "part.dae"
+    if find_spec("collada") is None:
+        f.write_text('<?xml version="1.0"?><COLLADA '
+                     'xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1"/>')
+        with pytest.raises(SceneError, match="pycollada"):
+            load_mesh(f)
+        return
+    trimesh.creation.box(extents=(1, 1, 1)).export(str(f))
+    [tm] = load_mesh(f).meshes
+    assert tm.closed and len(tm.triangles) == 12
