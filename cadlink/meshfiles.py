@@ -42,10 +42,6 @@ MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf", ".dae")
 # ---------------------------------------------------------------------------
 # polygons -> triangles
 # ---------------------------------------------------------------------------
-def _bad(message: str, file, prim, attribute: str) -> SceneError:
-    return SceneError(message, file, prim, attribute)
-
-
 def triangulate(points: np.ndarray, counts: np.ndarray, indices: np.ndarray,
                 left_handed: bool = False, *, file: str | None = None,
                 prim: str | None = None) -> np.ndarray:
@@ -78,21 +74,21 @@ def triangulate(points: np.ndarray, counts: np.ndarray, indices: np.ndarray,
     indices = np.asarray(indices, dtype=np.int64).reshape(-1)
     bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
     if len(bad):
-        raise _bad(f"point {bad[0]} is not finite ({points[bad[0]].tolist()}); "
-                   f"{len(bad)} non-finite point{'s' if len(bad) > 1 else ''}",
-                   file, prim, "points")
+        raise SceneError(f"point {bad[0]} is not finite ({points[bad[0]].tolist()}); "
+                         f"{len(bad)} non-finite point{'s' if len(bad) > 1 else ''}",
+                         file, prim, "points")
     small = np.flatnonzero(counts < 3)
     if len(small):
-        raise _bad(f"face {small[0]} has {counts[small[0]]} vertices (a face needs at least 3)",
-                   file, prim, "faceVertexCounts")
+        raise SceneError(f"face {small[0]} has {counts[small[0]]} vertices (a face needs "
+                         "at least 3)", file, prim, "faceVertexCounts")
     if counts.sum() != len(indices):
-        raise _bad(f"the counts sum to {int(counts.sum())}, but there are {len(indices)} "
-                   "face vertex indices", file, prim, "faceVertexCounts")
+        raise SceneError(f"the counts sum to {int(counts.sum())}, but there are "
+                         f"{len(indices)} face vertex indices", file, prim, "faceVertexCounts")
     out_of_range = np.flatnonzero((indices < 0) | (indices >= len(points)))
     if len(out_of_range):
         k = out_of_range[0]
-        raise _bad(f"index {indices[k]} (entry {k}) is out of range of the {len(points)} "
-                   "points", file, prim, "faceVertexIndices")
+        raise SceneError(f"index {indices[k]} (entry {k}) is out of range of the "
+                         f"{len(points)} points", file, prim, "faceVertexIndices")
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
     pieces: list[tuple[np.ndarray, np.ndarray]] = []       # (polygon ids, (p, c-2, 3))
     for c in np.unique(counts).tolist():                   # one pass per polygon size
@@ -107,8 +103,9 @@ def triangulate(points: np.ndarray, counts: np.ndarray, indices: np.ndarray,
         for j in np.flatnonzero(concave).tolist():        # rare: non-convex polygons only
             local = _ear_clip(points[poly[j]])
             if local is None:
-                raise _bad(f"face {ids[j]} ({c} vertices) is not a simple polygon (its edges "
-                           "cross, or it folds over itself)", file, prim, "faceVertexIndices")
+                raise SceneError(f"face {ids[j]} ({c} vertices) is not a simple polygon (its "
+                                 "edges cross, or it folds over itself)", file, prim,
+                                 "faceVertexIndices")
             fan[j] = poly[j][local]
         pieces.append((ids, fan))
     if not pieces:
