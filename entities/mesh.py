@@ -82,7 +82,8 @@ class Bvh:
         Morton curve of their centroids, grouped ``leaf`` at a time, boxes
         merged pairwise up to the root (vectorized; about a second and a
         few hundred bytes per triangle for a million)."""
-        lo_t, hi_t = corners.min(axis=1), corners.max(axis=1)
+        c0, c1, c2 = corners[:, 0], corners[:, 1], corners[:, 2]   # faster than min(axis=1)
+        lo_t, hi_t = np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2)
         order = np.argsort(_morton(0.5 * (lo_t + hi_t)), kind="stable")
         n_leaves = max(1, -(-len(order) // leaf))
         width = 1 << int(np.ceil(np.log2(n_leaves)))

@@ -71,6 +71,9 @@ def _cylinder(stage: Usd.Stage, path: str, radius: float, height: float, center)
     c.CreateAxisAttr(UsdGeom.Tokens.z)
     c.CreateExtentAttr([(-radius, -radius, -height / 2), (radius, radius, height / 2)])
     c.AddTranslateOp().Set(Gf.Vec3d(*center))
+    # collision geometry in UsdPhysics terms too, so the die set stays whole
+    # in a stage that uses PhysicsCollisionAPI (a converted robot referenced in)
+    UsdPhysics.CollisionAPI.Apply(c.GetPrim())
 
 
 def build() -> Usd.Stage:
