@@ -8,6 +8,9 @@ their own::
     /tmp/converters/bin/pip install mujoco-usd-converter urdf-usd-converter
     python tests/assets/robots/make_assets.py /tmp/converters/bin
 
+``mesh_arm.urdf`` and its STL meshes are written first by ``mesh_arm.py``
+(with the project's environment: it needs trimesh and manifold3d).
+
 The converted assets are committed under ``converted/`` (with ``VERSIONS``,
 the converter versions that made them), so the tests need neither the
 converters nor their ``pxr``.
@@ -22,7 +25,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: source -> (converter, output folder under converted/)
-ROBOTS = {"arm.xml": ("mujoco_usd_converter", "mjcf"), "arm.urdf": ("urdf_usd_converter", "urdf")}
+ROBOTS = {"arm.xml": ("mujoco_usd_converter", "mjcf"), "arm.urdf": ("urdf_usd_converter", "urdf"),
+          "mesh_arm.urdf": ("urdf_usd_converter", "mesh_urdf")}
 
 
 def main(bindir: str) -> None:
