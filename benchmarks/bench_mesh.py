@@ -71,7 +71,7 @@ TILT = Transform.from_rotvec([0.35, -0.25, 0.1])
 RADIUS, BODY = 0.05, 0.4                  # link radius and cylinder length: 0.5 long
 SIZE = BODY + 2 * RADIUS
 POST_R, POST_H = 0.1, 1.6
-PLATE_AT, PLATE_T = 0.14, 0.02            # plate centre on the link axis, thickness
+PLATE_T = 0.02
 SEPARATIONS = (1e-2, 1e-4, -1e-4)
 CHORDS = (1e-4, 1e-3, 1e-2)
 REQUEST = CollisionRequest(curves=False, first_only=True)
@@ -108,32 +108,77 @@ def link_mesh(segments: int = 100, rings: int = 50, waist: float = 0.3,
     return V, T
 
 
-def _spin(angle: float) -> Transform:
-    return Transform.from_euler("x", angle)
+AT = 0.14                       # where along the link its body is met: radius 0.05 there
+PHI_A, PHI_B = np.radians(20.0), np.radians(65.0)   # off every 26-DOP direction
+X = np.array([1.0, 0.0, 0.0])
+
+
+def _across(phi: float) -> np.ndarray:
+    """The unit direction at angle ``phi`` about the link's axis x."""
+    return np.array([0.0, np.cos(phi), np.sin(phi)])
+
+
+def body_support(link, direction: np.ndarray) -> float:
+    """The link body's extent along a direction across its axis: the largest
+    ``v . direction`` over the vertices of its constant-radius rings (the
+    body there is a prism over the ring polygon, so its points farthest
+    along any cross direction lie on the prism's edges through them)."""
+    V = link[0]
+    ring = (np.abs(V[:, 0]) > 0.08) & (np.abs(V[:, 0]) < BODY / 2)
+    return float(np.max(V[ring] @ direction))
+
+
+def _frame(origin, x_axis, y_axis) -> Transform:
+    """A rigid frame from its origin and two orthonormal axes."""
+    x, y = np.asarray(x_axis, float), np.asarray(y_axis, float)
+    return Transform(np.column_stack([x, y, np.cross(x, y)]), np.asarray(origin, float))
 
 
 def case_post(gap: float, link) -> tuple[Solid, Solid, bool]:
-    """The link's +x pole at distance POST_R + gap from the post's axis."""
-    post = cylinder_solid("/Post", POST_R, POST_H, axis="Z", pose=TILT)
-    pose = TILT @ Transform.from_translation([-(POST_R + gap + SIZE / 2), 0, 0]) @ _spin(0.3)
-    return mesh_solid("/Link", *link, pose=pose), post, gap < 0
+    """A guide post across the link's body at x = AT, its axis perpendicular
+    to the link's, approached along ``u`` at 20 degrees about the link axis.
+    The closest points are on the body's prism edges (a face's distance to
+    the post's axis is linear across it, least at an edge), so the clearance
+    is the post axis's distance along ``u`` minus the body's extent along
+    ``u`` minus the radius: ``gap`` by construction."""
+    u = _across(PHI_A)
+    w = np.cross(X, u)                                  # the post's axis
+    centre = AT * X + (POST_R + body_support(link, u) + gap) * u
+    # the post turned 20 degrees about its axis too: its frame is not along u
+    x_post = np.cos(PHI_A) * -u + np.sin(PHI_A) * X
+    post = cylinder_solid("/Post", POST_R, POST_H, axis="Z",
+                          pose=TILT @ _frame(centre, x_post, np.cross(w, x_post)))
+    return mesh_solid("/Link", *link, pose=TILT), post, gap < 0
 
 
 def case_mesh(gap: float, link) -> tuple[Solid, Solid, bool]:
-    """Two links pole to pole, ``gap`` apart along their common axis."""
-    a = mesh_solid("/LinkA", *link, pose=TILT @ Transform.from_translation([-SIZE / 2, 0, 0])
-                   @ _spin(0.3))
-    b = mesh_solid("/LinkB", *link, pose=TILT @ Transform.from_translation([SIZE / 2 + gap, 0, 0])
-                   @ _spin(1.1))
+    """Two links crossing at right angles, body over body at x = AT of each:
+    along their common normal ``n`` (20 degrees about A's axis, 65 about
+    B's) the clearance is the centres' offset minus both bodies' extents."""
+    n = _across(PHI_A)
+    d_b = np.cross(X, n)                                # B's axis
+    e1, e2 = -n, np.cross(d_b, -n)
+    y_b = np.cos(PHI_B) * e1 - np.sin(PHI_B) * e2       # so that -n is at 65 deg in B
+    offset = body_support(link, n) + body_support(link, _across(PHI_B)) + gap
+    centre_b = AT * X + offset * n - AT * d_b
+    a = mesh_solid("/LinkA", *link, pose=TILT)
+    b = mesh_solid("/LinkB", *link, pose=TILT @ _frame(centre_b, d_b, y_b))
     return a, b, gap < 0
 
 
 def case_plate(gap: float, link) -> tuple[Solid, Solid, bool]:
-    """The link through a hole of radius 0.05 + gap (coaxial)."""
-    frame = Transform.from_frame([PLATE_AT, 0, 0], [1, 0, 0])            # plate z = link x
-    plate = plate_with_holes("/Plate", (0.6, 0.6), PLATE_T, ((0.0, 0.0, RADIUS + gap),),
+    """The link through a plate's hole, parallel to its axis but 0.02 off
+    it (along 20 degrees): inside the plate the link is a prism over its
+    ring polygon, so it clears the wall by the hole's radius minus the
+    farthest ring vertex from the hole's axis — set to ``gap``."""
+    off = 0.02 * _across(PHI_A)
+    V = link[0]
+    ring = (np.abs(V[:, 0]) > 0.08) & (np.abs(V[:, 0]) < BODY / 2)
+    reach = float(np.max(np.linalg.norm(V[ring][:, 1:] - off[1:], axis=1)))
+    frame = Transform.from_frame(AT * X + off, X, [0.0, 1.0, 0.3])       # plate z = link x
+    plate = plate_with_holes("/Plate", (0.6, 0.6), PLATE_T, ((0.0, 0.0, reach + gap),),
                              pose=TILT @ frame)
-    return mesh_solid("/Link", *link, pose=TILT @ _spin(0.3)), plate, gap < 0
+    return mesh_solid("/Link", *link, pose=TILT), plate, gap < 0
 
 
 CASES = {"a post": case_post, "b mesh": case_mesh, "c plate": case_plate}
@@ -214,6 +259,18 @@ def coal_run(a: Solid, b: Solid, chord: float | None):
     return run
 
 
+def coal_distance(a: Solid, b: Solid) -> float:
+    """coal's distance between the link and the post (its Cylinder) or two
+    links (BVH, exact triangle distances): the closed forms' check."""
+    ga, gb = (_coal_geometry(s, None) for s in (a, b))
+    ta, tb = (coal.Transform3s(np.array(s.pose.matrix3), np.array(s.pose.translation))
+              for s in (a, b))
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = 1e-14                          # its default 1e-6 leaves 3e-7 here
+    req.gjk_max_iterations = 1000
+    return float(coal.distance(ga, ta, gb, tb, req, coal.DistanceResult()))
+
+
 def cadlink_run(a: Solid, b: Solid):
     def run() -> bool:
         return bool(check_solids(a, b, REQUEST).colliding)
@@ -240,7 +297,7 @@ def verdict_table(rep: int, convex: bool) -> None:
           f"cadlink/fcl/coal [exact]; (c) fcl/coal on the plate at chordal {CHORDS[0]:g}")
     print(f"{'case':22s} {'sep/size':>9s} {'cadlink':>9s} {'fcl':>8s} {'coal':>8s}"
           f"  {'x fcl':>7s} {'x coal':>7s}  verdicts")
-    wrong = []
+    wrong, check = [], []
     for label, link in links.items():
         for name, make in CASES.items():
             for s in SEPARATIONS:
@@ -259,6 +316,8 @@ def verdict_table(rep: int, convex: bool) -> None:
                 if coal is not None:
                     c = coal_run(a, b, CHORDS[0])
                     t_coal, v_coal = median_ms(c, 20 * rep), c()
+                    if s > 0 and name != "c plate":
+                        check.append(abs(coal_distance(a, b) - s * SIZE))
                 print(f"{name + label:22s} {s:9.0e} {t_cad:9.3f} {t_fcl:8.3f} {t_coal:8.3f}"
                       f"  {t_cad / t_fcl:7.2f} {t_cad / t_coal:7.2f}  "
                       f"{_flag(v_cad)}/{_flag(v_fcl)}/{_flag(v_coal)} [{int(expect)}]")
@@ -274,6 +333,9 @@ def verdict_table(rep: int, convex: bool) -> None:
     print("\nplate tessellations: " + ", ".join(
         f"chordal {c:g} {len(plate.tessellate(c, pose=Transform()).faces):,} triangles"
         for c in CHORDS))
+    if check:
+        print(f"closed-form separations of (a), (b) against coal's distance: largest "
+              f"difference {max(check):.1e}")
     print("fcl/coal verdicts on the tessellated plate that differ from the exact one:")
     print("\n".join(f"  {w}" for w in wrong) or "  none")
 
