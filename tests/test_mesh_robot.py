@@ -62,14 +62,15 @@ BAND = 1e-4                           # the bracket's margin on each side of a s
 SEGMENTS = 720                        # polygon sides for the brackets' circles
 MIN_VOLUME = 1e-9                     # m^3: a link-link overlap this large is no tie
 LINK_GAP = 1e-3                       # a free link pair is at least this far apart
-DT = 0.25
+DT = 0.5
 #: (time, pan, lift, elbow, wrist) in degrees: the arm swings left towards
 #: guide post PostB, points its tool's tip (the cone's apex, a mesh vertex) at
-#: the post's axis 0.5 mm short of its surface (free), one step later 0.5 mm
-#: into it, then drives into it; dips the tool 15 mm into the sheet; raises its fore
-#: link and tool into the ram's punch and its tool into the upper plate; swings
-#: sideways, off the die set, and lowers its upper arm into its own base (a
-#: link-link collision), raises it again and comes home.
+#: the post's axis 0.5 mm short of its surface (free), at the next step (the
+#: waypoint 2.25, kept between the --dt steps) 0.5 mm into it, then drives
+#: into it; dips the tool 15 mm into the sheet; raises its fore link and tool
+#: into the ram's punch and its tool into the upper plate; swings sideways,
+#: off the die set, and lowers its upper arm into its own base (a link-link
+#: collision), raises it again and comes home.
 WAYPOINTS = [
     (0.0, 0.0, 0.0, 0.0, 0.0),
     (1.0, -40.0, 0.0, 0.0, 0.0),
@@ -234,9 +235,11 @@ def truth(q_deg) -> tuple[set[tuple[str, str]], list[str]]:
 
 def program() -> tuple[np.ndarray, np.ndarray]:
     """The program's steps as ``cadlink plan --dt DT`` makes them (times
-    t0 + k DT, joint values interpolated linearly): times (n,), values (n, 4)."""
+    t0 + k DT and the waypoints' own, joint values interpolated linearly):
+    times (n,), values (n, 4)."""
     way = np.array(WAYPOINTS)
-    times = way[0, 0] + DT * np.arange(round((way[-1, 0] - way[0, 0]) / DT) + 1)
+    grid = way[0, 0] + DT * np.arange(round((way[-1, 0] - way[0, 0]) / DT) + 1)
+    times = np.union1d(grid, way[:, 0])
     return times, np.column_stack([np.interp(times, way[:, 0], way[:, k])
                                    for k in range(1, 5)])
 
