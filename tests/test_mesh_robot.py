@@ -32,6 +32,7 @@ such a stage only prims with it are collision geometry (docs/scene.md).
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import xml.etree.ElementTree as ET
 from functools import cache
@@ -292,6 +293,24 @@ def _same_triangles(got: np.ndarray, want: np.ndarray, atol: float) -> None:
     turns = np.stack([np.abs(got - np.roll(want[k], r, axis=1)).max(axis=(1, 2))
                       for r in range(3)])
     assert turns.min(axis=0).max() < atol
+
+
+def test_the_committed_stl_files_are_what_mesh_arm_py_writes():
+    """The STL assets are closed, outward and reproducible: mesh_arm.py makes
+    the same solids (volume, box; compared as geometry, not bytes, so a new
+    trimesh or manifold3d triangulating differently does not matter), with
+    the triangle counts its docstring gives."""
+    spec = importlib.util.spec_from_file_location("mesh_arm", ROBOTS / "mesh_arm.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    made = module.meshes()
+    files = {name: trimesh.load(ROBOTS / "meshes" / f"{name}.stl") for name in made}
+    assert {k: len(m.faces) for k, m in files.items()} == {
+        "base": 256, "turret": 192, "upper": 2304, "fore": 1660, "tool_mm": 96}
+    for name, mesh in files.items():
+        assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, name
+        assert abs(mesh.volume / made[name].volume - 1) < 1e-6, name
+        np.testing.assert_allclose(mesh.bounds, made[name].bounds, atol=1e-6 * mesh.scale)
 
 
 def test_the_converter_writes_each_stl_as_a_collision_mesh_prim():
