@@ -50,7 +50,7 @@ from .gjk import clearance
 from .newton import closest_pair
 from .subdivision import paired_extent, split
 
-__all__ = ["free_distance"]
+__all__ = ["entity_distance", "free_distance"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -84,7 +84,7 @@ class _Samples:
 _LOCAL: dict = {}       # (entity, holes) -> samples in the solid frame (entities are immutable)
 
 
-def _local(pe: PosedEntity):
+def _local(pe: PosedEntity, cache: bool = True):
     key = (pe.entity, pe.holes)
     if key in _LOCAL:
         return _LOCAL[key]
@@ -110,14 +110,15 @@ def _local(pe: PosedEntity):
            np.concatenate(cid) if cid else np.zeros(0, dtype=int),
            np.concatenate(tau) if tau else np.zeros(0),
            np.vstack(bxyz) if bxyz else np.zeros((0, 3)))
-    _LOCAL[key] = out
+    if cache:
+        _LOCAL[key] = out
     return out
 
 
-def _samples(pe: PosedEntity) -> _Samples:
+def _samples(pe: PosedEntity, cache: bool = True) -> _Samples:
     """The entity's material samples (computed once per entity, in its
-    solid's frame) at the pose."""
-    uv, xyz, curves, cid, tau, bxyz = _local(pe)
+    solid's frame, unless ``cache`` is False: throw-away entities) at the pose."""
+    uv, xyz, curves, cid, tau, bxyz = _local(pe, cache)
     owner = PosedEntity(pe.entity, pe.pose)
     return _Samples(pe, uv, pe.pose.apply(xyz) if len(xyz) else xyz,
                     [EntityBoundary(owner, c) for c in curves], cid, tau,
@@ -402,6 +403,23 @@ def _value(pairs) -> tuple[float, np.ndarray, np.ndarray, tuple[str, str] | None
             if d < best[0]:
                 best = (d, xa, xb, (pa.entity.name, pb.entity.name))
     return best
+
+
+def entity_distance(pa: PosedEntity, pb: PosedEntity, target: float | None = None,
+                    eps: float = 0.0) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Certified bounds ``(lower, upper, xa, xb)`` on the distance of two posed
+    entities' materials (free of each other), with the witnesses of
+    ``upper``: the refined sample pairs of a solid pair's query, then branch
+    and bound aimed at ``target`` (None: at the value, to ``eps``). Samples of
+    ``pa`` are not cached (a throw-away entity, e.g. one mesh triangle)."""
+    best = (np.inf, np.full(3, np.nan), np.full(3, np.nan))
+    for d, xa, xb, _ in _candidates(_samples(pa, cache=False), _samples(pb)):
+        if d < best[0]:
+            best = (d, xa, xb)
+    upper = best[0]
+    aim = upper if target is None else min(target, upper)
+    lower = _lower(pa, pb, aim, eps) if np.isfinite(aim) else 0.0
+    return float(min(lower, upper)), float(upper), best[1], best[2]
 
 
 def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) -> DistanceResult:

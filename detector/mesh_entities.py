@@ -1,0 +1,732 @@
+"""Triangles of a mesh against one exact analytic entity, batched.
+
+A mesh face is a planar entity bounded by a three-vertex loop, so the
+reference for a triangle against an entity is :func:`detector.pairs.entity_pair`
+on :func:`triangle_entity` (a Plane surface, one straight-edged loop). The
+functions here give the same verdicts for ``n`` triangles at once, numpy over
+arrays of triangles, by closed forms where the entity has one:
+
+* **plane entities** (any region: polygon and arc loops, several loops,
+  holes): the triangle's heights over the plane (within ``tol``: on it) give
+  the segment where the triangle meets the plane, in the entity's (u, v);
+  the segment is cut at every parameter where it may meet a boundary piece
+  of the material (the pieces' lines and circles, their end points and
+  closest approaches: a superset), and Π at every cut and every piece's
+  midpoint classifies it (as :mod:`detector.plane_plane`). A piece inside the
+  material, longer than ``tol``, away from the triangle's edges and with
+  material on both sides of it is a penetration; anything else that meets is
+  a touching contact. A triangle in the plane (every vertex within ``tol``)
+  touches when its interior overlaps the material's: its centroid inside
+  both by more than the band decides at once; with no boundary piece near
+  the triangle, Π is constant over it and its centroid decides; the rest go
+  to the reference.
+* **full cylinders** (whole u period, a v-range, no holes) and **full
+  spheres**: the range of the distance to the axis (centre) over the
+  triangle clipped to the range slab, ``[dmin, dmax]``, is exact (the
+  clipped triangle is convex and connected: ``dmax`` at a vertex, ``dmin`` at
+  the axis' piercing point or on a boundary segment, a quadratic each). The
+  surfaces meet within ``tol`` iff ``[dmin, dmax]`` meets ``[r - tol, r +
+  tol]`` (slab padded by ``tol``), and cross iff the triangle inset by
+  ``tol`` and clipped to the slab shrunk by ``tol`` has points both deeper
+  than ``r - tol`` and farther than ``r + tol`` (as
+  :func:`detector.closed_forms.forms.sphere_cylinder`).
+* everything else (partial ranges, holes in curved entities, cones, tori,
+  revolution, ruled and bicubic patches, undecided coplanar triangles): the
+  reference itself, :func:`detector.pairs.entity_pair` on a triangle entity,
+  for the triangles whose box meets the entity's. Nothing is reported free
+  for want of a closed form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cadlink.entities import TOL, Entity, Loop, Plane, Region, Transform
+
+from .closed_forms.common import full_sphere, ranged_cylinder
+from .closed_forms.planar_material import Pieces, plane_ok, plane_pieces, strict_material
+from .core import Context, PosedEntity
+from .distance import entity_distance
+from .pairs import entity_pair
+
+__all__ = ["TriangleEntityHits", "triangle_entity", "triangles_entity",
+           "triangles_entity_distance"]
+
+#: Side probes of a piece of the plane-plane segment are this many tolerances
+#: off it (as :data:`detector.plane_plane.PROBE_FACTOR`).
+PROBE_FACTOR = 8.0
+_EDGES = ((0, 1), (1, 2), (2, 0))
+
+
+@dataclass
+class TriangleEntityHits:
+    """Per-triangle verdicts of :func:`triangles_entity`.
+
+    Attributes
+    ----------
+    colliding : (n,) bool
+        The triangle meets the entity's material (within ``tol``).
+    touching : (n,) bool
+        Colliding only within tolerance: no proper crossing.
+    points : (n, 3) float
+        A world witness point per colliding triangle (NaN where free).
+    fallback : (n,) bool
+        Decided by the reference :func:`detector.pairs.entity_pair` (no
+        closed form applied), for profiles and tests.
+    """
+
+    colliding: np.ndarray
+    touching: np.ndarray
+    points: np.ndarray
+    fallback: np.ndarray
+
+    @classmethod
+    def free(cls, n: int) -> TriangleEntityHits:
+        """``n`` free triangles."""
+        return cls(np.zeros(n, bool), np.zeros(n, bool), np.full((n, 3), np.nan),
+                   np.zeros(n, bool))
+
+
+def triangle_entity(corners, name: str | None = None) -> Entity:
+    """One world triangle ``(3, 3)`` as a planar entity: a Plane surface in a
+    frame at the first corner (x along the first edge, z the right-handed
+    normal) bounded by a three-vertex loop — the reference the batched kernels
+    are tested against."""
+    c = np.asarray(corners, float).reshape(3, 3)
+    normal = np.cross(c[1] - c[0], c[2] - c[0])
+    frame = Transform.from_frame(c[0], normal, c[1] - c[0])
+    uv = frame.inverse().apply(c)[:, :2]
+    return Entity(Plane(), Region(loops=[Loop(uv)]), name=name, frame=frame)
+
+
+# ---------------------------------------------------------------------------
+# small vectorized geometry
+# ---------------------------------------------------------------------------
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _inset(T: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles ``(n, 3, 3)`` moved inwards by ``d`` in their planes (the
+    homothety about the incentre), and whether anything is left (inradius
+    above ``d``)."""
+    la = np.linalg.norm(T[:, 2] - T[:, 1], axis=1)      # side opposite each corner
+    lb = np.linalg.norm(T[:, 0] - T[:, 2], axis=1)
+    lc = np.linalg.norm(T[:, 1] - T[:, 0], axis=1)
+    per = la + lb + lc
+    inc = (la[:, None] * T[:, 0] + lb[:, None] * T[:, 1] + lc[:, None] * T[:, 2]) / per[:, None]
+    area2 = np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+    rin = area2 / per
+    ok = rin > d
+    s = np.where(ok, 1.0 - d / np.where(ok, rin, 1.0), 0.0)
+    return inc[:, None] + s[:, None, None] * (T - inc[:, None]), ok
+
+
+def _closest_on_triangles(T: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Closest points ``(n, 3)`` of triangles ``(n, 3, 3)`` to points ``(n, 3)``
+    (Ericson's Voronoi-region form, branch-free)."""
+    a, b, c = T[:, 0], T[:, 1], T[:, 2]
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    bp = p - b
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    cp = p - c
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = va + vb + vc
+        v = vb / den
+        w = vc / den
+        out = a + v[:, None] * ab + w[:, None] * ac                 # face region
+        # edge regions
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+    out = np.where(on_bc[:, None], b + t_bc[:, None] * (c - b), out)
+    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    out = np.where(on_ac[:, None], a + t_ac[:, None] * ac, out)
+    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    out = np.where(on_ab[:, None], a + t_ab[:, None] * ab, out)
+    # vertex regions
+    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    return np.where(np.isfinite(out), out, a)
+
+
+def _level_segment(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                           np.ndarray]:
+    """Where the linear function with vertex values ``f (n, 3)`` is zero on the
+    boundary of triangles ``T (n, 3, d)``: the segment's ends ``A, B (n, d)``
+    (the first and last zero walking round the triangle: zero vertices and
+    sign changes on edges), whether there is one, and whether it runs along
+    an edge (two zero vertices)."""
+    cand, ok = [], []
+    for i, j in _EDGES:
+        cand.append(T[:, i])
+        ok.append(f[:, i] == 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = f[:, i] / (f[:, i] - f[:, j])
+        ch = f[:, i] * f[:, j] < 0
+        t = np.where(ch, t, 0.0)
+        cand.append(T[:, i] + t[:, None] * (T[:, j] - T[:, i]))
+        ok.append(ch)
+    C = np.stack(cand, axis=1)                  # (n, 6, d)
+    M = np.stack(ok, axis=1)
+    any_ = M.any(axis=1)
+    first = np.argmax(M, axis=1)
+    last = M.shape[1] - 1 - np.argmax(M[:, ::-1], axis=1)
+    idx = np.arange(len(T))
+    along = (f == 0).sum(axis=1) == 2
+    return C[idx, first], C[idx, last], any_, along
+
+
+def _segment_axis_min(a: np.ndarray, b: np.ndarray, z0: float, z1: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Least distance to the z axis of segments ``a -> b (n, 3)`` restricted to
+    ``z0 <= z <= z1``, and the point attaining it (inf and NaN when the
+    segment misses the slab)."""
+    d = b - a
+    dz = d[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (z0 - a[:, 2]) / dz, (z1 - a[:, 2]) / dz
+    flat = dz == 0
+    inside = (a[:, 2] >= z0) & (a[:, 2] <= z1)
+    lo = np.where(flat, np.where(inside, 0.0, 1.0), np.maximum(np.minimum(ta, tb), 0.0))
+    hi = np.where(flat, np.where(inside, 1.0, 0.0), np.minimum(np.maximum(ta, tb), 1.0))
+    ok = lo <= hi
+    pa, pd = a[:, :2], d[:, :2]
+    dd = _dot(pd, pd)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dd > 0, -_dot(pa, pd) / dd, 0.0)
+    t = np.clip(t, lo, hi)
+    p = a + t[:, None] * d
+    rho = np.hypot(p[:, 0], p[:, 1])
+    return np.where(ok, rho, np.inf), np.where(ok[:, None], p, np.nan)
+
+
+def _axis_range(T: np.ndarray, z0: float, z1: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The exact range ``[dmin, dmax]`` of the distance to the z axis over
+    triangles ``T (n, 3, 3)`` (axis frame) clipped to ``z0 <= z <= z1``, with
+    points attaining both (inf / -inf and NaN where the clip is empty)."""
+    n = len(T)
+    idx = np.arange(n)
+    # dmax: at a vertex of the clipped polygon (a convex function)
+    cand, ok = [T[:, k] for k in range(3)], [(T[:, k, 2] >= z0) & (T[:, k, 2] <= z1)
+                                           for k in range(3)]
+    for zc in (z0, z1):
+        for i, j in _EDGES:
+            fi, fj = T[:, i, 2] - zc, T[:, j, 2] - zc
+            ch = fi * fj < 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(ch, fi / (fi - fj), 0.0)
+            cand.append(T[:, i] + t[:, None] * (T[:, j] - T[:, i]))
+            ok.append(ch)
+    C, M = np.stack(cand, axis=1), np.stack(ok, axis=1)
+    r = np.where(M, np.hypot(C[..., 0], C[..., 1]), -np.inf)
+    k = np.argmax(r, axis=1)
+    dmax, pmax = r[idx, k], np.where(M.any(axis=1)[:, None], C[idx, k], np.nan)
+    # dmin: the axis' piercing point, else on the clipped polygon's boundary
+    best = np.full(n, np.inf)
+    pmin = np.full((n, 3), np.nan)
+    segs = [(T[:, i], T[:, j]) for i, j in _EDGES]
+    for zc in (z0, z1):
+        A, B, has, _ = _level_segment(T, T[..., 2] - zc)
+        segs.append((np.where(has[:, None], A, np.nan), np.where(has[:, None], B, np.nan)))
+    for a, b in segs:
+        rho, p = _segment_axis_min(a, b, z0, z1)
+        rho = np.where(np.isfinite(rho), rho, np.inf)
+        better = rho < best
+        best = np.where(better, rho, best)
+        pmin = np.where(better[:, None], p, pmin)
+    N = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = _dot(T[:, 0], N) / N[:, 2]
+    x = np.column_stack([np.zeros(n), np.zeros(n), np.where(np.isfinite(z), z, 0.0)])
+    # barycentric signs of the piercing point (same side of every edge)
+    s = [_dot(np.cross(T[:, j] - T[:, i], x - T[:, i]), N) for i, j in _EDGES]
+    pierce = (np.isfinite(z) & (z >= z0) & (z <= z1)
+              & (((s[0] >= 0) & (s[1] >= 0) & (s[2] >= 0))
+                 | ((s[0] <= 0) & (s[1] <= 0) & (s[2] <= 0))))
+    best = np.where(pierce, 0.0, best)
+    pmin = np.where(pierce[:, None], x, pmin)
+    return best, dmax, pmin, pmax
+
+
+def _radius_point(plo: np.ndarray, phi: np.ndarray, r: float, radial) -> np.ndarray:
+    """A point at ``radial(x) = r`` on each segment ``plo -> phi`` where
+    ``radial(plo) <= r <= radial(phi)`` (the end nearer ``r`` otherwise);
+    ``radial`` a norm of an affine image, so the square is a quadratic in t."""
+    d = phi - plo
+    f0, f1 = radial(plo), radial(phi)
+    # |P plo + t P d|^2 = r^2: coefficients from three samples of the quadratic
+    g0 = f0 * f0 - r * r
+    g1 = f1 * f1 - r * r
+    gm = radial(plo + 0.5 * d) ** 2 - r * r
+    qa = 2.0 * (g1 - 2.0 * gm + g0)
+    qb = g1 - g0 - qa
+    disc = np.maximum(qb * qb - 4.0 * qa * g0, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(np.abs(qa) > 1e-300, (-qb + np.sqrt(disc)) / (2.0 * qa), -g0 / qb)
+    t = np.clip(np.where(np.isfinite(t), t, 0.0), 0.0, 1.0)
+    x = plo + t[:, None] * d
+    x = np.where((f0 >= r)[:, None], plo, x)
+    return np.where((f1 <= r)[:, None], phi, x)
+
+
+# ---------------------------------------------------------------------------
+# curved entities: cylinder and sphere
+# ---------------------------------------------------------------------------
+def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
+    """Triangles (world) against a full v-ranged cylinder without holes."""
+    n = len(T)
+    W = pe.world
+    L = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
+    r = pe.entity.surface.radius
+    v0, v1 = pe.entity.effective_region.v_range
+    dmin, dmax, pmin, pmax = _axis_range(L, v0 - tol, v1 + tol)
+    hit = (dmin <= r + tol) & (dmax >= r - tol)
+    out = TriangleEntityHits.free(n)
+    if not hit.any():
+        return out
+    k = np.flatnonzero(hit)
+    Ti, ok = _inset(L[k], tol)
+    emin, emax, _, _ = _axis_range(Ti, v0 + tol, v1 - tol)
+    cross = ok & (emin < r - tol) & (emax > r + tol)
+    x = _radius_point(pmin[k], pmax[k], r, lambda p: np.hypot(p[:, 0], p[:, 1]))
+    out.colliding[k] = True
+    out.touching[k] = ~cross
+    out.points[k] = W.apply(x)
+    return out
+
+
+def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
+    """Triangles (world) against a full sphere."""
+    n = len(T)
+    c = np.asarray(pe.world.translation, float)
+    R = pe.entity.surface.radius
+    C = np.broadcast_to(c, (n, 3))
+    near = _closest_on_triangles(T, C)
+    dmin = np.linalg.norm(near - c, axis=1)
+    dv = np.linalg.norm(T - c, axis=2)
+    far = T[np.arange(n), np.argmax(dv, axis=1)]
+    dmax = dv.max(axis=1)
+    hit = (dmin <= R + tol) & (dmax >= R - tol)
+    out = TriangleEntityHits.free(n)
+    if not hit.any():
+        return out
+    k = np.flatnonzero(hit)
+    Ti, ok = _inset(T[k], tol)
+    emin = np.linalg.norm(_closest_on_triangles(Ti, C[k]) - c, axis=1)
+    emax = np.linalg.norm(Ti - c, axis=2).max(axis=1)
+    cross = ok & (emin < R - tol) & (emax > R + tol)
+    out.colliding[k] = True
+    out.touching[k] = ~cross
+    out.points[k] = _radius_point(near[k], far[k], R, lambda p: np.linalg.norm(p - c, axis=1))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# planar entities
+# ---------------------------------------------------------------------------
+def _material(pe: PosedEntity, uv: np.ndarray) -> np.ndarray:
+    """Π of ``pe`` at ``uv (..., 2)`` as bools (boundary bands are material,
+    the width of :meth:`PosedEntity.material`)."""
+    shape = uv.shape[:-1]
+    flat = uv.reshape(-1, 2)
+    if not len(flat):
+        return np.zeros(shape, bool)
+    return pe.entity.material(flat, pe.holes).astype(bool).reshape(shape)
+
+
+def _segment_cuts(P: Pieces, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Parameters ``(n, K)`` in ``[0, 1]`` cutting each segment ``A -> B`` at
+    every point where it may meet a boundary piece (a superset: crossings
+    with the pieces' lines and circles, projections of their ends, closest
+    approaches), sorted, NaN-padded."""
+    D = B - A
+    dd = _dot(D, D)[:, None]
+    out = [np.zeros((len(A), 1)), np.ones((len(A), 1))]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if len(P.sa):
+            d = P.sb - P.sa                                   # (k, 2)
+            w = P.sa[None] - A[:, None]                       # (n, k, 2)
+            den = _cross2(D[:, None], d[None])
+            out += [_cross2(w, d[None]) / den, _dot(w, D[:, None]) / dd,
+                    _dot(P.sb[None] - A[:, None], D[:, None]) / dd]
+        if len(P.ca):
+            f = A[:, None] - P.cc[None]                       # (n, m, 2)
+            qb = _dot(f, D[:, None])
+            qc = _dot(f, f) - P.cr[None] ** 2
+            disc = qb * qb - dd * qc
+            sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+            out += [(-qb + sq) / dd, (-qb - sq) / dd, -qb / dd,
+                    _dot(P.ca[None] - A[:, None], D[:, None]) / dd,
+                    _dot(P.cb[None] - A[:, None], D[:, None]) / dd]
+    t = np.concatenate(out, axis=1)
+    t = np.where(np.isfinite(t) & (t >= 0.0) & (t <= 1.0), t, np.nan)
+    t = np.where((dd > 0) | (np.arange(t.shape[1]) == 0)[None], t, np.nan)
+    return np.sort(t, axis=1)
+
+
+def _plane_crossing(T: np.ndarray, uv: np.ndarray, h: np.ndarray, pe: PosedEntity, P: Pieces,
+                    tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Triangles whose plane crosses the entity's (heights ``h`` snapped to 0
+    within ``tol``): colliding, touching and the (u, v) witness."""
+    n = len(T)
+    A, B, has, along = _level_segment(uv, h)
+    t = _segment_cuts(P, A, B)
+    D = B - A
+    length = np.hypot(D[:, 0], D[:, 1])
+    cut_ok = np.isfinite(t)
+    tm = 0.5 * (t[:, :-1] + t[:, 1:])
+    mid_ok = np.isfinite(tm)
+    cuts = A[:, None] + np.nan_to_num(t)[..., None] * D[:, None]
+    mids = A[:, None] + np.nan_to_num(tm)[..., None] * D[:, None]
+    delta = PROBE_FACTOR * max(tol, TOL.param)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        side = np.where(length[:, None] > 0, np.stack([-D[:, 1], D[:, 0]], 1) / length[:, None],
+                        0.0) * delta
+    m = t.shape[1]
+    on = _material(pe, np.concatenate([cuts, mids, mids + side[:, None], mids - side[:, None]],
+                                      axis=1))
+    on_cut = on[:, :m] & cut_ok
+    on_mid = on[:, m:2 * m - 1] & mid_ok
+    two = on[:, 2 * m - 1:3 * m - 2] & on[:, 3 * m - 2:]
+    piece = (t[:, 1:] - t[:, :-1]) * length[:, None]
+    pen = on_mid & two & (np.nan_to_num(piece) > tol) & ~along[:, None]
+    colliding = has & (on_cut.any(axis=1) | on_mid.any(axis=1))
+    crossing = colliding & pen.any(axis=1)
+    # witness: a penetrating midpoint, else an interfering midpoint, else a cut
+    idx = np.arange(n)
+    wm = np.where(pen.any(axis=1), np.argmax(pen, axis=1), np.argmax(on_mid, axis=1))
+    w = np.where(on_mid.any(axis=1)[:, None], mids[idx, wm], cuts[idx, np.argmax(on_cut, axis=1)])
+    return colliding, colliding & ~crossing, w
+
+
+def _pieces_near_triangles(P: Pieces, tri: np.ndarray, pad: float) -> np.ndarray:
+    """Whether some boundary piece may come within ``pad`` of each triangle
+    ``(n, 3, 2)`` (separating axes between the triangle and each piece's
+    box — for an arc, its whole circle's box: conservative)."""
+    lo = [np.minimum(P.sa, P.sb)] if len(P.sa) else []
+    hi = [np.maximum(P.sa, P.sb)] if len(P.sa) else []
+    if len(P.ca):
+        lo.append(P.cc - P.cr[:, None])
+        hi.append(P.cc + P.cr[:, None])
+    if not lo:
+        return np.zeros(len(tri), bool)
+    blo, bhi = np.concatenate(lo) - pad, np.concatenate(hi) + pad        # (k, 2)
+    meet = ((tri.min(axis=1)[:, None] <= bhi[None]) & (tri.max(axis=1)[:, None] >= blo[None])
+            ).all(axis=2)                                                # (n, k)
+    corners = np.stack([blo, np.column_stack([bhi[:, 0], blo[:, 1]]), bhi,
+                        np.column_stack([blo[:, 0], bhi[:, 1]])], axis=1)  # (k, 4, 2)
+    for i, j in _EDGES:
+        e = tri[:, j] - tri[:, i]
+        nrm = np.stack([e[:, 1], -e[:, 0]], axis=1)                      # (n, 2)
+        third = tri[:, 3 - i - j]
+        s_tri = _dot(third - tri[:, i], nrm)                             # the triangle's side
+        s_box = np.einsum("kcd,nd->nkc", corners, nrm) - _dot(tri[:, i], nrm)[:, None, None]
+        sep = np.where(s_tri[:, None] >= 0, s_box.max(axis=2) < 0, s_box.min(axis=2) > 0)
+        meet &= ~sep
+    return meet.any(axis=1)
+
+
+def _plane_coplanar(uv: np.ndarray, pe: PosedEntity, P: Pieces, tol: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Triangles in the entity's plane: colliding, decided, witness (u, v).
+
+    The centroid inside the triangle and the material by more than the
+    bands is an overlap in area; with no boundary piece near the triangle
+    Π is constant over it, so the centroid decides; the others are
+    undecided."""
+    n = len(uv)
+    c = uv.mean(axis=1)
+    e = [uv[:, j] - uv[:, i] for i, j in _EDGES]
+    area2 = np.abs(_cross2(e[0], -e[2]))
+    lens = np.stack([np.hypot(x[:, 0], x[:, 1]) for x in e], axis=1)
+    deep = area2 / (3.0 * lens.max(axis=1)) > PROBE_FACTOR * max(tol, TOL.param)
+    inner = deep & strict_material(pe, c, TOL.param)
+    decided = inner.copy()
+    rest = np.flatnonzero(~decided)
+    colliding = inner.copy()
+    if len(rest):
+        clear = ~_pieces_near_triangles(P, uv[rest], tol + TOL.param)
+        k = rest[clear]
+        decided[k] = True
+        colliding[k] = deep[k] & _material(pe, c[k])
+    return colliding, decided, c if n else np.zeros((0, 2))
+
+
+def _plane(T: np.ndarray, pe: PosedEntity, tol: float
+           ) -> tuple[TriangleEntityHits, np.ndarray]:
+    """Triangles (world) against a planar entity with its holes; the second
+    result flags the triangles left undecided (coplanar near the boundary)."""
+    n = len(T)
+    W = pe.world
+    L = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
+    uv, h = L[..., :2], np.where(np.abs(L[..., 2]) <= tol, 0.0, L[..., 2])
+    out = TriangleEntityHits.free(n)
+    undecided = np.zeros(n, bool)
+    u0, u1, v0, v1 = pe.entity.rect
+    box = ((uv[..., 0].max(1) >= u0 - tol) & (uv[..., 0].min(1) <= u1 + tol)
+           & (uv[..., 1].max(1) >= v0 - tol) & (uv[..., 1].min(1) <= v1 + tol))
+    side = (h > 0).all(axis=1) | (h < 0).all(axis=1)
+    flat = (h == 0).all(axis=1)
+    P = plane_pieces(pe)
+    k = np.flatnonzero(box & ~side & ~flat)
+    if len(k):
+        col, tou, w = _plane_crossing(T[k], uv[k], h[k], pe, P, tol)
+        out.colliding[k], out.touching[k] = col, tou
+        out.points[k] = np.where(col[:, None], W.apply(np.column_stack([w, np.zeros(len(k))])),
+                                 np.nan)
+    k = np.flatnonzero(box & flat)
+    if len(k):
+        col, dec, w = _plane_coplanar(uv[k], pe, P, tol)
+        out.colliding[k], out.touching[k] = col, col
+        out.points[k] = np.where(col[:, None], W.apply(np.column_stack([w, np.zeros(len(k))])),
+                                 np.nan)
+        undecided[k] = ~dec
+    return out, undecided
+
+
+# ---------------------------------------------------------------------------
+# the reference, for what has no closed form
+# ---------------------------------------------------------------------------
+def _boxes_meet(T: np.ndarray, pe: PosedEntity, pad: float) -> np.ndarray:
+    """Triangles whose world box meets the entity's exact world box (padded)."""
+    lo, hi = pe.entity.bounds(pe.pose)
+    return ((T.max(axis=1) >= lo - pad) & (T.min(axis=1) <= hi + pad)).all(axis=1)
+
+
+def _reference(T: np.ndarray, pe: PosedEntity, ctx: Context, which: np.ndarray,
+               out: TriangleEntityHits) -> None:
+    """Decide triangles ``which`` by :func:`entity_pair` on triangle entities."""
+    for i in which:
+        res = entity_pair(PosedEntity(triangle_entity(T[i]), Transform()), pe, ctx)
+        out.fallback[i] = True
+        out.colliding[i] = res.colliding
+        out.touching[i] = res.colliding and res.touching
+        out.points[i] = res.points[0] if res.colliding and len(res.points) else np.nan
+
+
+def _closed_form(T: np.ndarray, pe: PosedEntity, tol: float
+                 ) -> tuple[TriangleEntityHits, np.ndarray] | None:
+    """The closed-form kernel for ``pe``'s kind, or None (no closed form)."""
+    if plane_ok(pe):
+        return _plane(T, pe, tol)
+    if ranged_cylinder(pe):
+        return _cylinder(T, pe, tol), np.zeros(len(T), bool)
+    if full_sphere(pe):
+        return _sphere(T, pe, tol), np.zeros(len(T), bool)
+    return None
+
+
+def triangles_entity(corners, pe: PosedEntity, ctx: Context) -> TriangleEntityHits:
+    """Interference of ``n`` world triangles with one posed entity, batched.
+
+    Parameters
+    ----------
+    corners : (n, 3, 3) array_like
+        World triangles (non-degenerate).
+    pe : PosedEntity
+        Any entity, with its holes.
+    ctx : Context
+        ``ctx.tol.geometric`` is the contact tolerance.
+
+    Returns
+    -------
+    TriangleEntityHits
+        The verdict of :func:`detector.pairs.entity_pair` for each triangle
+        as a planar entity (:func:`triangle_entity`) against ``pe``: closed
+        forms for planes, full cylinders and full spheres, the reference
+        itself for the rest (see the module docs).
+    """
+    T = np.asarray(corners, float).reshape(-1, 3, 3)
+    tol = float(ctx.tol.geometric)
+    res = _closed_form(T, pe, tol)
+    if res is not None:
+        out, undecided = res
+        _reference(T, pe, ctx, np.flatnonzero(undecided), out)
+        return out
+    out = TriangleEntityHits.free(len(T))
+    _reference(T, pe, ctx, np.flatnonzero(_boxes_meet(T, pe, tol)), out)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# distance
+# ---------------------------------------------------------------------------
+def _bounds_sphere(T: np.ndarray, pe: PosedEntity):
+    """Exact per-triangle distance to a full sphere, with witnesses."""
+    n = len(T)
+    c = np.asarray(pe.world.translation, float)
+    R = pe.entity.surface.radius
+    near = _closest_on_triangles(T, np.broadcast_to(c, (n, 3)))
+    dv = np.linalg.norm(T - c, axis=2)
+    far = T[np.arange(n), np.argmax(dv, axis=1)]
+    dmin, dmax = np.linalg.norm(near - c, axis=1), dv.max(axis=1)
+    inside = dmax < R                       # the triangle within the ball
+    pa = np.where(inside[:, None], far, near)
+    cross = (dmin <= R) & (dmax >= R)
+    pa = np.where(cross[:, None],
+                  _radius_point(near, far, R, lambda p: np.linalg.norm(p - c, axis=1)), pa)
+    v = pa - c
+    nv = np.linalg.norm(v, axis=1, keepdims=True)
+    pb = np.where(nv > 0, c + R * v / np.where(nv > 0, nv, 1.0), c + np.array([R, 0.0, 0.0]))
+    d = np.where(cross, 0.0, np.where(inside, R - dmax, dmin - R))
+    return d, np.where(cross, 0.0, np.linalg.norm(pa - pb, axis=1)), pa, np.where(
+        cross[:, None], pa, pb)
+
+
+def _patch_point(x: np.ndarray, r: float, v0: float, v1: float) -> np.ndarray:
+    """Nearest points of the cylinder patch (axis frame) to points ``(n, 3)``."""
+    rho = np.hypot(x[:, 0], x[:, 1])
+    e = np.where((rho > 0)[:, None], x[:, :2] / np.where(rho > 0, rho, 1.0)[:, None], [1.0, 0.0])
+    return np.column_stack([r * e, np.clip(x[:, 2], v0, v1)])
+
+
+def _bounds_cylinder(T: np.ndarray, pe: PosedEntity):
+    """Per-triangle bounds on the distance to a full v-ranged cylinder: the
+    lower bound is the larger of the distance to the infinite cylinder and
+    the axial gap to the slab; the upper bound is attained by a triangle
+    point (nearest to the infinite cylinder within the slab, or a vertex) and
+    its nearest patch point. Both are exact when the nearest point of the
+    infinite cylinder lies in the slab."""
+    n = len(T)
+    W = pe.world
+    L = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
+    r = pe.entity.surface.radius
+    v0, v1 = pe.entity.effective_region.v_range
+    big = 1e300
+    dmin, dmax, _, _ = _axis_range(L, -big, big)
+    gap = np.maximum(np.maximum(v0 - L[..., 2].max(axis=1), L[..., 2].min(axis=1) - v1), 0.0)
+    lower = np.maximum(np.maximum(dmin - r, r - dmax), 0.0)
+    lower = np.maximum(lower, gap)
+    smin, _, qmin, qmax = _axis_range(L, v0, v1)
+    cand = [L[:, 0], L[:, 1], L[:, 2]]
+    has = np.isfinite(smin)
+    rad = _radius_point(np.where(has[:, None], qmin, L[:, 0]),
+                        np.where(has[:, None], qmax, L[:, 0]), r,
+                        lambda p: np.hypot(p[:, 0], p[:, 1]))
+    cand.append(rad)
+    C = np.stack(cand, axis=1)                                  # (n, 4, 3)
+    Q = _patch_point(C.reshape(-1, 3), r, v0, v1).reshape(C.shape)
+    d = np.linalg.norm(C - Q, axis=2)
+    k = np.argmin(d, axis=1)
+    idx = np.arange(n)
+    upper = d[idx, k]
+    return lower, upper, W.apply(C[idx, k]), W.apply(Q[idx, k])
+
+
+def _bounds_plane(T: np.ndarray, pe: PosedEntity, tol: float):
+    """Per-triangle bounds on the distance to a planar material: the least
+    height over the plane is a lower bound; it is attained (the upper bound
+    too) when the nearest vertex's foot point is material."""
+    n = len(T)
+    W = pe.world
+    L = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
+    h = L[..., 2]
+    lower = np.where((h > 0).all(1) | (h < 0).all(1), np.abs(h).min(axis=1), 0.0)
+    k = np.argmin(np.abs(h), axis=1)
+    idx = np.arange(n)
+    foot = L[idx, k].copy()
+    foot[:, 2] = 0.0
+    ok = _material(pe, foot[:, :2])
+    upper = np.where(ok, np.abs(h[idx, k]), np.inf)
+    return lower, upper, T[idx, k], W.apply(foot)
+
+
+def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,
+                              threshold: float | None = None, rel: float = 1e-6
+                              ) -> tuple[float, float, np.ndarray, np.ndarray, int]:
+    """The distance from a set of world triangles to an entity's material,
+    certified: ``lower <= true <= upper``.
+
+    Parameters
+    ----------
+    corners : (n, 3, 3) array_like
+    pe : PosedEntity
+    ctx : Context
+    threshold : float or None
+        None: the value, certified to ``rel`` times the triangles' size. A
+        number: only whether the distance is below it needs deciding.
+    rel : float
+        Relative accuracy of a certified value.
+
+    Returns
+    -------
+    lower, upper : float
+        0 and 0 when a triangle collides (:func:`triangles_entity`).
+    pa, pb : (3,) ndarray
+        Witness points on the triangle and on the entity (NaN when none).
+    index : int
+        The triangle of the witnesses (-1 when none).
+
+    Closed forms: exact for full spheres; for full cylinders and planar
+    materials per-triangle bounds that are exact in the usual cases; the
+    triangles left undecided go, nearest first, to the distance machinery of
+    :mod:`detector.distance` (:func:`detector.distance.entity_distance`) on
+    triangle entities, until the bound is proven.
+    """
+    T = np.asarray(corners, float).reshape(-1, 3, 3)
+    n = len(T)
+    nan3 = np.full(3, np.nan)
+    if not n:
+        return np.inf, np.inf, nan3, nan3, -1
+    tol = float(ctx.tol.geometric)
+    hits = triangles_entity(T, pe, ctx)
+    if hits.colliding.any():
+        i = int(np.argmax(hits.colliding))
+        return 0.0, 0.0, hits.points[i], hits.points[i], i
+    size = float(np.ptp(T.reshape(-1, 3), axis=0).max())
+    eps = rel * max(size, tol)
+    if full_sphere(pe):
+        lower, upper, pa, pb = _bounds_sphere(T, pe)
+    elif ranged_cylinder(pe):
+        lower, upper, pa, pb = _bounds_cylinder(T, pe)
+    elif plane_ok(pe):
+        lower, upper, pa, pb = _bounds_plane(T, pe, tol)
+    else:
+        lo, hi = pe.entity.bounds(pe.pose)
+        gap = np.maximum(np.maximum(lo - T.max(axis=1), T.min(axis=1) - hi), 0.0)
+        lower = np.linalg.norm(gap, axis=1)
+        upper = np.full(n, np.inf)
+        pa = pb = np.full((n, 3), np.nan)
+    lower, upper = np.minimum(lower, upper), upper.copy()
+    pa, pb = pa.copy(), pb.copy()
+    best = int(np.argmin(upper))
+
+    def settled(i: int) -> bool:
+        """Whether triangle i's bounds need no refinement for the answer."""
+        u = upper[best]
+        if lower[i] >= u - eps:
+            return True                              # cannot beat the best found
+        if threshold is not None:
+            return lower[i] >= threshold or u < threshold
+        return upper[i] - lower[i] <= eps
+
+    for i in np.argsort(lower, kind="stable"):
+        i = int(i)
+        if settled(i):
+            if lower[i] >= upper[best] - eps:
+                break
+            continue
+        target = None if threshold is None else max(threshold, 0.0)
+        lo_i, up_i, xa, xb = entity_distance(PosedEntity(triangle_entity(T[i]), Transform()),
+                                             pe, target, eps)
+        lower[i] = max(lower[i], lo_i)
+        if up_i < upper[i]:
+            upper[i], pa[i], pb[i] = up_i, xa, xb
+        if upper[i] < upper[best]:
+            best = i
+    return float(max(lower.min(), 0.0)), float(upper[best]), pa[best], pb[best], best
