@@ -121,7 +121,7 @@ def _inset(T: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
     lc = np.linalg.norm(T[:, 1] - T[:, 0], axis=1)
     per = la + lb + lc
     inc = (la[:, None] * T[:, 0] + lb[:, None] * T[:, 1] + lc[:, None] * T[:, 2]) / per[:, None]
-    area2 = np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+    area2 = np.linalg.norm(_cross3(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
     rin = area2 / per
     ok = rin > d
     s = np.where(ok, 1.0 - d / np.where(ok, rin, 1.0), 0.0)
@@ -176,7 +176,7 @@ def _level_segment(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray
         ok.append(f[:, i] == 0)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = f[:, i] / (f[:, i] - f[:, j])
-        ch = f[:, i] * f[:, j] < 0
+        ch = np.sign(f[:, i]) * np.sign(f[:, j]) < 0
         t = np.where(ch, t, 0.0)
         cand.append(T[:, i] + t[:, None] * (T[:, j] - T[:, i]))
         ok.append(ch)
@@ -190,98 +190,108 @@ def _level_segment(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return C[idx, first], C[idx, last], any_, along
 
 
-def _segment_axis_min(a: np.ndarray, b: np.ndarray, z0: float, z1: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Least distance to the z axis of segments ``a -> b (n, 3)`` restricted to
-    ``z0 <= z <= z1``, and the point attaining it (inf and NaN when the
-    segment misses the slab)."""
-    d = b - a
-    dz = d[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ta, tb = (z0 - a[:, 2]) / dz, (z1 - a[:, 2]) / dz
-    flat = dz == 0
-    inside = (a[:, 2] >= z0) & (a[:, 2] <= z1)
-    lo = np.where(flat, np.where(inside, 0.0, 1.0), np.maximum(np.minimum(ta, tb), 0.0))
-    hi = np.where(flat, np.where(inside, 1.0, 0.0), np.minimum(np.maximum(ta, tb), 1.0))
-    ok = lo <= hi
-    pa, pd = a[:, :2], d[:, :2]
-    dd = _dot(pd, pd)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(dd > 0, -_dot(pa, pd) / dd, 0.0)
-    t = np.clip(t, lo, hi)
-    p = a + t[:, None] * d
-    rho = np.hypot(p[:, 0], p[:, 1])
-    return np.where(ok, rho, np.inf), np.where(ok[:, None], p, np.nan)
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products along the last axis (np.cross without its axis shuffles)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _axis_range(T: np.ndarray, z0: float, z1: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The exact range ``[dmin, dmax]`` of the distance to the z axis over
     triangles ``T (n, 3, 3)`` (axis frame) clipped to ``z0 <= z <= z1``, with
-    points attaining both (inf / -inf and NaN where the clip is empty)."""
+    points attaining both (inf / -inf and NaN where the clip is empty).
+
+    ``dmax`` is at a vertex of the clipped polygon (a convex function): a
+    vertex in the slab or an edge's crossing of a slab plane. ``dmin`` is 0
+    where the axis pierces the clipped triangle, else on its boundary: the
+    edges restricted to the slab and the segments where the slab planes cut
+    the triangle, each a quadratic in its parameter."""
     n = len(T)
     idx = np.arange(n)
-    # dmax: at a vertex of the clipped polygon (a convex function)
-    cand, ok = [T[:, k] for k in range(3)], [(T[:, k, 2] >= z0) & (T[:, k, 2] <= z1)
-                                           for k in range(3)]
-    for zc in (z0, z1):
-        for i, j in _EDGES:
-            fi, fj = T[:, i, 2] - zc, T[:, j, 2] - zc
-            ch = fi * fj < 0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(ch, fi / (fi - fj), 0.0)
-            cand.append(T[:, i] + t[:, None] * (T[:, j] - T[:, i]))
-            ok.append(ch)
-    C, M = np.stack(cand, axis=1), np.stack(ok, axis=1)
-    r = np.where(M, np.hypot(C[..., 0], C[..., 1]), -np.inf)
-    k = np.argmax(r, axis=1)
-    dmax, pmax = r[idx, k], np.where(M.any(axis=1)[:, None], C[idx, k], np.nan)
-    # dmin: the axis' piercing point, else on the clipped polygon's boundary
-    best = np.full(n, np.inf)
-    pmin = np.full((n, 3), np.nan)
-    segs = [(T[:, i], T[:, j]) for i, j in _EDGES]
-    for zc in (z0, z1):
-        A, B, has, _ = _level_segment(T, T[..., 2] - zc)
-        segs.append((np.where(has[:, None], A, np.nan), np.where(has[:, None], B, np.nan)))
-    for a, b in segs:
-        rho, p = _segment_axis_min(a, b, z0, z1)
-        rho = np.where(np.isfinite(rho), rho, np.inf)
-        better = rho < best
-        best = np.where(better, rho, best)
-        pmin = np.where(better[:, None], p, pmin)
-    N = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    Tb = T[:, [1, 2, 0]]                                     # edge k: T[k] -> T[k+1]
+    E = Tb - T
+    zc = np.array([z0, z1])[None, :, None]
+    fa = T[:, None, :, 2] - zc                               # (n, 2, 3)
+    fb = Tb[:, None, :, 2] - zc
+    ch = np.sign(fa) * np.sign(fb) < 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = _dot(T[:, 0], N) / N[:, 2]
-    x = np.column_stack([np.zeros(n), np.zeros(n), np.where(np.isfinite(z), z, 0.0)])
-    # barycentric signs of the piercing point (same side of every edge)
-    s = [_dot(np.cross(T[:, j] - T[:, i], x - T[:, i]), N) for i, j in _EDGES]
-    pierce = (np.isfinite(z) & (z >= z0) & (z <= z1)
-              & (((s[0] >= 0) & (s[1] >= 0) & (s[2] >= 0))
-                 | ((s[0] <= 0) & (s[1] <= 0) & (s[2] <= 0))))
-    best = np.where(pierce, 0.0, best)
+        t = np.where(ch, fa / (fa - fb), 0.0)
+    X = T[:, None] + t[..., None] * E[:, None]               # (n, 2, 3, 3) crossings
+    inside = (T[..., 2] >= z0) & (T[..., 2] <= z1)
+    C = np.concatenate([T, X.reshape(n, 6, 3)], axis=1)      # (n, 9, 3)
+    M = np.concatenate([inside, ch.reshape(n, 6)], axis=1)
+    rad = np.where(M, np.hypot(C[..., 0], C[..., 1]), -np.inf)
+    k = np.argmax(rad, axis=1)
+    dmax = rad[idx, k]
+    pmax = np.where(M.any(axis=1)[:, None], C[idx, k], np.nan)
+    # the cuts of the slab planes: first and last zero walking round the
+    # triangle (v0, e0, v1, e1, v2, e2)
+    V = np.broadcast_to(T[:, None], X.shape)
+    Cc = np.stack([V, X], axis=3).reshape(n, 2, 6, 3)
+    Mc = np.stack([fa == 0, ch], axis=3).reshape(n, 2, 6)
+    first = np.argmax(Mc, axis=2)
+    last = 5 - np.argmax(Mc[..., ::-1], axis=2)
+    i2 = idx[:, None], np.arange(2)[None]
+    capa, capb = Cc[(*i2, first)], Cc[(*i2, last)]           # (n, 2, 3)
+    has = Mc.any(axis=2)
+    # every boundary segment at once: 3 edges, 2 cuts
+    a = np.concatenate([T, capa], axis=1)                    # (n, 5, 3)
+    d = np.concatenate([E, capb - capa], axis=1)
+    dz = d[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (z0 - a[..., 2]) / dz, (z1 - a[..., 2]) / dz
+    flat = dz == 0
+    ins = (a[..., 2] >= z0) & (a[..., 2] <= z1)
+    lo = np.where(flat, np.where(ins, 0.0, 1.0), np.maximum(np.minimum(ta, tb), 0.0))
+    hi = np.where(flat, np.where(ins, 1.0, 0.0), np.minimum(np.maximum(ta, tb), 1.0))
+    cap = np.zeros((1, 5), bool)
+    cap[0, 3:] = True
+    lo = np.where(cap, 0.0, lo)                              # a cut lies in its plane
+    hi = np.where(cap, 1.0, hi)
+    ok = (lo <= hi) & np.concatenate([np.ones((n, 3), bool), has], axis=1)
+    pa, pd = a[..., :2], d[..., :2]
+    dd = _dot(pd, pd)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ts = np.where(dd > 0, -_dot(pa, pd) / dd, 0.0)
+    ts = np.clip(ts, lo, hi)
+    P = a + ts[..., None] * d
+    rho = np.where(ok, np.hypot(P[..., 0], P[..., 1]), np.inf)
+    k = np.argmin(rho, axis=1)
+    dmin = rho[idx, k]
+    pmin = np.where(np.isfinite(dmin)[:, None], P[idx, k], np.nan)
+    # the axis piercing the triangle's plane inside the triangle and the slab
+    N = _cross3(E[:, 0], -E[:, 2])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zp = _dot(T[:, 0], N) / N[:, 2]
+    fin = np.isfinite(zp)
+    x = np.zeros((n, 3))
+    x[:, 2] = np.where(fin, zp, 0.0)
+    sides = _dot(_cross3(E, x[:, None] - T), N[:, None])    # (n, 3)
+    pierce = (fin & (zp >= z0) & (zp <= z1)
+              & ((sides >= 0).all(axis=1) | (sides <= 0).all(axis=1)))
+    dmin = np.where(pierce, 0.0, dmin)
     pmin = np.where(pierce[:, None], x, pmin)
-    return best, dmax, pmin, pmax
+    return dmin, dmax, pmin, pmax
 
 
-def _radius_point(plo: np.ndarray, phi: np.ndarray, r: float, radial) -> np.ndarray:
-    """A point at ``radial(x) = r`` on each segment ``plo -> phi`` where
-    ``radial(plo) <= r <= radial(phi)`` (the end nearer ``r`` otherwise);
-    ``radial`` a norm of an affine image, so the square is a quadratic in t."""
-    d = phi - plo
-    f0, f1 = radial(plo), radial(phi)
-    # |P plo + t P d|^2 = r^2: coefficients from three samples of the quadratic
-    g0 = f0 * f0 - r * r
-    g1 = f1 * f1 - r * r
-    gm = radial(plo + 0.5 * d) ** 2 - r * r
-    qa = 2.0 * (g1 - 2.0 * gm + g0)
-    qb = g1 - g0 - qa
-    disc = np.maximum(qb * qb - 4.0 * qa * g0, 0.0)
+def _radius_point(plo: np.ndarray, phi: np.ndarray, a: np.ndarray, b: np.ndarray,
+                  r: float) -> np.ndarray:
+    """A point at radial distance ``r`` on each segment ``plo -> phi``, whose
+    radial vectors (to the axis or the centre; affine along the segment) are
+    ``a`` and ``b``: the root of ``|a + t (b - a)|^2 = r^2`` where
+    ``|a| <= r <= |b|``, the end nearer ``r`` otherwise."""
+    d = b - a
+    qa = _dot(d, d)
+    qb = _dot(a, d)
+    f0, f1 = _dot(a, a) - r * r, _dot(b, b) - r * r
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(np.abs(qa) > 1e-300, (-qb + np.sqrt(disc)) / (2.0 * qa), -g0 / qb)
+        t = (-qb + np.sqrt(np.maximum(qb * qb - qa * f0, 0.0))) / qa
     t = np.clip(np.where(np.isfinite(t), t, 0.0), 0.0, 1.0)
-    x = plo + t[:, None] * d
-    x = np.where((f0 >= r)[:, None], plo, x)
-    return np.where((f1 <= r)[:, None], phi, x)
+    x = plo + t[:, None] * (phi - plo)
+    x = np.where((f0 >= 0)[:, None], plo, x)
+    return np.where((f1 <= 0)[:, None], phi, x)
 
 
 # ---------------------------------------------------------------------------
@@ -290,20 +300,31 @@ def _radius_point(plo: np.ndarray, phi: np.ndarray, r: float, radial) -> np.ndar
 def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     """Triangles (world) against a full v-ranged cylinder without holes."""
     n = len(T)
+    out = TriangleEntityHits.free(n)
     W = pe.world
     L = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
     r = pe.entity.surface.radius
     v0, v1 = pe.entity.effective_region.v_range
-    dmin, dmax, pmin, pmax = _axis_range(L, v0 - tol, v1 + tol)
+    # cheap culls: beyond the slab, wholly inside the tube, wholly outside
+    # it (the centroid's distance to the axis less the triangle's radius)
+    z = L[..., 2]
+    rv = np.hypot(L[..., 0], L[..., 1])
+    c = L.mean(axis=1)
+    reach = np.sqrt(((L - c[:, None]) ** 2).sum(axis=2).max(axis=1))
+    k = np.flatnonzero((z.max(axis=1) >= v0 - tol) & (z.min(axis=1) <= v1 + tol)
+                       & (rv.max(axis=1) >= r - tol)
+                       & (np.hypot(c[:, 0], c[:, 1]) - reach <= r + tol))
+    if not len(k):
+        return out
+    dmin, dmax, pmin, pmax = _axis_range(L[k], v0 - tol, v1 + tol)
     hit = (dmin <= r + tol) & (dmax >= r - tol)
-    out = TriangleEntityHits.free(n)
     if not hit.any():
         return out
-    k = np.flatnonzero(hit)
+    k, pmin, pmax = k[hit], pmin[hit], pmax[hit]
     Ti, ok = _inset(L[k], tol)
     emin, emax, _, _ = _axis_range(Ti, v0 + tol, v1 - tol)
     cross = ok & (emin < r - tol) & (emax > r + tol)
-    x = _radius_point(pmin[k], pmax[k], r, lambda p: np.hypot(p[:, 0], p[:, 1]))
+    x = _radius_point(pmin, pmax, pmin[:, :2], pmax[:, :2], r)
     out.colliding[k] = True
     out.touching[k] = ~cross
     out.points[k] = W.apply(x)
@@ -313,26 +334,33 @@ def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
 def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     """Triangles (world) against a full sphere."""
     n = len(T)
+    out = TriangleEntityHits.free(n)
     c = np.asarray(pe.world.translation, float)
     R = pe.entity.surface.radius
-    C = np.broadcast_to(c, (n, 3))
-    near = _closest_on_triangles(T, C)
-    dmin = np.linalg.norm(near - c, axis=1)
     dv = np.linalg.norm(T - c, axis=2)
-    far = T[np.arange(n), np.argmax(dv, axis=1)]
-    dmax = dv.max(axis=1)
-    hit = (dmin <= R + tol) & (dmax >= R - tol)
-    out = TriangleEntityHits.free(n)
+    # cheap culls: wholly inside the ball, or its centroid too far off
+    g = T.mean(axis=1)
+    reach = np.sqrt(((T - g[:, None]) ** 2).sum(axis=2).max(axis=1))
+    k = np.flatnonzero((dv.max(axis=1) >= R - tol)
+                       & (np.linalg.norm(g - c, axis=1) - reach <= R + tol))
+    if not len(k):
+        return out
+    Tk, dv = T[k], dv[k]
+    C = np.broadcast_to(c, (len(k), 3))
+    near = _closest_on_triangles(Tk, C)
+    dmin = np.linalg.norm(near - c, axis=1)
+    far = Tk[np.arange(len(k)), np.argmax(dv, axis=1)]
+    hit = (dmin <= R + tol) & (dv.max(axis=1) >= R - tol)
     if not hit.any():
         return out
-    k = np.flatnonzero(hit)
-    Ti, ok = _inset(T[k], tol)
-    emin = np.linalg.norm(_closest_on_triangles(Ti, C[k]) - c, axis=1)
+    k, Tk, near, far = k[hit], Tk[hit], near[hit], far[hit]
+    Ti, ok = _inset(Tk, tol)
+    emin = np.linalg.norm(_closest_on_triangles(Ti, C[:len(k)]) - c, axis=1)
     emax = np.linalg.norm(Ti - c, axis=2).max(axis=1)
     cross = ok & (emin < R - tol) & (emax > R + tol)
     out.colliding[k] = True
     out.touching[k] = ~cross
-    out.points[k] = _radius_point(near[k], far[k], R, lambda p: np.linalg.norm(p - c, axis=1))
+    out.points[k] = _radius_point(near, far, near - c, far - c, R)
     return out
 
 
@@ -349,96 +377,142 @@ def _material(pe: PosedEntity, uv: np.ndarray) -> np.ndarray:
     return pe.entity.material(flat, pe.holes).astype(bool).reshape(shape)
 
 
-def _segment_cuts(P: Pieces, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+def _piece_boxes(P: Pieces) -> tuple[np.ndarray, np.ndarray, int]:
+    """Boxes ``lo, hi (k + m, 2)`` of the straight pieces and of the arcs'
+    whole circles (conservative), and the number of straight pieces."""
+    lo = [np.minimum(P.sa, P.sb), P.cc - P.cr[:, None]]
+    hi = [np.maximum(P.sa, P.sb), P.cc + P.cr[:, None]]
+    return np.concatenate(lo), np.concatenate(hi), len(P.sa)
+
+
+def _segment_cuts(P: Pieces, A: np.ndarray, B: np.ndarray, near: np.ndarray) -> np.ndarray:
     """Parameters ``(n, K)`` in ``[0, 1]`` cutting each segment ``A -> B`` at
-    every point where it may meet a boundary piece (a superset: crossings
-    with the pieces' lines and circles, projections of their ends, closest
-    approaches), sorted, NaN-padded."""
+    every point where it may meet a boundary piece ``near`` it (``(n, k + m)``
+    flags; a superset: crossings with the pieces' lines and circles,
+    projections of their ends, closest approaches), sorted, NaN-padded and
+    trimmed to the longest row."""
     D = B - A
     dd = _dot(D, D)[:, None]
+    ns = len(P.sa)
     out = [np.zeros((len(A), 1)), np.ones((len(A), 1))]
     with np.errstate(divide="ignore", invalid="ignore"):
-        if len(P.sa):
+        if ns:
             d = P.sb - P.sa                                   # (k, 2)
             w = P.sa[None] - A[:, None]                       # (n, k, 2)
             den = _cross2(D[:, None], d[None])
-            out += [_cross2(w, d[None]) / den, _dot(w, D[:, None]) / dd,
-                    _dot(P.sb[None] - A[:, None], D[:, None]) / dd]
+            m = np.where(near[:, :ns], 1.0, np.nan)
+            out += [m * _cross2(w, d[None]) / den, m * _dot(w, D[:, None]) / dd,
+                    m * _dot(P.sb[None] - A[:, None], D[:, None]) / dd]
         if len(P.ca):
             f = A[:, None] - P.cc[None]                       # (n, m, 2)
             qb = _dot(f, D[:, None])
             qc = _dot(f, f) - P.cr[None] ** 2
             disc = qb * qb - dd * qc
-            sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-            out += [(-qb + sq) / dd, (-qb - sq) / dd, -qb / dd,
-                    _dot(P.ca[None] - A[:, None], D[:, None]) / dd,
-                    _dot(P.cb[None] - A[:, None], D[:, None]) / dd]
+            m = np.where(near[:, ns:] & (disc >= 0), 1.0, np.nan)
+            sq = np.sqrt(np.abs(disc))
+            m2 = np.where(near[:, ns:], 1.0, np.nan)
+            out += [m * (-qb + sq) / dd, m * (-qb - sq) / dd, m2 * -qb / dd,
+                    m2 * _dot(P.ca[None] - A[:, None], D[:, None]) / dd,
+                    m2 * _dot(P.cb[None] - A[:, None], D[:, None]) / dd]
     t = np.concatenate(out, axis=1)
     t = np.where(np.isfinite(t) & (t >= 0.0) & (t <= 1.0), t, np.nan)
     t = np.where((dd > 0) | (np.arange(t.shape[1]) == 0)[None], t, np.nan)
-    return np.sort(t, axis=1)
+    t = np.sort(t, axis=1)
+    return t[:, :max(int(np.isfinite(t).sum(axis=1).max()), 1)]
 
 
 def _plane_crossing(T: np.ndarray, uv: np.ndarray, h: np.ndarray, pe: PosedEntity, P: Pieces,
                     tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Triangles whose plane crosses the entity's (heights ``h`` snapped to 0
-    within ``tol``): colliding, touching and the (u, v) witness."""
+    within ``tol``): colliding, touching and the (u, v) witness.
+
+    A segment with no boundary piece near it (boxes apart by more than the
+    side probes' offset) lies in one material component with its probes:
+    its midpoint decides. The others are cut (:func:`_segment_cuts`) and
+    every cut, piece midpoint and side probe is classified in one call."""
     n = len(T)
     A, B, has, along = _level_segment(uv, h)
-    t = _segment_cuts(P, A, B)
     D = B - A
     length = np.hypot(D[:, 0], D[:, 1])
+    delta = PROBE_FACTOR * max(tol, TOL.param)
+    pad = delta + tol
+    blo, bhi, _ = _piece_boxes(P)
+    slo, shi = np.minimum(A, B) - pad, np.maximum(A, B) + pad
+    near = ((slo[:, None] <= bhi[None]) & (shi[:, None] >= blo[None])).all(axis=2)
+    busy = near.any(axis=1) & has
+    colliding = np.zeros(n, bool)
+    crossing = np.zeros(n, bool)
+    w = 0.5 * (A + B)
+    clear = np.flatnonzero(has & ~busy)
+    if len(clear):
+        on = _material(pe, w[clear])
+        colliding[clear] = on
+        crossing[clear] = on & (length[clear] > tol) & ~along[clear]
+    b = np.flatnonzero(busy)
+    if not len(b):
+        return colliding, colliding & ~crossing, w
+    A, D, length, along = A[b], D[b], length[b], along[b]
+    t = _segment_cuts(P, A, B[b], near[b])
+    nb, m = t.shape
     cut_ok = np.isfinite(t)
     tm = 0.5 * (t[:, :-1] + t[:, 1:])
     mid_ok = np.isfinite(tm)
     cuts = A[:, None] + np.nan_to_num(t)[..., None] * D[:, None]
     mids = A[:, None] + np.nan_to_num(tm)[..., None] * D[:, None]
-    delta = PROBE_FACTOR * max(tol, TOL.param)
     with np.errstate(divide="ignore", invalid="ignore"):
         side = np.where(length[:, None] > 0, np.stack([-D[:, 1], D[:, 0]], 1) / length[:, None],
                         0.0) * delta
-    m = t.shape[1]
-    on = _material(pe, np.concatenate([cuts, mids, mids + side[:, None], mids - side[:, None]],
-                                      axis=1))
-    on_cut = on[:, :m] & cut_ok
-    on_mid = on[:, m:2 * m - 1] & mid_ok
+    pts = np.concatenate([cuts, mids, mids + side[:, None], mids - side[:, None]], axis=1)
+    ok = np.concatenate([cut_ok, mid_ok, mid_ok, mid_ok], axis=1)
+    on = np.zeros(ok.shape, bool)
+    on[ok] = _material(pe, pts[ok])
+    on_cut = on[:, :m]
+    on_mid = on[:, m:2 * m - 1]
     two = on[:, 2 * m - 1:3 * m - 2] & on[:, 3 * m - 2:]
-    piece = (t[:, 1:] - t[:, :-1]) * length[:, None]
-    pen = on_mid & two & (np.nan_to_num(piece) > tol) & ~along[:, None]
-    colliding = has & (on_cut.any(axis=1) | on_mid.any(axis=1))
-    crossing = colliding & pen.any(axis=1)
+    piece = np.nan_to_num((t[:, 1:] - t[:, :-1]) * length[:, None])
+    pen = on_mid & two & (piece > tol) & ~along[:, None]
+    colliding[b] = on_cut.any(axis=1) | on_mid.any(axis=1)
+    crossing[b] = pen.any(axis=1)
     # witness: a penetrating midpoint, else an interfering midpoint, else a cut
-    idx = np.arange(n)
+    idx = np.arange(nb)
     wm = np.where(pen.any(axis=1), np.argmax(pen, axis=1), np.argmax(on_mid, axis=1))
-    w = np.where(on_mid.any(axis=1)[:, None], mids[idx, wm], cuts[idx, np.argmax(on_cut, axis=1)])
+    w[b] = np.where(on_mid.any(axis=1)[:, None], mids[idx, wm],
+                    cuts[idx, np.argmax(on_cut, axis=1)])
     return colliding, colliding & ~crossing, w
 
 
 def _pieces_near_triangles(P: Pieces, tri: np.ndarray, pad: float) -> np.ndarray:
     """Whether some boundary piece may come within ``pad`` of each triangle
-    ``(n, 3, 2)`` (separating axes between the triangle and each piece's
-    box — for an arc, its whole circle's box: conservative)."""
-    lo = [np.minimum(P.sa, P.sb)] if len(P.sa) else []
-    hi = [np.maximum(P.sa, P.sb)] if len(P.sa) else []
+    ``(n, 3, 2)``: separating axes between the triangle and each straight
+    piece's box; for an arc, whether its whole circle's annulus of width
+    ``pad`` meets the triangle (conservative: the circle holds the arc)."""
+    n = len(tri)
+    near = np.zeros(n, bool)
+    if len(P.sa):
+        blo, bhi = np.minimum(P.sa, P.sb) - pad, np.maximum(P.sa, P.sb) + pad    # (k, 2)
+        meet = ((tri.min(axis=1)[:, None] <= bhi[None]) & (tri.max(axis=1)[:, None] >= blo[None])
+                ).all(axis=2)                                                    # (n, k)
+        corners = np.stack([blo, np.column_stack([bhi[:, 0], blo[:, 1]]), bhi,
+                            np.column_stack([blo[:, 0], bhi[:, 1]])], axis=1)    # (k, 4, 2)
+        for i, j in _EDGES:
+            e = tri[:, j] - tri[:, i]
+            nrm = np.stack([e[:, 1], -e[:, 0]], axis=1)                          # (n, 2)
+            s_tri = _dot(tri[:, 3 - i - j] - tri[:, i], nrm)      # the side of the triangle
+            s_box = (np.einsum("kcd,nd->nkc", corners, nrm)
+                     - _dot(tri[:, i], nrm)[:, None, None])
+            sep = np.where(s_tri[:, None] >= 0, s_box.max(axis=2) < 0, s_box.min(axis=2) > 0)
+            meet &= ~sep
+        near |= meet.any(axis=1)
     if len(P.ca):
-        lo.append(P.cc - P.cr[:, None])
-        hi.append(P.cc + P.cr[:, None])
-    if not lo:
-        return np.zeros(len(tri), bool)
-    blo, bhi = np.concatenate(lo) - pad, np.concatenate(hi) + pad        # (k, 2)
-    meet = ((tri.min(axis=1)[:, None] <= bhi[None]) & (tri.max(axis=1)[:, None] >= blo[None])
-            ).all(axis=2)                                                # (n, k)
-    corners = np.stack([blo, np.column_stack([bhi[:, 0], blo[:, 1]]), bhi,
-                        np.column_stack([blo[:, 0], bhi[:, 1]])], axis=1)  # (k, 4, 2)
-    for i, j in _EDGES:
-        e = tri[:, j] - tri[:, i]
-        nrm = np.stack([e[:, 1], -e[:, 0]], axis=1)                      # (n, 2)
-        third = tri[:, 3 - i - j]
-        s_tri = _dot(third - tri[:, i], nrm)                             # the triangle's side
-        s_box = np.einsum("kcd,nd->nkc", corners, nrm) - _dot(tri[:, i], nrm)[:, None, None]
-        sep = np.where(s_tri[:, None] >= 0, s_box.max(axis=2) < 0, s_box.min(axis=2) > 0)
-        meet &= ~sep
-    return meet.any(axis=1)
+        m = len(P.cc)
+        T3 = np.concatenate([tri, np.zeros((n, 3, 1))], axis=2)
+        T3 = np.repeat(T3, m, axis=0)                                            # (n m, 3, 3)
+        c3 = np.tile(np.column_stack([P.cc, np.zeros(m)]), (n, 1))
+        dmin = np.linalg.norm(_closest_on_triangles(T3, c3) - c3, axis=1)
+        dmax = np.linalg.norm(T3 - c3[:, None], axis=2).max(axis=1)
+        r = np.tile(P.cr, n)
+        near |= ((dmin <= r + pad) & (dmax >= r - pad)).reshape(n, m).any(axis=1)
+    return near
 
 
 def _plane_coplanar(uv: np.ndarray, pe: PosedEntity, P: Pieces, tol: float
@@ -578,8 +652,7 @@ def _bounds_sphere(T: np.ndarray, pe: PosedEntity):
     inside = dmax < R                       # the triangle within the ball
     pa = np.where(inside[:, None], far, near)
     cross = (dmin <= R) & (dmax >= R)
-    pa = np.where(cross[:, None],
-                  _radius_point(near, far, R, lambda p: np.linalg.norm(p - c, axis=1)), pa)
+    pa = np.where(cross[:, None], _radius_point(near, far, near - c, far - c, R), pa)
     v = pa - c
     nv = np.linalg.norm(v, axis=1, keepdims=True)
     pb = np.where(nv > 0, c + R * v / np.where(nv > 0, nv, 1.0), c + np.array([R, 0.0, 0.0]))
@@ -615,9 +688,9 @@ def _bounds_cylinder(T: np.ndarray, pe: PosedEntity):
     smin, _, qmin, qmax = _axis_range(L, v0, v1)
     cand = [L[:, 0], L[:, 1], L[:, 2]]
     has = np.isfinite(smin)
-    rad = _radius_point(np.where(has[:, None], qmin, L[:, 0]),
-                        np.where(has[:, None], qmax, L[:, 0]), r,
-                        lambda p: np.hypot(p[:, 0], p[:, 1]))
+    qmin = np.where(has[:, None], qmin, L[:, 0])
+    qmax = np.where(has[:, None], qmax, L[:, 0])
+    rad = _radius_point(qmin, qmax, qmin[:, :2], qmax[:, :2], r)
     cand.append(rad)
     C = np.stack(cand, axis=1)                                  # (n, 4, 3)
     Q = _patch_point(C.reshape(-1, 3), r, v0, v1).reshape(C.shape)
