@@ -39,6 +39,7 @@ arrays of triangles, by closed forms where the entity has one:
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -197,10 +198,11 @@ def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _axis_range(T: np.ndarray, z0: float, z1: float
+def _axis_range(T: np.ndarray, z0, z1
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The exact range ``[dmin, dmax]`` of the distance to the z axis over
-    triangles ``T (n, 3, 3)`` (axis frame) clipped to ``z0 <= z <= z1``, with
+    triangles ``T (n, 3, 3)`` (axis frame) clipped to ``z0 <= z <= z1``
+    (floats, or one slab per triangle ``(n,)``), with
     points attaining both (inf / -inf and NaN where the clip is empty).
 
     ``dmax`` is at a vertex of the clipped polygon (a convex function): a
@@ -210,69 +212,84 @@ def _axis_range(T: np.ndarray, z0: float, z1: float
     the triangle, each a quadratic in its parameter."""
     n = len(T)
     idx = np.arange(n)
+    z0 = np.broadcast_to(np.asarray(z0, float), (n,))[:, None]
+    z1 = np.broadcast_to(np.asarray(z1, float), (n,))[:, None]
     Tb = T[:, [1, 2, 0]]                                     # edge k: T[k] -> T[k+1]
     E = Tb - T
-    zc = np.array([z0, z1])[None, :, None]
+    zc = np.stack([z0, z1], axis=1)                          # (n, 2, 1)
     fa = T[:, None, :, 2] - zc                               # (n, 2, 3)
     fb = Tb[:, None, :, 2] - zc
     ch = np.sign(fa) * np.sign(fb) < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(ch, fa / (fa - fb), 0.0)
-    X = T[:, None] + t[..., None] * E[:, None]               # (n, 2, 3, 3) crossings
     inside = (T[..., 2] >= z0) & (T[..., 2] <= z1)
-    C = np.concatenate([T, X.reshape(n, 6, 3)], axis=1)      # (n, 9, 3)
-    M = np.concatenate([inside, ch.reshape(n, 6)], axis=1)
-    rad = np.where(M, np.hypot(C[..., 0], C[..., 1]), -np.inf)
+    rv = np.hypot(T[..., 0], T[..., 1])
+    a, d = T, E
+    lo_c = hi_c = None
+    if ch.any():
+        # a slab plane cuts some triangle: the crossings are vertices of the
+        # clipped polygon, and the cuts are boundary segments of it
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(ch, fa / (fa - fb), 0.0)
+        X = T[:, None] + t[..., None] * E[:, None]           # (n, 2, 3, 3) crossings
+        C = np.concatenate([T, X.reshape(n, 6, 3)], axis=1)  # (n, 9, 3)
+        M = np.concatenate([inside, ch.reshape(n, 6)], axis=1)
+        rad = np.where(M, np.hypot(C[..., 0], C[..., 1]), -np.inf)
+        # the cuts: first and last zero walking round the triangle
+        # (v0, e0, v1, e1, v2, e2)
+        V = np.broadcast_to(T[:, None], X.shape)
+        Cc = np.stack([V, X], axis=3).reshape(n, 2, 6, 3)
+        Mc = np.stack([fa == 0, ch], axis=3).reshape(n, 2, 6)
+        first = np.argmax(Mc, axis=2)
+        last = 5 - np.argmax(Mc[..., ::-1], axis=2)
+        i2 = idx[:, None], np.arange(2)[None]
+        capa, capb = Cc[(*i2, first)], Cc[(*i2, last)]       # (n, 2, 3)
+        a = np.concatenate([T, capa], axis=1)                # (n, 5, 3)
+        d = np.concatenate([E, capb - capa], axis=1)
+        has = Mc.any(axis=2)
+        lo_c, hi_c = np.where(has, 0.0, 1.0), np.where(has, 1.0, 0.0)   # a cut lies in its plane
+    else:
+        C, M, rad = T, inside, np.where(inside, rv, -np.inf)
     k = np.argmax(rad, axis=1)
     dmax = rad[idx, k]
     pmax = np.where(M.any(axis=1)[:, None], C[idx, k], np.nan)
-    # the cuts of the slab planes: first and last zero walking round the
-    # triangle (v0, e0, v1, e1, v2, e2)
-    V = np.broadcast_to(T[:, None], X.shape)
-    Cc = np.stack([V, X], axis=3).reshape(n, 2, 6, 3)
-    Mc = np.stack([fa == 0, ch], axis=3).reshape(n, 2, 6)
-    first = np.argmax(Mc, axis=2)
-    last = 5 - np.argmax(Mc[..., ::-1], axis=2)
-    i2 = idx[:, None], np.arange(2)[None]
-    capa, capb = Cc[(*i2, first)], Cc[(*i2, last)]           # (n, 2, 3)
-    has = Mc.any(axis=2)
-    # every boundary segment at once: 3 edges, 2 cuts
-    a = np.concatenate([T, capa], axis=1)                    # (n, 5, 3)
-    d = np.concatenate([E, capb - capa], axis=1)
-    dz = d[..., 2]
+    # the least distance on the boundary segments, each restricted to the slab
+    E3 = a[:, :3, 2], d[:, :3, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        ta, tb = (z0 - a[..., 2]) / dz, (z1 - a[..., 2]) / dz
-    flat = dz == 0
-    ins = (a[..., 2] >= z0) & (a[..., 2] <= z1)
+        ta, tb = (z0 - E3[0]) / E3[1], (z1 - E3[0]) / E3[1]
+    flat = E3[1] == 0
+    ins = inside                                             # an edge's start vertex
     lo = np.where(flat, np.where(ins, 0.0, 1.0), np.maximum(np.minimum(ta, tb), 0.0))
     hi = np.where(flat, np.where(ins, 1.0, 0.0), np.minimum(np.maximum(ta, tb), 1.0))
-    cap = np.zeros((1, 5), bool)
-    cap[0, 3:] = True
-    lo = np.where(cap, 0.0, lo)                              # a cut lies in its plane
-    hi = np.where(cap, 1.0, hi)
-    ok = (lo <= hi) & np.concatenate([np.ones((n, 3), bool), has], axis=1)
+    if lo_c is not None:
+        lo, hi = np.concatenate([lo, lo_c], axis=1), np.concatenate([hi, hi_c], axis=1)
     pa, pd = a[..., :2], d[..., :2]
     dd = _dot(pd, pd)
     with np.errstate(divide="ignore", invalid="ignore"):
         ts = np.where(dd > 0, -_dot(pa, pd) / dd, 0.0)
     ts = np.clip(ts, lo, hi)
     P = a + ts[..., None] * d
-    rho = np.where(ok, np.hypot(P[..., 0], P[..., 1]), np.inf)
+    rho = np.where(lo <= hi, np.hypot(P[..., 0], P[..., 1]), np.inf)
     k = np.argmin(rho, axis=1)
     dmin = rho[idx, k]
     pmin = np.where(np.isfinite(dmin)[:, None], P[idx, k], np.nan)
-    # the axis piercing the triangle's plane inside the triangle and the slab
-    N = _cross3(E[:, 0], -E[:, 2])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zp = _dot(T[:, 0], N) / N[:, 2]
-    fin = np.isfinite(zp)
-    x = np.zeros((n, 3))
-    x[:, 2] = np.where(fin, zp, 0.0)
-    sides = _dot(_cross3(E, x[:, None] - T), N[:, None])    # (n, 3)
-    pierce = (fin & (zp >= z0) & (zp <= z1)
-              & ((sides >= 0).all(axis=1) | (sides <= 0).all(axis=1)))
-    dmin = np.where(pierce, 0.0, dmin)
-    pmin = np.where(pierce[:, None], x, pmin)
+    # the axis piercing the triangle inside the slab: only where the axis
+    # meets the triangle's bounding circle about its centroid
+    g = T.mean(axis=1)
+    reach2 = ((T[..., :2] - g[:, None, :2]) ** 2).sum(axis=2).max(axis=1)
+    j = np.flatnonzero(g[:, 0] ** 2 + g[:, 1] ** 2 <= reach2)
+    if len(j):
+        Tj, Ej = T[j], E[j]
+        N = _cross3(Ej[:, 0], -Ej[:, 2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zp = _dot(Tj[:, 0], N) / N[:, 2]
+        fin = np.isfinite(zp)
+        x = np.zeros((len(j), 3))
+        x[:, 2] = np.where(fin, zp, 0.0)
+        sides = _dot(_cross3(Ej, x[:, None] - Tj), N[:, None])    # (j, 3)
+        pierce = (fin & (zp >= z0[j, 0]) & (zp <= z1[j, 0])
+                  & ((sides >= 0).all(axis=1) | (sides <= 0).all(axis=1)))
+        j = j[pierce]
+        dmin[j] = 0.0
+        pmin[j] = x[pierce]
     return dmin, dmax, pmin, pmax
 
 
@@ -316,13 +333,19 @@ def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
                        & (np.hypot(c[:, 0], c[:, 1]) - reach <= r + tol))
     if not len(k):
         return out
-    dmin, dmax, pmin, pmax = _axis_range(L[k], v0 - tol, v1 + tol)
+    # the triangle in the padded slab, and inset by tol in the shrunk slab
+    # (for the crossing test), in one pass
+    m = len(k)
+    Ti, ok = _inset(L[k], tol)
+    lo = np.concatenate([np.full(m, v0 - tol), np.full(m, v0 + tol)])
+    hi = np.concatenate([np.full(m, v1 + tol), np.full(m, v1 - tol)])
+    dmin, dmax, pmin, pmax = _axis_range(np.concatenate([L[k], Ti]), lo, hi)
+    emin, emax = dmin[m:], dmax[m:]
+    dmin, dmax, pmin, pmax = dmin[:m], dmax[:m], pmin[:m], pmax[:m]
     hit = (dmin <= r + tol) & (dmax >= r - tol)
     if not hit.any():
         return out
-    k, pmin, pmax = k[hit], pmin[hit], pmax[hit]
-    Ti, ok = _inset(L[k], tol)
-    emin, emax, _, _ = _axis_range(Ti, v0 + tol, v1 - tol)
+    k, pmin, pmax, ok, emin, emax = k[hit], pmin[hit], pmax[hit], ok[hit], emin[hit], emax[hit]
     cross = ok & (emin < r - tol) & (emax > r + tol)
     x = _radius_point(pmin, pmax, pmin[:, :2], pmax[:, :2], r)
     out.colliding[k] = True
@@ -368,13 +391,36 @@ def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
 # planar entities
 # ---------------------------------------------------------------------------
 def _material(pe: PosedEntity, uv: np.ndarray) -> np.ndarray:
-    """Π of ``pe`` at ``uv (..., 2)`` as bools (boundary bands are material,
-    the width of :meth:`PosedEntity.material`)."""
-    shape = uv.shape[:-1]
-    flat = uv.reshape(-1, 2)
-    if not len(flat):
-        return np.zeros(shape, bool)
-    return pe.entity.material(flat, pe.holes).astype(bool).reshape(shape)
+    """Π of ``pe`` at ``uv (n, 2)`` as bools — :meth:`PosedEntity.material`
+    (in the region, boundary band included; in no hole, its band excluded),
+    each hole tested only on the points inside its rect (as
+    :mod:`detector.plane_plane` does)."""
+    if not len(uv):
+        return np.zeros(0, bool)
+    out = pe.entity.contains(uv)
+    pad = 2.0 * TOL.param
+    for hole in pe.holes:
+        u0, u1, v0, v1 = hole.rect
+        k = np.flatnonzero(out & (uv[:, 0] >= u0 - pad) & (uv[:, 0] <= u1 + pad)
+                           & (uv[:, 1] >= v0 - pad) & (uv[:, 1] <= v1 + pad))
+        if len(k):
+            out[k] &= ~hole.contains(uv[k])
+    return out
+
+
+_PIECES: weakref.WeakKeyDictionary[Entity, tuple[tuple[Entity, ...], Pieces]] = \
+    weakref.WeakKeyDictionary()
+
+
+def _pieces(pe: PosedEntity) -> Pieces:
+    """:func:`plane_pieces` of a posed plane entity, cached per entity and
+    holes (they are in the entity's own (u, v): the pose does not move them)."""
+    got = _PIECES.get(pe.entity)
+    if got is not None and got[0] == pe.holes:
+        return got[1]
+    P = plane_pieces(pe)
+    _PIECES[pe.entity] = (pe.holes, P)
+    return P
 
 
 def _piece_boxes(P: Pieces) -> tuple[np.ndarray, np.ndarray, int]:
@@ -444,33 +490,37 @@ def _plane_crossing(T: np.ndarray, uv: np.ndarray, h: np.ndarray, pe: PosedEntit
     crossing = np.zeros(n, bool)
     w = 0.5 * (A + B)
     clear = np.flatnonzero(has & ~busy)
-    if len(clear):
+    b = np.flatnonzero(busy)
+    if not len(b):
         on = _material(pe, w[clear])
         colliding[clear] = on
         crossing[clear] = on & (length[clear] > tol) & ~along[clear]
-    b = np.flatnonzero(busy)
-    if not len(b):
         return colliding, colliding & ~crossing, w
-    A, D, length, along = A[b], D[b], length[b], along[b]
-    t = _segment_cuts(P, A, B[b], near[b])
+    Ab, D, lb, al = A[b], D[b], length[b], along[b]
+    t = _segment_cuts(P, Ab, B[b], near[b])
     nb, m = t.shape
     cut_ok = np.isfinite(t)
     tm = 0.5 * (t[:, :-1] + t[:, 1:])
     mid_ok = np.isfinite(tm)
-    cuts = A[:, None] + np.nan_to_num(t)[..., None] * D[:, None]
-    mids = A[:, None] + np.nan_to_num(tm)[..., None] * D[:, None]
+    cuts = Ab[:, None] + np.where(cut_ok, t, 0.0)[..., None] * D[:, None]
+    mids = Ab[:, None] + np.where(mid_ok, tm, 0.0)[..., None] * D[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        side = np.where(length[:, None] > 0, np.stack([-D[:, 1], D[:, 0]], 1) / length[:, None],
+        side = np.where(lb[:, None] > 0, np.stack([-D[:, 1], D[:, 0]], 1) / lb[:, None],
                         0.0) * delta
     pts = np.concatenate([cuts, mids, mids + side[:, None], mids - side[:, None]], axis=1)
     ok = np.concatenate([cut_ok, mid_ok, mid_ok, mid_ok], axis=1)
+    # one material call: the busy rows' points, then the clear rows' midpoints
+    flat = _material(pe, np.concatenate([pts[ok], w[clear]]))
+    on_clear = flat[len(flat) - len(clear):]
+    colliding[clear] = on_clear
+    crossing[clear] = on_clear & (length[clear] > tol) & ~along[clear]
     on = np.zeros(ok.shape, bool)
-    on[ok] = _material(pe, pts[ok])
+    on[ok] = flat[:len(flat) - len(clear)]
     on_cut = on[:, :m]
     on_mid = on[:, m:2 * m - 1]
     two = on[:, 2 * m - 1:3 * m - 2] & on[:, 3 * m - 2:]
-    piece = np.nan_to_num((t[:, 1:] - t[:, :-1]) * length[:, None])
-    pen = on_mid & two & (piece > tol) & ~along[:, None]
+    piece = np.where(mid_ok, (t[:, 1:] - t[:, :-1]) * lb[:, None], 0.0)
+    pen = on_mid & two & (piece > tol) & ~al[:, None]
     colliding[b] = on_cut.any(axis=1) | on_mid.any(axis=1)
     crossing[b] = pen.any(axis=1)
     # witness: a penetrating midpoint, else an interfering midpoint, else a cut
@@ -556,7 +606,7 @@ def _plane(T: np.ndarray, pe: PosedEntity, tol: float
            & (uv[..., 1].max(1) >= v0 - tol) & (uv[..., 1].min(1) <= v1 + tol))
     side = (h > 0).all(axis=1) | (h < 0).all(axis=1)
     flat = (h == 0).all(axis=1)
-    P = plane_pieces(pe)
+    P = _pieces(pe)
     k = np.flatnonzero(box & ~side & ~flat)
     if len(k):
         col, tou, w = _plane_crossing(T[k], uv[k], h[k], pe, P, tol)

@@ -298,7 +298,7 @@ def test_cylinder_distance_is_certified():
     rng = np.random.default_rng(11)
     for _ in range(10):
         T = random_triangles(int(rng.integers(1 << 30)), 4, POSE.translation, 1.6, 0.15)
-        lo, up, pa, pb, i = triangles_entity_distance(T, pe, CTX)
+        lo, up, pa, pb, _i = triangles_entity_distance(T, pe, CTX)
         # brute force: sampled triangle points to the patch, exactly
         L = POSE.inverse().apply(T.reshape(-1, 3)).reshape(T.shape)
         g = np.linspace(0.0, 1.0, 61)
@@ -347,6 +347,37 @@ def test_distance_threshold_and_collision():
                   [[0.45, 0.0, 0.0], [0.8, 0.1, 0.0], [0.8, 0.0, 0.1]]])
     lo, up, pa, pb, i = triangles_entity_distance(T[:1], pe, CTX, threshold=0.2)
     assert np.isclose(lo, 0.1) and np.isclose(up, 0.1)
-    lo, up, pa, pb, i = triangles_entity_distance(T, pe, CTX)
+    assert np.allclose(pa, [0.6, 0.0, 0.0]) and np.allclose(pb, [0.5, 0.0, 0.0])
+    lo, up, pa, _, i = triangles_entity_distance(T, pe, CTX)
     assert lo == up == 0.0 and i == 1
     assert np.isclose(np.linalg.norm(pa), 0.5)
+
+
+@pytest.mark.parametrize("size, z, colliding, touching", [
+    (3.0, 0.3, True, False),       # the triangle holds the whole section circle
+    (0.2, 0.3, False, False),      # wholly inside the tube, about the axis
+    (3.0, 1.0 + 0.5e-9, True, True),   # at the rim, within tolerance
+    (3.0, 1.0 + 3e-9, False, False)])  # just beyond the rim
+def test_triangle_across_the_axis(size, z, colliding, touching):
+    pe = posed(cylinder_solid("post", 0.5, 2.0), "side", POSE)
+    a = np.array([0.3, 2.2, 4.3])
+    local = np.column_stack([size * np.cos(a), size * np.sin(a), np.full(3, z)])[None]
+    T = POSE.apply(local.reshape(-1, 3)).reshape(1, 3, 3)
+    hits = assert_agrees(T, pe)
+    assert hits.colliding[0] == colliding and hits.touching[0] == touching
+
+
+def test_triangle_cutting_the_rim():
+    pe = posed(cylinder_solid("post", 0.5, 2.0), "side", POSE)
+    local = np.array([[[0.45, 0.0, 0.8], [0.6, 0.05, 1.2], [0.55, -0.1, 1.1]],
+                      [[0.2, 0.0, 0.9], [0.3, 0.05, 1.2], [0.25, -0.1, 1.1]]])
+    T = POSE.apply(local.reshape(-1, 3)).reshape(-1, 3, 3)
+    hits = assert_agrees(T, pe)
+    assert hits.colliding.tolist() == [True, False]
+
+
+def test_no_triangles():
+    for pe in (posed(PLATE, "zPlus"), posed(PLATE, "wall0"), posed(sphere_solid("b"), "surface"),
+               posed(cone_solid("c"), "side")):
+        hits = triangles_entity(np.zeros((0, 3, 3)), pe, CTX)
+        assert hits.colliding.shape == (0,) and hits.points.shape == (0, 3)
