@@ -323,14 +323,15 @@ def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     r = pe.entity.surface.radius
     v0, v1 = pe.entity.effective_region.v_range
     # cheap culls: beyond the slab, wholly inside the tube, wholly outside
-    # it (the centroid's distance to the axis less the triangle's radius)
+    # it (rho(x) >= e . x for the unit radial direction e of the centroid,
+    # whose least value over the triangle is at a vertex)
     z = L[..., 2]
     rv = np.hypot(L[..., 0], L[..., 1])
-    c = L.mean(axis=1)
-    reach = np.sqrt(((L - c[:, None]) ** 2).sum(axis=2).max(axis=1))
+    g = L[..., :2].sum(axis=1)
+    e = g / np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-300)[:, None]
     k = np.flatnonzero((z.max(axis=1) >= v0 - tol) & (z.min(axis=1) <= v1 + tol)
                        & (rv.max(axis=1) >= r - tol)
-                       & (np.hypot(c[:, 0], c[:, 1]) - reach <= r + tol))
+                       & ((L[..., :2] * e[:, None]).sum(axis=2).min(axis=1) <= r + tol))
     if not len(k):
         return out
     # the triangle in the padded slab, and inset by tol in the shrunk slab
@@ -360,26 +361,30 @@ def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     out = TriangleEntityHits.free(n)
     c = np.asarray(pe.world.translation, float)
     R = pe.entity.surface.radius
-    dv = np.linalg.norm(T - c, axis=2)
-    # cheap culls: wholly inside the ball, or its centroid too far off
-    g = T.mean(axis=1)
-    reach = np.sqrt(((T - g[:, None]) ** 2).sum(axis=2).max(axis=1))
+    Y = T - c
+    dv = np.sqrt((Y * Y).sum(axis=2))
+    # cheap culls: wholly inside the ball, or wholly outside it (|y| >= e . y
+    # for the unit direction e of the centroid, least at a vertex)
+    g = Y.sum(axis=1)
+    e = g / np.maximum(np.sqrt((g * g).sum(axis=1)), 1e-300)[:, None]
     k = np.flatnonzero((dv.max(axis=1) >= R - tol)
-                       & (np.linalg.norm(g - c, axis=1) - reach <= R + tol))
+                       & ((Y * e[:, None]).sum(axis=2).min(axis=1) <= R + tol))
     if not len(k):
         return out
+    # the triangles, and inset by tol (for the crossing test), in one pass
+    m = len(k)
     Tk, dv = T[k], dv[k]
-    C = np.broadcast_to(c, (len(k), 3))
-    near = _closest_on_triangles(Tk, C)
-    dmin = np.linalg.norm(near - c, axis=1)
-    far = Tk[np.arange(len(k)), np.argmax(dv, axis=1)]
+    Ti, ok = _inset(Tk, tol)
+    both = np.concatenate([Tk, Ti])
+    near = _closest_on_triangles(both, np.broadcast_to(c, (2 * m, 3)))
+    dmin = np.sqrt(((near - c) ** 2).sum(axis=1))
+    near, emin, dmin = near[:m], dmin[m:], dmin[:m]
+    far = Tk[np.arange(m), np.argmax(dv, axis=1)]
     hit = (dmin <= R + tol) & (dv.max(axis=1) >= R - tol)
     if not hit.any():
         return out
-    k, Tk, near, far = k[hit], Tk[hit], near[hit], far[hit]
-    Ti, ok = _inset(Tk, tol)
-    emin = np.linalg.norm(_closest_on_triangles(Ti, C[:len(k)]) - c, axis=1)
-    emax = np.linalg.norm(Ti - c, axis=2).max(axis=1)
+    k, near, far, ok, emin, Ti = k[hit], near[hit], far[hit], ok[hit], emin[hit], Ti[hit]
+    emax = np.sqrt(((Ti - c) ** 2).sum(axis=2).max(axis=1))
     cross = ok & (emin < R - tol) & (emax > R + tol)
     out.colliding[k] = True
     out.touching[k] = ~cross
