@@ -392,6 +392,122 @@ def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     return out
 
 
+def _half_sphere_side(pe: PosedEntity) -> float | None:
+    """+1 for a hemisphere ``v in [0, pi/2]`` (material at z >= 0 of its
+    frame), -1 for ``v in [-pi/2, 0]``, None for any other entity (a
+    positive sphere with a whole u period, no loops and no holes only)."""
+    e = pe.entity
+    reg = e.effective_region
+    if (e.surface.kind != "sphere" or e.is_negative or pe.holes or reg.has_loops
+            or reg.u_range is not None or reg.v_range is None):
+        return None
+    v0, v1 = reg.v_range
+    half, eps = np.pi / 2, 1e-12
+    if abs(v0) <= eps and v1 >= half - eps:
+        return 1.0
+    if v0 <= -half + eps and abs(v1) <= eps:
+        return -1.0
+    return None
+
+
+def _clip(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles ``(n, 3, 3)`` clipped to ``f >= 0`` (``f (n, 3)`` the vertex
+    values of an affine function): the polygons ``(n, 4, 3)`` in order, padded
+    by repeating their last vertex (so every closing edge is right), and
+    whether anything is left."""
+    n = len(T)
+    Tb = T[:, [1, 2, 0]]
+    fb = f[:, [1, 2, 0]]
+    ch = np.sign(f) * np.sign(fb) < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ch, f / (f - fb), 0.0)
+    X = T + t[..., None] * (Tb - T)
+    C = np.stack([T, X], axis=2).reshape(n, 6, 3)          # v0, e0, v1, e1, v2, e2
+    M = np.stack([f >= 0, ch], axis=2).reshape(n, 6)
+    order = np.argsort(~M, axis=1, kind="stable")[:, :4]    # the kept ones, in order
+    count = M.sum(axis=1)
+    last = np.maximum(count - 1, 0)
+    order = np.where(np.arange(4)[None] < count[:, None], order,
+                     np.take_along_axis(order, last[:, None], axis=1))
+    return np.take_along_axis(C, order[..., None], axis=1), count > 0
+
+
+def _polygon_ball_range(Q: np.ndarray, ok: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The range ``[dmin, dmax]`` of the distance to the origin over convex
+    polygons ``Q (n, 4, 3)`` (padded as :func:`_clip` gives them), with the
+    points attaining it: ``dmax`` at a vertex; ``dmin`` at the origin's foot
+    in the polygon's plane when it falls inside (the two fan triangles), else
+    on a boundary edge (each a clamped projection: no degenerate case)."""
+    n = len(Q)
+    idx = np.arange(n)
+    dv = (Q * Q).sum(axis=2)
+    k = np.argmax(dv, axis=1)
+    dmax, pmax = np.sqrt(dv[idx, k]), Q[idx, k]
+    a, d = Q, Q[:, [1, 2, 3, 0]] - Q
+    dd = (d * d).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.where(dd > 0, -(a * d).sum(axis=2) / dd, 0.0), 0.0, 1.0)
+    P = a + t[..., None] * d
+    dp = (P * P).sum(axis=2)
+    k = np.argmin(dp, axis=1)
+    dmin2, pmin = dp[idx, k], P[idx, k]
+    for i, j in ((1, 2), (2, 3)):
+        A, B, C = Q[:, 0], Q[:, i], Q[:, j]
+        N = _cross3(B - A, C - A)
+        nn = (N * N).sum(axis=1)
+        good = nn > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            foot = N * ((A * N).sum(axis=1) / np.where(good, nn, 1.0))[:, None]
+        s = [(_cross3(Y - X, foot - X) * N).sum(axis=1) for X, Y in ((A, B), (B, C), (C, A))]
+        inside = good & (s[0] >= 0) & (s[1] >= 0) & (s[2] >= 0)
+        f2 = (foot * foot).sum(axis=1)
+        better = inside & (f2 < dmin2)
+        dmin2 = np.where(better, f2, dmin2)
+        pmin = np.where(better[:, None], foot, pmin)
+    dmin = np.where(ok, np.sqrt(dmin2), np.inf)
+    return dmin, np.where(ok, dmax, -np.inf), pmin, pmax
+
+
+def _half_sphere(T: np.ndarray, pe: PosedEntity, tol: float, side: float
+                 ) -> TriangleEntityHits:
+    """Triangles (world) against a hemisphere (a capsule's cap): the full
+    sphere's closed form on the triangle clipped to the material's half-space
+    (padded by tol; for the crossing test the inset triangle clipped to the
+    half-space shrunk by tol)."""
+    n = len(T)
+    out = TriangleEntityHits.free(n)
+    W = pe.world
+    R = pe.entity.surface.radius
+    Y = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
+    dv = np.sqrt((Y * Y).sum(axis=2))
+    g = Y.sum(axis=1)
+    e = g / np.maximum(np.sqrt((g * g).sum(axis=1)), 1e-300)[:, None]
+    k = np.flatnonzero((dv.max(axis=1) >= R - tol)
+                       & ((Y * e[:, None]).sum(axis=2).min(axis=1) <= R + tol)
+                       & ((side * Y[..., 2]).max(axis=1) >= -tol))
+    if not len(k):
+        return out
+    m = len(k)
+    Yk = Y[k]
+    Yi, ok_in = _inset(Yk, tol)
+    both = np.concatenate([Yk, Yi])
+    shift = np.concatenate([np.full(m, tol), np.full(m, -tol)])
+    Q, ok = _clip(both, side * both[..., 2] + shift[:, None])
+    dmin, dmax, pmin, pmax = _polygon_ball_range(Q, ok)
+    emin, emax, ok_e = dmin[m:], dmax[m:], ok[m:] & ok_in
+    dmin, dmax, pmin, pmax = dmin[:m], dmax[:m], pmin[:m], pmax[:m]
+    hit = (dmin <= R + tol) & (dmax >= R - tol)
+    if not hit.any():
+        return out
+    k, pmin, pmax = k[hit], pmin[hit], pmax[hit]
+    cross = ok_e[hit] & (emin[hit] < R - tol) & (emax[hit] > R + tol)
+    out.colliding[k] = True
+    out.touching[k] = ~cross
+    out.points[k] = W.apply(_radius_point(pmin, pmax, pmin, pmax, R))
+    return out
+
+
 # ---------------------------------------------------------------------------
 # planar entities
 # ---------------------------------------------------------------------------
@@ -657,6 +773,9 @@ def _closed_form(T: np.ndarray, pe: PosedEntity, tol: float
         return _cylinder(T, pe, tol), np.zeros(len(T), bool)
     if full_sphere(pe):
         return _sphere(T, pe, tol), np.zeros(len(T), bool)
+    side = _half_sphere_side(pe)
+    if side is not None:
+        return _half_sphere(T, pe, tol, side), np.zeros(len(T), bool)
     return None
 
 

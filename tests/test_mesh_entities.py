@@ -22,6 +22,7 @@ from cadlink.detector.mesh_entities import (
 from cadlink.detector.pairs import entity_pair
 from cadlink.entities import (
     Transform,
+    capsule_solid,
     cone_solid,
     cylinder_solid,
     plate_with_holes,
@@ -143,6 +144,39 @@ def test_random_triangles_against_a_hole_wall(seed):
     pe = posed(PLATE, "wall0", POSE)
     T = random_triangles(seed, 3, POSE.apply([0.3, 0.0, 0.0]), 0.3, 0.2)
     assert_agrees(T, pe)
+
+
+@SLOW
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["top", "bottom"]))
+def test_random_triangles_against_a_capsule_cap(seed, cap):
+    solid = capsule_solid("capsule", 0.3, 0.6, pose=POSE)
+    pe = posed(solid, cap)
+    centre = POSE.apply(pe.entity.frame.translation)
+    T = random_triangles(seed, 3, centre, 0.35, 0.15)
+    hits = assert_agrees(T, pe)
+    # witnesses on the sphere, on the material's side of the rim plane
+    x = (POSE @ pe.entity.frame).inverse().apply(hits.points[hits.colliding])
+    assert np.allclose(np.linalg.norm(x, axis=1), 0.3, atol=1e-9)
+    assert (x[:, 2] * (1 if cap == "top" else -1) >= -2 * TOL).all()     # within the band
+
+
+@pytest.mark.parametrize("dz, colliding", [(-3.0, False), (-0.5, True), (0.5, True)])
+def test_triangle_at_a_capsule_rim(dz, colliding):
+    """A horizontal triangle holding the rim circle of the top cap, just below
+    (outside the cap's material), at or just above the rim plane: a contact
+    within tolerance, so touching (as :func:`plane_cylinder` calls a disc at
+    a cylinder's rim). The reference (the subdivision, for a partial sphere)
+    agrees on the verdict; it calls a boundary hit with crossing normals a
+    penetration whatever its depth, so its touching flag is not compared."""
+    solid = capsule_solid("capsule", 0.3, 0.6, pose=POSE)
+    pe = posed(solid, "top")
+    a = np.array([0.3, 2.2, 4.3])
+    local = np.column_stack([np.cos(a), np.sin(a), np.full(3, dz * TOL)])[None]
+    T = (POSE @ pe.entity.frame).apply(local.reshape(-1, 3)).reshape(1, 3, 3)
+    hits = triangles_entity(T, pe, CTX)
+    assert hits.colliding[0] == colliding == reference(T, pe)[0][0]
+    assert hits.touching[0] == colliding
+    assert not hits.fallback.any()
 
 
 def test_a_cone_goes_to_the_reference():
