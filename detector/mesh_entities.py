@@ -20,21 +20,25 @@ arrays of triangles, by closed forms where the entity has one:
   both by more than the band decides at once; with no boundary piece near
   the triangle, Π is constant over it and its centroid decides; the rest go
   to the reference.
-* **full cylinders** (whole u period, a v-range, no holes) and **full
-  spheres**: the range of the distance to the axis (centre) over the
-  triangle clipped to the range slab, ``[dmin, dmax]``, is exact (the
-  clipped triangle is convex and connected: ``dmax`` at a vertex, ``dmin`` at
-  the axis' piercing point or on a boundary segment, a quadratic each). The
-  surfaces meet within ``tol`` iff ``[dmin, dmax]`` meets ``[r - tol, r +
-  tol]`` (slab padded by ``tol``), and cross iff the triangle inset by
-  ``tol`` and clipped to the slab shrunk by ``tol`` has points both deeper
-  than ``r - tol`` and farther than ``r + tol`` (as
-  :func:`detector.closed_forms.forms.sphere_cylinder`).
-* everything else (partial ranges, holes in curved entities, cones, tori,
+* **full cylinders** (whole u period, a v-range, no holes), **full
+  spheres** and **hemispheres** (a capsule's caps: the triangle clipped to
+  the material's half-space first): the range of the distance to the axis
+  (centre) over the triangle clipped to the range slab, ``[dmin, dmax]``, is
+  exact (the clipped triangle is convex and connected: ``dmax`` at a vertex,
+  ``dmin`` at the axis' piercing point or the centre's foot, else on a
+  boundary segment, a quadratic each). The surfaces meet within ``tol`` iff
+  ``[dmin, dmax]`` meets ``[r - tol, r + tol]`` (slab padded by ``tol``),
+  and cross iff the triangle inset by ``tol`` and clipped to the slab shrunk
+  by ``tol`` has points both deeper than ``r - tol`` and farther than
+  ``r + tol`` (as :func:`detector.closed_forms.forms.sphere_cylinder`).
+  Cheap culls go first: the slab, the vertices' largest distance, and the
+  supporting line of the centroid's radial direction (a lower bound on the
+  distance, least at a vertex).
+* everything else (other partial ranges, holes in curved entities, cones, tori,
   revolution, ruled and bicubic patches, undecided coplanar triangles): the
   reference itself, :func:`detector.pairs.entity_pair` on a triangle entity,
-  for the triangles whose box meets the entity's. Nothing is reported free
-  for want of a closed form.
+  for the triangles that meet the entity's hull (its k-DOP of exact
+  extents). Nothing is reported free for want of a closed form.
 """
 
 from __future__ import annotations
@@ -747,10 +751,14 @@ def _plane(T: np.ndarray, pe: PosedEntity, tol: float
 # ---------------------------------------------------------------------------
 # the reference, for what has no closed form
 # ---------------------------------------------------------------------------
-def _boxes_meet(T: np.ndarray, pe: PosedEntity, pad: float) -> np.ndarray:
-    """Triangles whose world box meets the entity's exact world box (padded)."""
-    lo, hi = pe.entity.bounds(pe.pose)
-    return ((T.max(axis=1) >= lo - pad) & (T.min(axis=1) <= hi + pad)).all(axis=1)
+def _hull_meets(T: np.ndarray, pe: PosedEntity, pad: float) -> np.ndarray:
+    """Triangles (world) not separated from the entity's hull (its k-DOP of
+    exact extents, :attr:`entities.Entity.hull`) by one of its face planes,
+    padded by ``pad``: a superset of the triangles that can meet it."""
+    hull = pe.entity.hull
+    L = pe.pose.inverse().apply(T.reshape(-1, 3)).reshape(-1, 3, 3)
+    lo = (L @ hull.directions.T).min(axis=1)                 # (n, k)
+    return (lo <= hull.offsets + pad).all(axis=1)
 
 
 def _reference(T: np.ndarray, pe: PosedEntity, ctx: Context, which: np.ndarray,
@@ -807,7 +815,7 @@ def triangles_entity(corners, pe: PosedEntity, ctx: Context) -> TriangleEntityHi
         _reference(T, pe, ctx, np.flatnonzero(undecided), out)
         return out
     out = TriangleEntityHits.free(len(T))
-    _reference(T, pe, ctx, np.flatnonzero(_boxes_meet(T, pe, tol)), out)
+    _reference(T, pe, ctx, np.flatnonzero(_hull_meets(T, pe, tol)), out)
     return out
 
 
