@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -25,6 +26,7 @@ from cadlink.entities import (
     capsule_solid,
     cone_solid,
     cylinder_solid,
+    mesh_solid,
     plate_with_holes,
     sphere_solid,
 )
@@ -415,3 +417,23 @@ def test_no_triangles():
                posed(cone_solid("c"), "side")):
         hits = triangles_entity(np.zeros((0, 3, 3)), pe, CTX)
         assert hits.colliding.shape == (0,) and hits.points.shape == (0, 3)
+
+
+@pytest.mark.parametrize("radius, colliding, touching", [
+    (1.0 + 3e-9, False, False),      # every vertex inside by more than the tolerance
+    (1.0 + 0.5e-9, True, True),      # the vertices touch
+    (0.999, True, False)])           # the vertices poke through
+def test_icosphere_mesh_inside_a_sphere(radius, colliding, touching):
+    """A mesh solid's triangles (entities.mesh_solid, vertices on the unit
+    sphere) against a sphere entity of ``radius``: the verdict follows the
+    vertices (the polyhedron's circumradius), the facets lying inside."""
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    mesh = mesh_solid("ico", ico.vertices, ico.faces, pose=POSE).meshes[0]
+    T = mesh.placed(POSE).corners
+    pe = posed(sphere_solid("ball", radius), "surface", POSE)
+    hits = triangles_entity(T, pe, CTX)
+    assert hits.colliding.any() == colliding
+    assert hits.colliding.all() == colliding              # every facet has vertices
+    assert (hits.touching[hits.colliding] == touching).all()
+    col, tou = reference(T[:4], pe)
+    assert (col == hits.colliding[:4]).all() and (tou == hits.touching[:4]).all()
