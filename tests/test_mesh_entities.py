@@ -22,8 +22,13 @@ from cadlink.detector.mesh_entities import (
 )
 from cadlink.detector.pairs import entity_pair
 from cadlink.entities import (
+    Entity,
+    Loop,
+    Plane,
+    Region,
     Transform,
     capsule_solid,
+    circle_loop,
     cone_solid,
     cylinder_solid,
     mesh_solid,
@@ -125,6 +130,30 @@ def test_random_triangles_against_plate_faces(seed):
     T = random_triangles(seed, 20, POSE.apply([0.0, 0.0, 0.1]), 0.8, 0.3)
     for face in ("zPlus", "zMinus", "xPlus", "yMinus"):
         hits = assert_agrees(T, posed(PLATE, face, POSE))
+        assert (off_triangle(T[hits.colliding], hits.points[hits.colliding]) < 1e-9).all()
+
+
+def odd_faces() -> list[PosedEntity]:
+    """Planar entities of other regions: ranges only, and three nested loops
+    with arcs (even-odd: an annulus with an island) plus a hole."""
+    ranged = Entity(Plane(), Region(u_range=(-0.6, 0.8), v_range=(-0.4, 0.5)), name="ranged",
+                    frame=Transform.from_rotvec([0.2, 0.1, 0.0], [0.0, 0.0, 0.1]))
+    loops = [Loop([[-0.7, -0.6], [0.7, -0.6], [0.7, 0.2], [0.0, 0.6], [-0.7, 0.2]],
+                  [0.0, 0.0, 0.3, -0.2, 0.0]),
+             circle_loop(0.35, (0.0, 0.0)), circle_loop(0.12, (0.05, 0.0))]
+    nested = Entity(Plane(), Region(loops=loops), name="nested",
+                    frame=Transform.from_rotvec([0.0, 0.3, 0.2], [0.1, 0.0, 0.0]))
+    hole = Entity(region=Region(loops=[circle_loop(0.08, (-0.45, -0.3))]), sign="negative",
+                  host=nested, name="nestedHole")
+    return [PosedEntity(ranged, POSE), PosedEntity(nested, POSE, (hole,))]
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1))
+def test_random_triangles_against_other_planar_regions(seed):
+    T = random_triangles(seed, 20, POSE.apply([0.0, 0.0, 0.1]), 0.6, 0.25)
+    for pe in odd_faces():
+        hits = assert_agrees(T, pe)
         assert (off_triangle(T[hits.colliding], hits.points[hits.colliding]) < 1e-9).all()
 
 
