@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cadlink.entities import TOL, Entity, Loop, Plane, Region, Transform
+from cadlink.entities import TOL, Entity, GeometryError, Loop, Plane, Region, Transform
 
 from .closed_forms.common import full_sphere, ranged_cylinder
 from .closed_forms.planar_material import Pieces, plane_ok, plane_pieces, strict_material
@@ -763,9 +763,18 @@ def _hull_meets(T: np.ndarray, pe: PosedEntity, pad: float) -> np.ndarray:
 
 def _reference(T: np.ndarray, pe: PosedEntity, ctx: Context, which: np.ndarray,
                out: TriangleEntityHits) -> None:
-    """Decide triangles ``which`` by :func:`entity_pair` on triangle entities."""
+    """Decide triangles ``which`` by :func:`entity_pair` on triangle entities.
+
+    A sliver the mesh kept (height above its numerical zero) that is too thin
+    for a planar loop (area within the numerical zero of its own size) is
+    named in a GeometryError: no verdict is guessed for it."""
     for i in which:
-        res = entity_pair(PosedEntity(triangle_entity(T[i]), Transform()), pe, ctx)
+        try:
+            tri = triangle_entity(T[i], name=f"triangle {int(i)}")
+        except GeometryError as exc:
+            raise GeometryError(f"triangle {int(i)} is too thin to be checked against "
+                                f"{pe.entity.name!r} ({exc.message})", "triangles") from None
+        res = entity_pair(PosedEntity(tri, Transform()), pe, ctx)
         out.fallback[i] = True
         out.colliding[i] = res.colliding
         out.touching[i] = res.colliding and res.touching

@@ -23,6 +23,7 @@ from cadlink.detector.mesh_entities import (
 from cadlink.detector.pairs import entity_pair
 from cadlink.entities import (
     Entity,
+    GeometryError,
     Loop,
     Plane,
     Region,
@@ -466,3 +467,12 @@ def test_icosphere_mesh_inside_a_sphere(radius, colliding, touching):
     assert (hits.touching[hits.colliding] == touching).all()
     col, tou = reference(T[:4], pe)
     assert (col == hits.colliding[:4]).all() and (tou == hits.touching[:4]).all()
+
+
+def test_a_sliver_too_thin_for_a_loop_is_named():
+    """A mesh may keep a sliver far thinner than its own length; where only
+    the reference can decide it (a cone), the error names the triangle."""
+    pe = posed(cone_solid("cone", 0.5, 1.0), "side")
+    T = np.array([[[0.0, 0.0, -0.6], [1e-3, 1e-3, 0.6], [5e-4 + 1e-14, 5e-4 - 1e-14, 0.0]]])
+    with pytest.raises(GeometryError, match="triangle 0"):
+        triangles_entity(T, pe, CTX)
