@@ -257,7 +257,7 @@ def _axis_range(T: np.ndarray, z0, z1
     pmax = np.where(M.any(axis=1)[:, None], C[idx, k], np.nan)
     # the least distance on the boundary segments, each restricted to the slab
     E3 = a[:, :3, 2], d[:, :3, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ta, tb = (z0 - E3[0]) / E3[1], (z1 - E3[0]) / E3[1]
     flat = E3[1] == 0
     ins = inside                                             # an edge's start vertex
@@ -415,23 +415,24 @@ def _half_sphere_side(pe: PosedEntity) -> float | None:
 
 
 def _clip(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles ``(n, 3, 3)`` clipped to ``f >= 0`` (``f (n, 3)`` the vertex
-    values of an affine function): the polygons ``(n, 4, 3)`` in order, padded
-    by repeating their last vertex (so every closing edge is right), and
+    """Convex polygons ``(n, k, 3)`` (triangles, or the output of this
+    function) clipped to ``f >= 0`` (``f (n, k)`` the vertex values of an
+    affine function): the polygons ``(n, k + 1, 3)`` in order, padded by
+    repeating their last vertex (so every closing edge is right), and
     whether anything is left."""
-    n = len(T)
-    Tb = T[:, [1, 2, 0]]
-    fb = f[:, [1, 2, 0]]
+    n, k = f.shape
+    nxt = np.roll(np.arange(k), -1)
+    Tb, fb = T[:, nxt], f[:, nxt]
     ch = np.sign(f) * np.sign(fb) < 0
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(ch, f / (f - fb), 0.0)
     X = T + t[..., None] * (Tb - T)
-    C = np.stack([T, X], axis=2).reshape(n, 6, 3)          # v0, e0, v1, e1, v2, e2
-    M = np.stack([f >= 0, ch], axis=2).reshape(n, 6)
-    order = np.argsort(~M, axis=1, kind="stable")[:, :4]    # the kept ones, in order
+    C = np.stack([T, X], axis=2).reshape(n, 2 * k, T.shape[2])   # v0, e0, v1, e1, ...
+    M = np.stack([f >= 0, ch], axis=2).reshape(n, 2 * k)
+    order = np.argsort(~M, axis=1, kind="stable")[:, :k + 1]      # the kept ones, in order
     count = M.sum(axis=1)
-    last = np.maximum(count - 1, 0)
-    order = np.where(np.arange(4)[None] < count[:, None], order,
+    last = np.maximum(np.minimum(count, k + 1) - 1, 0)
+    order = np.where(np.arange(k + 1)[None] < count[:, None], order,
                      np.take_along_axis(order, last[:, None], axis=1))
     return np.take_along_axis(C, order[..., None], axis=1), count > 0
 
@@ -892,22 +893,139 @@ def _bounds_cylinder(T: np.ndarray, pe: PosedEntity):
     return lower, upper, W.apply(C[idx, k]), W.apply(Q[idx, k])
 
 
+def _segment_piece_gap(P: Pieces, A: np.ndarray, B: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least distance ``(n,)`` from segments ``A -> B`` of the (u, v)
+    plane to the boundary pieces (arcs by their whole circles: a lower bound
+    on the distance to the pieces), with a closest pair ``(n, 2)`` each (on
+    the segment, on the piece or its circle); 0 where a segment meets one."""
+    n = len(A)
+    best = np.full(n, np.inf)
+    pa, pb = A.copy(), A.copy()
+
+    def foot(p, a, b):
+        """Closest points of segments a -> b to points p (broadcast)."""
+        d = b - a
+        dd = (d * d).sum(axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip(np.where(dd > 0, ((p - a) * d).sum(axis=-1) / dd, 0.0), 0.0, 1.0)
+        return a + t[..., None] * d
+
+    def take(dist, x, y):
+        nonlocal best, pa, pb
+        k = np.argmin(dist, axis=1)
+        i = np.arange(n)
+        dk = dist[i, k]
+        better = dk < best
+        best = np.where(better, dk, best)
+        pa = np.where(better[:, None], x[i, k], pa)
+        pb = np.where(better[:, None], y[i, k], pb)
+
+    if len(P.sa):
+        a, b = A[:, None], B[:, None]                            # (n, 1, 2)
+        c, d = P.sa[None], P.sb[None]                            # (1, k, 2)
+        for x, y in ((a, foot(a, c, d)), (b, foot(b, c, d)),
+                     (foot(c, a, b), c), (foot(d, a, b), d)):
+            x, y = np.broadcast_arrays(x, y)
+            take(np.sqrt(((x - y) ** 2).sum(axis=-1)), x, y)
+        o1 = _cross2(b - a, c - a)
+        o2 = _cross2(b - a, d - a)
+        o3 = _cross2(d - c, a - c)
+        o4 = _cross2(d - c, b - c)
+        meet = (np.sign(o1) * np.sign(o2) < 0) & (np.sign(o3) * np.sign(o4) < 0)
+        best = np.where(meet.any(axis=1), 0.0, best)
+    if len(P.ca):
+        c, r = P.cc[None], P.cr[None]
+        q = foot(c, A[:, None], B[:, None])                      # (n, m, 2)
+        dq = np.sqrt(((q - c) ** 2).sum(axis=-1))
+        ends = np.stack([A, B], axis=1)                          # (n, 2, 2)
+        de = np.sqrt(((ends[:, :, None] - c[:, None]) ** 2).sum(axis=-1))   # (n, 2, m)
+        far = np.argmax(de, axis=1)                              # (n, m)
+        e = np.take_along_axis(ends[:, :, None].repeat(len(P.cc), 2),
+                               far[:, None, :, None].repeat(2, 3), axis=1)[:, 0]
+        dmax = de.max(axis=1)
+        outside = dq > r
+        x = np.where(outside[..., None], q, e)
+        v = x - c
+        nv = np.sqrt((v * v).sum(axis=-1))
+        y = c + r[..., None] * v / np.where(nv > 0, nv, 1.0)[..., None]
+        dist = np.where(outside, dq - r, np.where(dmax < r, r - dmax, 0.0))
+        take(dist, x, y)
+    return best, pa, pb
+
+
+def _polygon_piece_gap(P: Pieces, Q: np.ndarray) -> np.ndarray:
+    """A lower bound ``(n,)`` on the distance from convex polygons ``Q (n, k,
+    2)`` (padded by repeated vertices) to the boundary pieces: the least gap
+    of their edges (:func:`_segment_piece_gap`), 0 when a piece's end lies
+    inside a polygon (a piece inside it crosses no edge)."""
+    n, k = Q.shape[:2]
+    gap, _, _ = _segment_piece_gap(P, Q.reshape(-1, 2), np.roll(Q, -1, axis=1).reshape(-1, 2))
+    gap = gap.reshape(n, k).min(axis=1)
+    ends = np.concatenate([P.sa, P.sb, P.ca, P.cb])
+    if len(ends):
+        E = np.roll(Q, -1, axis=1) - Q                                   # (n, k, 2)
+        side = _cross2(E[:, None], ends[None, :, None] - Q[:, None])     # (n, q, k)
+        inside = (side >= 0).all(axis=2) | (side <= 0).all(axis=2)
+        gap = np.where(inside.any(axis=1), 0.0, gap)
+    return gap
+
+
 def _bounds_plane(T: np.ndarray, pe: PosedEntity, tol: float):
-    """Per-triangle bounds on the distance to a planar material: the least
-    height over the plane is a lower bound; it is attained (the upper bound
-    too) when the nearest vertex's foot point is material."""
+    """Per-triangle bounds on the distance to a planar material.
+
+    A triangle on one side: its least height is a lower bound, attained (the
+    upper bound too) when the nearest vertex's foot point is material. A
+    triangle through the plane (free: its segment S there misses the
+    material): the triangle's points of height at most δ form a convex
+    polygon whose vertices lie on its edges, each within ``c δ`` of S in
+    projection (``c`` the largest horizontal run per unit height of the
+    edges that come below that height), so the distance is at least
+    ``min(δ, D - c δ)`` with D the distance from S to the boundary pieces
+    (the material's boundary is among them), best at ``δ = D / (1 + c)``;
+    the closest pair found is an upper bound when its point off S is
+    material."""
     n = len(T)
     W = pe.world
     L = W.inverse().apply(T.reshape(-1, 3)).reshape(n, 3, 3)
     h = L[..., 2]
-    lower = np.where((h > 0).all(1) | (h < 0).all(1), np.abs(h).min(axis=1), 0.0)
+    side = (h > 0).all(1) | (h < 0).all(1)
+    lower = np.where(side, np.abs(h).min(axis=1), 0.0)
     k = np.argmin(np.abs(h), axis=1)
     idx = np.arange(n)
     foot = L[idx, k].copy()
     foot[:, 2] = 0.0
     ok = _material(pe, foot[:, :2])
     upper = np.where(ok, np.abs(h[idx, k]), np.inf)
-    return lower, upper, T[idx, k], W.apply(foot)
+    pa, pb = T[idx, k], W.apply(foot)
+    c = np.flatnonzero(~side)
+    if len(c):
+        A, B, _, _ = _level_segment(L[c], h[c])
+        D, xa, xb = _segment_piece_gap(_pieces(pe), A[:, :2], B[:, :2])
+        # the horizontal run per unit of height along each edge that reaches
+        # below the height D (no band point of a higher edge matters)
+        Lc, hc = L[c], h[c]
+        E = Lc[:, [1, 2, 0]] - Lc
+        with np.errstate(divide="ignore", invalid="ignore"):
+            run = np.hypot(E[..., 0], E[..., 1]) / np.abs(E[..., 2])
+        hb = hc[:, [1, 2, 0]]
+        low = ((np.sign(hc) * np.sign(hb) <= 0)                  # the edge reaches the plane
+               | (np.minimum(np.abs(hc), np.abs(hb)) <= D[:, None]))
+        cot = np.where(low, np.nan_to_num(run, nan=np.inf), 0.0).max(axis=1)
+        lower[c] = np.where(np.isfinite(cot), D / (1.0 + cot), 0.0)
+        # and min(D, G) with G the gap between the pieces and the projection
+        # of the triangle's points of height at most D (a convex polygon:
+        # its edges' gaps, 0 when a piece's end lies inside it)
+        Q, _ = _clip(Lc, D[:, None] - hc)
+        Q, ok = _clip(Q, D[:, None] + Q[..., 2])
+        lower[c] = np.maximum(lower[c], np.where(ok, np.minimum(D, _polygon_piece_gap(
+            _pieces(pe), Q[..., :2])), 0.0))
+        mat = _material(pe, xb)
+        upper[c] = np.where(mat, np.hypot(*(xa - xb).T), np.inf)
+        zero = np.zeros((len(c), 1))
+        pa[c] = W.apply(np.hstack([xa, zero]))
+        pb[c] = W.apply(np.hstack([xb, zero]))
+    return lower, upper, pa, pb
 
 
 def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,

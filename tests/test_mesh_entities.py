@@ -476,3 +476,57 @@ def test_a_sliver_too_thin_for_a_loop_is_named():
     T = np.array([[[0.0, 0.0, -0.6], [1e-3, 1e-3, 0.6], [5e-4 + 1e-14, 5e-4 - 1e-14, 0.0]]])
     with pytest.raises(GeometryError, match="triangle 0"):
         triangles_entity(T, pe, CTX)
+
+
+@pytest.mark.parametrize("face", ["zPlus", "wall0"])
+def test_peg_clearance_in_a_hole(face):
+    """A 12-gonal peg of circumradius 0.15 through hole 0 (radius 0.2): its
+    clearance to the face's rim and to the hole's wall is 0.05 (the vertical
+    edges at the circumradius), certified both ways."""
+    at = POSE @ Transform.from_translation([0.3, 0.0, 0.0])
+    T = prism(12, 0.15, -0.3, 0.3, at)
+    pe = posed(PLATE, face, POSE)
+    lo, up, pa, pb, i = triangles_entity_distance(T, pe, CTX)
+    assert lo <= 0.05 + 1e-12 and up >= 0.05 - 1e-12
+    assert up - lo <= 1e-6
+    assert np.isclose(np.linalg.norm(pa - pb), up)
+    assert off_triangle(T[i:i + 1], pa[None])[0] < 1e-9
+    lo, up, *_ = triangles_entity_distance(T, pe, CTX, threshold=0.045)
+    assert lo >= 0.045
+    lo, up, *_ = triangles_entity_distance(T, pe, CTX, threshold=0.055)
+    assert up < 0.055
+
+
+def plate_top_distance(x: np.ndarray) -> np.ndarray:
+    """Exact distance of points ``(m, 3)`` (plate frame) to the top face's
+    material: the rectangle [-1, 1] x [-0.5, 0.5] at z = 0.1 minus the holes."""
+    u, v, h = x[:, 0], x[:, 1], x[:, 2] - 0.1
+    du = np.maximum(np.abs(u) - 1.0, 0.0)
+    dv = np.maximum(np.abs(v) - 0.5, 0.0)
+    planar = np.hypot(du, dv)
+    for cx, cy, r in ((0.3, 0.0, 0.2), (-0.5, 0.1, 0.15)):
+        rho = np.hypot(u - cx, v - cy)
+        planar = np.where(rho < r, r - rho, planar)
+    return np.hypot(h, planar)
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1))
+def test_plane_distance_bounds_against_brute_force(seed):
+    """The closed-form bounds alone (threshold 0: nothing refined) for free
+    triangles crossing the top face's plane or hovering over it."""
+    pe = posed(PLATE, "zPlus", POSE)
+    local = random_triangles(seed, 12, [0.0, 0.0, 0.1], 1.2, 0.1)
+    T = POSE.apply(local.reshape(-1, 3)).reshape(-1, 3, 3)
+    free = ~triangles_entity(T, pe, CTX).colliding
+    g = np.linspace(0.0, 1.0, 41)
+    a, b = np.meshgrid(g, g)
+    keep = a + b <= 1.0
+    for t, tl in zip(T[free], local[free], strict=True):
+        lo, up, pa, pb, _ = triangles_entity_distance(t[None], pe, CTX, threshold=0.0)
+        S = tl[0] + a[keep, None] * (tl[1] - tl[0]) + b[keep, None] * (tl[2] - tl[0])
+        brute = plate_top_distance(S).min()
+        assert lo <= brute + 1e-12
+        if np.isfinite(up):
+            assert up >= brute - 0.02 * np.ptp(tl, axis=0).max()
+            assert np.isclose(np.linalg.norm(pa - pb), up)
