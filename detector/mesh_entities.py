@@ -1029,7 +1029,8 @@ def _bounds_plane(T: np.ndarray, pe: PosedEntity, tol: float):
 
 
 def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,
-                              threshold: float | None = None, rel: float = 1e-6
+                              threshold: float | None = None, rel: float = 1e-6,
+                              max_refine: int | None = 16
                               ) -> tuple[float, float, np.ndarray, np.ndarray, int]:
     """The distance from a set of world triangles to an entity's material,
     certified: ``lower <= true <= upper``.
@@ -1044,6 +1045,11 @@ def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,
         number: only whether the distance is below it needs deciding.
     rel : float
         Relative accuracy of a certified value.
+    max_refine : int or None
+        At most this many triangles (nearest first) go to the distance
+        machinery (about 0.1-1 s each); the others keep their closed-form
+        bounds, so the interval stays certified but may be wider than
+        ``rel`` (None: no limit).
 
     Returns
     -------
@@ -1054,8 +1060,9 @@ def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,
     index : int
         The triangle of the witnesses (-1 when none).
 
-    Closed forms: exact for full spheres; for full cylinders and planar
-    materials per-triangle bounds that are exact in the usual cases; the
+    Closed forms: exact for full spheres (and hemispheres when the nearest
+    point is on the cap); for full cylinders and planar materials
+    per-triangle bounds that are exact in the usual cases; the
     triangles left undecided go, nearest first, to the distance machinery of
     :mod:`detector.distance` (:func:`detector.distance.entity_distance`) on
     triangle entities, until the bound is proven.
@@ -1072,8 +1079,15 @@ def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,
         return 0.0, 0.0, hits.points[i], hits.points[i], i
     size = float(np.ptp(T.reshape(-1, 3), axis=0).max())
     eps = rel * max(size, tol)
+    side = _half_sphere_side(pe)
     if full_sphere(pe):
         lower, upper, pa, pb = _bounds_sphere(T, pe)
+    elif side is not None:
+        # the whole sphere's distance is a lower bound (the cap is part of
+        # it); its witness pair an upper one when the witness is on the cap
+        lower, upper, pa, pb = _bounds_sphere(T, pe)
+        on_cap = side * pe.world.inverse().apply(pb)[:, 2] >= 0
+        upper = np.where(on_cap, upper, np.inf)
     elif ranged_cylinder(pe):
         lower, upper, pa, pb = _bounds_cylinder(T, pe)
     elif plane_ok(pe):
@@ -1097,12 +1111,16 @@ def triangles_entity_distance(corners, pe: PosedEntity, ctx: Context,
             return lower[i] >= threshold or u < threshold
         return upper[i] - lower[i] <= eps
 
+    refined = 0
     for i in np.argsort(lower, kind="stable"):
         i = int(i)
         if settled(i):
             if lower[i] >= upper[best] - eps:
                 break
             continue
+        if max_refine is not None and refined >= max_refine:
+            break
+        refined += 1
         target = None if threshold is None else max(threshold, 0.0)
         lo_i, up_i, xa, xb = entity_distance(PosedEntity(triangle_entity(T[i]), Transform()),
                                              pe, target, eps)

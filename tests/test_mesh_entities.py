@@ -530,3 +530,23 @@ def test_plane_distance_bounds_against_brute_force(seed):
         if np.isfinite(up):
             assert up >= brute - 0.02 * np.ptp(tl, axis=0).max()
             assert np.isclose(np.linalg.norm(pa - pb), up)
+
+
+def test_capsule_cap_distance():
+    """Triangles above a capsule's top cap: the distance is the sphere's;
+    beside the cap's rim plane the whole sphere's is only a lower bound."""
+    solid = capsule_solid("capsule", 0.3, 0.6)
+    pe = posed(solid, "top")                       # centre (0, 0, 0.3), radius 0.3
+    T = np.array([[[-0.1, -0.1, 0.8], [0.1, -0.1, 0.8], [0.0, 0.1, 0.8]]])
+    lo, up, pa, pb, i = triangles_entity_distance(T, pe, CTX)
+    assert np.isclose(lo, 0.2) and np.isclose(up, 0.2) and i == 0
+    assert np.allclose(pa, [0.0, 0.0, 0.8]) and np.allclose(pb, [0.0, 0.0, 0.6])
+    # a triangle beside the side, below the rim plane: the cap's nearest
+    # point is on its rim (z = 0.3), not where the whole sphere's is
+    T = np.array([[[0.5, -0.05, 0.0], [0.5, 0.05, 0.0], [0.5, 0.0, 0.1]]])
+    lo, up, pa, pb, _ = triangles_entity_distance(T, pe, CTX)
+    exact = np.hypot(0.2, 0.2)                      # vertex (0.5, 0, 0.1) to the rim
+    assert lo <= exact + 1e-9 <= up + 2e-9
+    assert up - lo <= 1e-3
+    assert np.isclose(np.linalg.norm(pa - pb), up)
+    assert np.allclose(pb, [0.3, 0.0, 0.3], atol=1e-3)
