@@ -55,6 +55,18 @@ from .closed_forms.planar_material import Pieces, plane_ok, plane_pieces, strict
 from .core import Context, PosedEntity
 from .distance import entity_distance
 from .pairs import entity_pair
+from .triangles import (
+    EDGES,
+    axis_range,
+    ball_range,
+    clip,
+    closest_on_triangles,
+    cross2,
+    dot,
+    inset,
+    level_segment,
+    radius_point,
+)
 
 __all__ = ["TriangleEntityHits", "triangle_entity", "triangles_entity",
            "triangles_entity_distance"]
@@ -62,7 +74,6 @@ __all__ = ["TriangleEntityHits", "triangle_entity", "triangles_entity",
 #: Side probes of a piece of the plane-plane segment are this many tolerances
 #: off it (as :data:`detector.plane_plane.PROBE_FACTOR`).
 PROBE_FACTOR = 8.0
-_EDGES = ((0, 1), (1, 2), (2, 0))
 
 
 @dataclass
@@ -107,216 +118,7 @@ def triangle_entity(corners, name: str | None = None) -> Entity:
 
 
 # ---------------------------------------------------------------------------
-# small vectorized geometry
-# ---------------------------------------------------------------------------
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("...i,...i->...", a, b)
-
-
-def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
-def _inset(T: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles ``(n, 3, 3)`` moved inwards by ``d`` in their planes (the
-    homothety about the incentre), and whether anything is left (inradius
-    above ``d``)."""
-    la = np.linalg.norm(T[:, 2] - T[:, 1], axis=1)      # side opposite each corner
-    lb = np.linalg.norm(T[:, 0] - T[:, 2], axis=1)
-    lc = np.linalg.norm(T[:, 1] - T[:, 0], axis=1)
-    per = la + lb + lc
-    inc = (la[:, None] * T[:, 0] + lb[:, None] * T[:, 1] + lc[:, None] * T[:, 2]) / per[:, None]
-    area2 = np.linalg.norm(_cross3(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
-    rin = area2 / per
-    ok = rin > d
-    s = np.where(ok, 1.0 - d / np.where(ok, rin, 1.0), 0.0)
-    return inc[:, None] + s[:, None, None] * (T - inc[:, None]), ok
-
-
-def _closest_on_triangles(T: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Closest points ``(n, 3)`` of triangles ``(n, 3, 3)`` to points ``(n, 3)``
-    (Ericson's Voronoi-region form, branch-free)."""
-    a, b, c = T[:, 0], T[:, 1], T[:, 2]
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    bp = p - b
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    cp = p - c
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = va + vb + vc
-        v = vb / den
-        w = vc / den
-        out = a + v[:, None] * ab + w[:, None] * ac                 # face region
-        # edge regions
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-    on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-    out = np.where(on_bc[:, None], b + t_bc[:, None] * (c - b), out)
-    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    out = np.where(on_ac[:, None], a + t_ac[:, None] * ac, out)
-    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    out = np.where(on_ab[:, None], a + t_ab[:, None] * ab, out)
-    # vertex regions
-    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
-    return np.where(np.isfinite(out), out, a)
-
-
-def _level_segment(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                           np.ndarray]:
-    """Where the linear function with vertex values ``f (n, 3)`` is zero on the
-    boundary of triangles ``T (n, 3, d)``: the segment's ends ``A, B (n, d)``
-    (the first and last zero walking round the triangle: zero vertices and
-    sign changes on edges), whether there is one, and whether it runs along
-    an edge (two zero vertices)."""
-    cand, ok = [], []
-    for i, j in _EDGES:
-        cand.append(T[:, i])
-        ok.append(f[:, i] == 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = f[:, i] / (f[:, i] - f[:, j])
-        ch = np.sign(f[:, i]) * np.sign(f[:, j]) < 0
-        t = np.where(ch, t, 0.0)
-        cand.append(T[:, i] + t[:, None] * (T[:, j] - T[:, i]))
-        ok.append(ch)
-    C = np.stack(cand, axis=1)                  # (n, 6, d)
-    M = np.stack(ok, axis=1)
-    any_ = M.any(axis=1)
-    first = np.argmax(M, axis=1)
-    last = M.shape[1] - 1 - np.argmax(M[:, ::-1], axis=1)
-    idx = np.arange(len(T))
-    along = (f == 0).sum(axis=1) == 2
-    return C[idx, first], C[idx, last], any_, along
-
-
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross products along the last axis (np.cross without its axis shuffles)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _axis_range(T: np.ndarray, z0, z1
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The exact range ``[dmin, dmax]`` of the distance to the z axis over
-    triangles ``T (n, 3, 3)`` (axis frame) clipped to ``z0 <= z <= z1``
-    (floats, or one slab per triangle ``(n,)``), with
-    points attaining both (inf / -inf and NaN where the clip is empty).
-
-    ``dmax`` is at a vertex of the clipped polygon (a convex function): a
-    vertex in the slab or an edge's crossing of a slab plane. ``dmin`` is 0
-    where the axis pierces the clipped triangle, else on its boundary: the
-    edges restricted to the slab and the segments where the slab planes cut
-    the triangle, each a quadratic in its parameter."""
-    n = len(T)
-    idx = np.arange(n)
-    z0 = np.broadcast_to(np.asarray(z0, float), (n,))[:, None]
-    z1 = np.broadcast_to(np.asarray(z1, float), (n,))[:, None]
-    Tb = T[:, [1, 2, 0]]                                     # edge k: T[k] -> T[k+1]
-    E = Tb - T
-    zc = np.stack([z0, z1], axis=1)                          # (n, 2, 1)
-    fa = T[:, None, :, 2] - zc                               # (n, 2, 3)
-    fb = Tb[:, None, :, 2] - zc
-    ch = np.sign(fa) * np.sign(fb) < 0
-    inside = (T[..., 2] >= z0) & (T[..., 2] <= z1)
-    rv = np.hypot(T[..., 0], T[..., 1])
-    a, d = T, E
-    lo_c = hi_c = None
-    if ch.any():
-        # a slab plane cuts some triangle: the crossings are vertices of the
-        # clipped polygon, and the cuts are boundary segments of it
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(ch, fa / (fa - fb), 0.0)
-        X = T[:, None] + t[..., None] * E[:, None]           # (n, 2, 3, 3) crossings
-        C = np.concatenate([T, X.reshape(n, 6, 3)], axis=1)  # (n, 9, 3)
-        M = np.concatenate([inside, ch.reshape(n, 6)], axis=1)
-        rad = np.where(M, np.hypot(C[..., 0], C[..., 1]), -np.inf)
-        # the cuts: first and last zero walking round the triangle
-        # (v0, e0, v1, e1, v2, e2)
-        V = np.broadcast_to(T[:, None], X.shape)
-        Cc = np.stack([V, X], axis=3).reshape(n, 2, 6, 3)
-        Mc = np.stack([fa == 0, ch], axis=3).reshape(n, 2, 6)
-        first = np.argmax(Mc, axis=2)
-        last = 5 - np.argmax(Mc[..., ::-1], axis=2)
-        i2 = idx[:, None], np.arange(2)[None]
-        capa, capb = Cc[(*i2, first)], Cc[(*i2, last)]       # (n, 2, 3)
-        a = np.concatenate([T, capa], axis=1)                # (n, 5, 3)
-        d = np.concatenate([E, capb - capa], axis=1)
-        has = Mc.any(axis=2)
-        lo_c, hi_c = np.where(has, 0.0, 1.0), np.where(has, 1.0, 0.0)   # a cut lies in its plane
-    else:
-        C, M, rad = T, inside, np.where(inside, rv, -np.inf)
-    k = np.argmax(rad, axis=1)
-    dmax = rad[idx, k]
-    pmax = np.where(M.any(axis=1)[:, None], C[idx, k], np.nan)
-    # the least distance on the boundary segments, each restricted to the slab
-    E3 = a[:, :3, 2], d[:, :3, 2]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        ta, tb = (z0 - E3[0]) / E3[1], (z1 - E3[0]) / E3[1]
-    flat = E3[1] == 0
-    ins = inside                                             # an edge's start vertex
-    lo = np.where(flat, np.where(ins, 0.0, 1.0), np.maximum(np.minimum(ta, tb), 0.0))
-    hi = np.where(flat, np.where(ins, 1.0, 0.0), np.minimum(np.maximum(ta, tb), 1.0))
-    if lo_c is not None:
-        lo, hi = np.concatenate([lo, lo_c], axis=1), np.concatenate([hi, hi_c], axis=1)
-    pa, pd = a[..., :2], d[..., :2]
-    dd = _dot(pd, pd)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ts = np.where(dd > 0, -_dot(pa, pd) / dd, 0.0)
-    ts = np.clip(ts, lo, hi)
-    P = a + ts[..., None] * d
-    rho = np.where(lo <= hi, np.hypot(P[..., 0], P[..., 1]), np.inf)
-    k = np.argmin(rho, axis=1)
-    dmin = rho[idx, k]
-    pmin = np.where(np.isfinite(dmin)[:, None], P[idx, k], np.nan)
-    # the axis piercing the triangle inside the slab: only where the axis
-    # meets the triangle's bounding circle about its centroid
-    g = T.mean(axis=1)
-    reach2 = ((T[..., :2] - g[:, None, :2]) ** 2).sum(axis=2).max(axis=1)
-    j = np.flatnonzero(g[:, 0] ** 2 + g[:, 1] ** 2 <= reach2)
-    if len(j):
-        Tj, Ej = T[j], E[j]
-        N = _cross3(Ej[:, 0], -Ej[:, 2])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            zp = _dot(Tj[:, 0], N) / N[:, 2]
-        fin = np.isfinite(zp)
-        x = np.zeros((len(j), 3))
-        x[:, 2] = np.where(fin, zp, 0.0)
-        sides = _dot(_cross3(Ej, x[:, None] - Tj), N[:, None])    # (j, 3)
-        pierce = (fin & (zp >= z0[j, 0]) & (zp <= z1[j, 0])
-                  & ((sides >= 0).all(axis=1) | (sides <= 0).all(axis=1)))
-        j = j[pierce]
-        dmin[j] = 0.0
-        pmin[j] = x[pierce]
-    return dmin, dmax, pmin, pmax
-
-
-def _radius_point(plo: np.ndarray, phi: np.ndarray, a: np.ndarray, b: np.ndarray,
-                  r: float) -> np.ndarray:
-    """A point at radial distance ``r`` on each segment ``plo -> phi``, whose
-    radial vectors (to the axis or the centre; affine along the segment) are
-    ``a`` and ``b``: the root of ``|a + t (b - a)|^2 = r^2`` where
-    ``|a| <= r <= |b|``, the end nearer ``r`` otherwise."""
-    d = b - a
-    qa = _dot(d, d)
-    qb = _dot(a, d)
-    f0, f1 = _dot(a, a) - r * r, _dot(b, b) - r * r
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (-qb + np.sqrt(np.maximum(qb * qb - qa * f0, 0.0))) / qa
-    t = np.clip(np.where(np.isfinite(t), t, 0.0), 0.0, 1.0)
-    x = plo + t[:, None] * (phi - plo)
-    x = np.where((f0 >= 0)[:, None], plo, x)
-    return np.where((f1 <= 0)[:, None], phi, x)
-
-
-# ---------------------------------------------------------------------------
-# curved entities: cylinder and sphere
+# curved entities: cylinders, spheres, hemispheres
 # ---------------------------------------------------------------------------
 def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     """Triangles (world) against a full v-ranged cylinder without holes."""
@@ -341,10 +143,10 @@ def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     # the triangle in the padded slab, and inset by tol in the shrunk slab
     # (for the crossing test), in one pass
     m = len(k)
-    Ti, ok = _inset(L[k], tol)
+    Ti, ok = inset(L[k], tol)
     lo = np.concatenate([np.full(m, v0 - tol), np.full(m, v0 + tol)])
     hi = np.concatenate([np.full(m, v1 + tol), np.full(m, v1 - tol)])
-    dmin, dmax, pmin, pmax = _axis_range(np.concatenate([L[k], Ti]), lo, hi)
+    dmin, dmax, pmin, pmax = axis_range(np.concatenate([L[k], Ti]), lo, hi)
     emin, emax = dmin[m:], dmax[m:]
     dmin, dmax, pmin, pmax = dmin[:m], dmax[:m], pmin[:m], pmax[:m]
     hit = (dmin <= r + tol) & (dmax >= r - tol)
@@ -352,7 +154,7 @@ def _cylinder(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
         return out
     k, pmin, pmax, ok, emin, emax = k[hit], pmin[hit], pmax[hit], ok[hit], emin[hit], emax[hit]
     cross = ok & (emin < r - tol) & (emax > r + tol)
-    x = _radius_point(pmin, pmax, pmin[:, :2], pmax[:, :2], r)
+    x = radius_point(pmin, pmax, pmin[:, :2], pmax[:, :2], r)
     out.colliding[k] = True
     out.touching[k] = ~cross
     out.points[k] = W.apply(x)
@@ -378,9 +180,9 @@ def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     # the triangles, and inset by tol (for the crossing test), in one pass
     m = len(k)
     Tk, dv = T[k], dv[k]
-    Ti, ok = _inset(Tk, tol)
+    Ti, ok = inset(Tk, tol)
     both = np.concatenate([Tk, Ti])
-    near = _closest_on_triangles(both, np.broadcast_to(c, (2 * m, 3)))
+    near = closest_on_triangles(both, np.broadcast_to(c, (2 * m, 3)))
     dmin = np.sqrt(((near - c) ** 2).sum(axis=1))
     near, emin, dmin = near[:m], dmin[m:], dmin[:m]
     far = Tk[np.arange(m), np.argmax(dv, axis=1)]
@@ -392,7 +194,7 @@ def _sphere(T: np.ndarray, pe: PosedEntity, tol: float) -> TriangleEntityHits:
     cross = ok & (emin < R - tol) & (emax > R + tol)
     out.colliding[k] = True
     out.touching[k] = ~cross
-    out.points[k] = _radius_point(near, far, near - c, far - c, R)
+    out.points[k] = radius_point(near, far, near - c, far - c, R)
     return out
 
 
@@ -412,66 +214,6 @@ def _half_sphere_side(pe: PosedEntity) -> float | None:
     if v0 <= -half + eps and abs(v1) <= eps:
         return -1.0
     return None
-
-
-def _clip(T: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Convex polygons ``(n, k, 3)`` (triangles, or the output of this
-    function) clipped to ``f >= 0`` (``f (n, k)`` the vertex values of an
-    affine function): the polygons ``(n, k + 1, 3)`` in order, padded by
-    repeating their last vertex (so every closing edge is right), and
-    whether anything is left."""
-    n, k = f.shape
-    nxt = np.roll(np.arange(k), -1)
-    Tb, fb = T[:, nxt], f[:, nxt]
-    ch = np.sign(f) * np.sign(fb) < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(ch, f / (f - fb), 0.0)
-    X = T + t[..., None] * (Tb - T)
-    C = np.stack([T, X], axis=2).reshape(n, 2 * k, T.shape[2])   # v0, e0, v1, e1, ...
-    M = np.stack([f >= 0, ch], axis=2).reshape(n, 2 * k)
-    order = np.argsort(~M, axis=1, kind="stable")[:, :k + 1]      # the kept ones, in order
-    count = M.sum(axis=1)
-    last = np.maximum(np.minimum(count, k + 1) - 1, 0)
-    order = np.where(np.arange(k + 1)[None] < count[:, None], order,
-                     np.take_along_axis(order, last[:, None], axis=1))
-    return np.take_along_axis(C, order[..., None], axis=1), count > 0
-
-
-def _polygon_ball_range(Q: np.ndarray, ok: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The range ``[dmin, dmax]`` of the distance to the origin over convex
-    polygons ``Q (n, 4, 3)`` (padded as :func:`_clip` gives them), with the
-    points attaining it: ``dmax`` at a vertex; ``dmin`` at the origin's foot
-    in the polygon's plane when it falls inside (the two fan triangles), else
-    on a boundary edge (each a clamped projection: no degenerate case)."""
-    n = len(Q)
-    idx = np.arange(n)
-    dv = (Q * Q).sum(axis=2)
-    k = np.argmax(dv, axis=1)
-    dmax, pmax = np.sqrt(dv[idx, k]), Q[idx, k]
-    a, d = Q, Q[:, [1, 2, 3, 0]] - Q
-    dd = (d * d).sum(axis=2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.clip(np.where(dd > 0, -(a * d).sum(axis=2) / dd, 0.0), 0.0, 1.0)
-    P = a + t[..., None] * d
-    dp = (P * P).sum(axis=2)
-    k = np.argmin(dp, axis=1)
-    dmin2, pmin = dp[idx, k], P[idx, k]
-    for i, j in ((1, 2), (2, 3)):
-        A, B, C = Q[:, 0], Q[:, i], Q[:, j]
-        N = _cross3(B - A, C - A)
-        nn = (N * N).sum(axis=1)
-        good = nn > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            foot = N * ((A * N).sum(axis=1) / np.where(good, nn, 1.0))[:, None]
-        s = [(_cross3(Y - X, foot - X) * N).sum(axis=1) for X, Y in ((A, B), (B, C), (C, A))]
-        inside = good & (s[0] >= 0) & (s[1] >= 0) & (s[2] >= 0)
-        f2 = (foot * foot).sum(axis=1)
-        better = inside & (f2 < dmin2)
-        dmin2 = np.where(better, f2, dmin2)
-        pmin = np.where(better[:, None], foot, pmin)
-    dmin = np.where(ok, np.sqrt(dmin2), np.inf)
-    return dmin, np.where(ok, dmax, -np.inf), pmin, pmax
 
 
 def _half_sphere(T: np.ndarray, pe: PosedEntity, tol: float, side: float
@@ -495,11 +237,11 @@ def _half_sphere(T: np.ndarray, pe: PosedEntity, tol: float, side: float
         return out
     m = len(k)
     Yk = Y[k]
-    Yi, ok_in = _inset(Yk, tol)
+    Yi, ok_in = inset(Yk, tol)
     both = np.concatenate([Yk, Yi])
     shift = np.concatenate([np.full(m, tol), np.full(m, -tol)])
-    Q, ok = _clip(both, side * both[..., 2] + shift[:, None])
-    dmin, dmax, pmin, pmax = _polygon_ball_range(Q, ok)
+    Q, ok = clip(both, side * both[..., 2] + shift[:, None])
+    dmin, dmax, pmin, pmax = ball_range(Q, ok)
     emin, emax, ok_e = dmin[m:], dmax[m:], ok[m:] & ok_in
     dmin, dmax, pmin, pmax = dmin[:m], dmax[:m], pmin[:m], pmax[:m]
     hit = (dmin <= R + tol) & (dmax >= R - tol)
@@ -509,7 +251,7 @@ def _half_sphere(T: np.ndarray, pe: PosedEntity, tol: float, side: float
     cross = ok_e[hit] & (emin[hit] < R - tol) & (emax[hit] > R + tol)
     out.colliding[k] = True
     out.touching[k] = ~cross
-    out.points[k] = W.apply(_radius_point(pmin, pmax, pmin, pmax, R))
+    out.points[k] = W.apply(radius_point(pmin, pmax, pmin, pmax, R))
     return out
 
 
@@ -564,28 +306,28 @@ def _segment_cuts(P: Pieces, A: np.ndarray, B: np.ndarray, near: np.ndarray) -> 
     projections of their ends, closest approaches), sorted, NaN-padded and
     trimmed to the longest row."""
     D = B - A
-    dd = _dot(D, D)[:, None]
+    dd = dot(D, D)[:, None]
     ns = len(P.sa)
     out = [np.zeros((len(A), 1)), np.ones((len(A), 1))]
     with np.errstate(divide="ignore", invalid="ignore"):
         if ns:
             d = P.sb - P.sa                                   # (k, 2)
             w = P.sa[None] - A[:, None]                       # (n, k, 2)
-            den = _cross2(D[:, None], d[None])
+            den = cross2(D[:, None], d[None])
             m = np.where(near[:, :ns], 1.0, np.nan)
-            out += [m * _cross2(w, d[None]) / den, m * _dot(w, D[:, None]) / dd,
-                    m * _dot(P.sb[None] - A[:, None], D[:, None]) / dd]
+            out += [m * cross2(w, d[None]) / den, m * dot(w, D[:, None]) / dd,
+                    m * dot(P.sb[None] - A[:, None], D[:, None]) / dd]
         if len(P.ca):
             f = A[:, None] - P.cc[None]                       # (n, m, 2)
-            qb = _dot(f, D[:, None])
-            qc = _dot(f, f) - P.cr[None] ** 2
+            qb = dot(f, D[:, None])
+            qc = dot(f, f) - P.cr[None] ** 2
             disc = qb * qb - dd * qc
             m = np.where(near[:, ns:] & (disc >= 0), 1.0, np.nan)
             sq = np.sqrt(np.abs(disc))
             m2 = np.where(near[:, ns:], 1.0, np.nan)
             out += [m * (-qb + sq) / dd, m * (-qb - sq) / dd, m2 * -qb / dd,
-                    m2 * _dot(P.ca[None] - A[:, None], D[:, None]) / dd,
-                    m2 * _dot(P.cb[None] - A[:, None], D[:, None]) / dd]
+                    m2 * dot(P.ca[None] - A[:, None], D[:, None]) / dd,
+                    m2 * dot(P.cb[None] - A[:, None], D[:, None]) / dd]
     t = np.concatenate(out, axis=1)
     t = np.where(np.isfinite(t) & (t >= 0.0) & (t <= 1.0), t, np.nan)
     t = np.where((dd > 0) | (np.arange(t.shape[1]) == 0)[None], t, np.nan)
@@ -603,7 +345,7 @@ def _plane_crossing(T: np.ndarray, uv: np.ndarray, h: np.ndarray, pe: PosedEntit
     its midpoint decides. The others are cut (:func:`_segment_cuts`) and
     every cut, piece midpoint and side probe is classified in one call."""
     n = len(T)
-    A, B, has, along = _level_segment(uv, h)
+    A, B, has, along = level_segment(uv, h)
     D = B - A
     length = np.hypot(D[:, 0], D[:, 1])
     delta = PROBE_FACTOR * max(tol, TOL.param)
@@ -670,12 +412,12 @@ def _pieces_near_triangles(P: Pieces, tri: np.ndarray, pad: float) -> np.ndarray
                 ).all(axis=2)                                                    # (n, k)
         corners = np.stack([blo, np.column_stack([bhi[:, 0], blo[:, 1]]), bhi,
                             np.column_stack([blo[:, 0], bhi[:, 1]])], axis=1)    # (k, 4, 2)
-        for i, j in _EDGES:
+        for i, j in EDGES:
             e = tri[:, j] - tri[:, i]
             nrm = np.stack([e[:, 1], -e[:, 0]], axis=1)                          # (n, 2)
-            s_tri = _dot(tri[:, 3 - i - j] - tri[:, i], nrm)      # the side of the triangle
+            s_tri = dot(tri[:, 3 - i - j] - tri[:, i], nrm)      # the side of the triangle
             s_box = (np.einsum("kcd,nd->nkc", corners, nrm)
-                     - _dot(tri[:, i], nrm)[:, None, None])
+                     - dot(tri[:, i], nrm)[:, None, None])
             sep = np.where(s_tri[:, None] >= 0, s_box.max(axis=2) < 0, s_box.min(axis=2) > 0)
             meet &= ~sep
         near |= meet.any(axis=1)
@@ -684,7 +426,7 @@ def _pieces_near_triangles(P: Pieces, tri: np.ndarray, pad: float) -> np.ndarray
         T3 = np.concatenate([tri, np.zeros((n, 3, 1))], axis=2)
         T3 = np.repeat(T3, m, axis=0)                                            # (n m, 3, 3)
         c3 = np.tile(np.column_stack([P.cc, np.zeros(m)]), (n, 1))
-        dmin = np.linalg.norm(_closest_on_triangles(T3, c3) - c3, axis=1)
+        dmin = np.linalg.norm(closest_on_triangles(T3, c3) - c3, axis=1)
         dmax = np.linalg.norm(T3 - c3[:, None], axis=2).max(axis=1)
         r = np.tile(P.cr, n)
         near |= ((dmin <= r + pad) & (dmax >= r - pad)).reshape(n, m).any(axis=1)
@@ -701,8 +443,8 @@ def _plane_coplanar(uv: np.ndarray, pe: PosedEntity, P: Pieces, tol: float
     undecided."""
     n = len(uv)
     c = uv.mean(axis=1)
-    e = [uv[:, j] - uv[:, i] for i, j in _EDGES]
-    area2 = np.abs(_cross2(e[0], -e[2]))
+    e = [uv[:, j] - uv[:, i] for i, j in EDGES]
+    area2 = np.abs(cross2(e[0], -e[2]))
     lens = np.stack([np.hypot(x[:, 0], x[:, 1]) for x in e], axis=1)
     deep = area2 / (3.0 * lens.max(axis=1)) > PROBE_FACTOR * max(tol, TOL.param)
     inner = deep & strict_material(pe, c, TOL.param)
@@ -837,14 +579,14 @@ def _bounds_sphere(T: np.ndarray, pe: PosedEntity):
     n = len(T)
     c = np.asarray(pe.world.translation, float)
     R = pe.entity.surface.radius
-    near = _closest_on_triangles(T, np.broadcast_to(c, (n, 3)))
+    near = closest_on_triangles(T, np.broadcast_to(c, (n, 3)))
     dv = np.linalg.norm(T - c, axis=2)
     far = T[np.arange(n), np.argmax(dv, axis=1)]
     dmin, dmax = np.linalg.norm(near - c, axis=1), dv.max(axis=1)
     inside = dmax < R                       # the triangle within the ball
     pa = np.where(inside[:, None], far, near)
     cross = (dmin <= R) & (dmax >= R)
-    pa = np.where(cross[:, None], _radius_point(near, far, near - c, far - c, R), pa)
+    pa = np.where(cross[:, None], radius_point(near, far, near - c, far - c, R), pa)
     v = pa - c
     nv = np.linalg.norm(v, axis=1, keepdims=True)
     pb = np.where(nv > 0, c + R * v / np.where(nv > 0, nv, 1.0), c + np.array([R, 0.0, 0.0]))
@@ -873,16 +615,16 @@ def _bounds_cylinder(T: np.ndarray, pe: PosedEntity):
     r = pe.entity.surface.radius
     v0, v1 = pe.entity.effective_region.v_range
     big = 1e300
-    dmin, dmax, _, _ = _axis_range(L, -big, big)
+    dmin, dmax, _, _ = axis_range(L, -big, big)
     gap = np.maximum(np.maximum(v0 - L[..., 2].max(axis=1), L[..., 2].min(axis=1) - v1), 0.0)
     lower = np.maximum(np.maximum(dmin - r, r - dmax), 0.0)
     lower = np.maximum(lower, gap)
-    smin, _, qmin, qmax = _axis_range(L, v0, v1)
+    smin, _, qmin, qmax = axis_range(L, v0, v1)
     cand = [L[:, 0], L[:, 1], L[:, 2]]
     has = np.isfinite(smin)
     qmin = np.where(has[:, None], qmin, L[:, 0])
     qmax = np.where(has[:, None], qmax, L[:, 0])
-    rad = _radius_point(qmin, qmax, qmin[:, :2], qmax[:, :2], r)
+    rad = radius_point(qmin, qmax, qmin[:, :2], qmax[:, :2], r)
     cand.append(rad)
     C = np.stack(cand, axis=1)                                  # (n, 4, 3)
     Q = _patch_point(C.reshape(-1, 3), r, v0, v1).reshape(C.shape)
@@ -928,10 +670,10 @@ def _segment_piece_gap(P: Pieces, A: np.ndarray, B: np.ndarray
                      (foot(c, a, b), c), (foot(d, a, b), d)):
             x, y = np.broadcast_arrays(x, y)
             take(np.sqrt(((x - y) ** 2).sum(axis=-1)), x, y)
-        o1 = _cross2(b - a, c - a)
-        o2 = _cross2(b - a, d - a)
-        o3 = _cross2(d - c, a - c)
-        o4 = _cross2(d - c, b - c)
+        o1 = cross2(b - a, c - a)
+        o2 = cross2(b - a, d - a)
+        o3 = cross2(d - c, a - c)
+        o4 = cross2(d - c, b - c)
         meet = (np.sign(o1) * np.sign(o2) < 0) & (np.sign(o3) * np.sign(o4) < 0)
         best = np.where(meet.any(axis=1), 0.0, best)
     if len(P.ca):
@@ -965,7 +707,7 @@ def _polygon_piece_gap(P: Pieces, Q: np.ndarray) -> np.ndarray:
     ends = np.concatenate([P.sa, P.sb, P.ca, P.cb])
     if len(ends):
         E = np.roll(Q, -1, axis=1) - Q                                   # (n, k, 2)
-        side = _cross2(E[:, None], ends[None, :, None] - Q[:, None])     # (n, q, k)
+        side = cross2(E[:, None], ends[None, :, None] - Q[:, None])     # (n, q, k)
         inside = (side >= 0).all(axis=2) | (side <= 0).all(axis=2)
         gap = np.where(inside.any(axis=1), 0.0, gap)
     return gap
@@ -1000,7 +742,7 @@ def _bounds_plane(T: np.ndarray, pe: PosedEntity, tol: float):
     pa, pb = T[idx, k], W.apply(foot)
     c = np.flatnonzero(~side)
     if len(c):
-        A, B, _, _ = _level_segment(L[c], h[c])
+        A, B, _, _ = level_segment(L[c], h[c])
         D, xa, xb = _segment_piece_gap(_pieces(pe), A[:, :2], B[:, :2])
         # the horizontal run per unit of height along each edge that reaches
         # below the height D (no band point of a higher edge matters)
@@ -1016,8 +758,8 @@ def _bounds_plane(T: np.ndarray, pe: PosedEntity, tol: float):
         # and min(D, G) with G the gap between the pieces and the projection
         # of the triangle's points of height at most D (a convex polygon:
         # its edges' gaps, 0 when a piece's end lies inside it)
-        Q, _ = _clip(Lc, D[:, None] - hc)
-        Q, ok = _clip(Q, D[:, None] + Q[..., 2])
+        Q, _ = clip(Lc, D[:, None] - hc)
+        Q, ok = clip(Q, D[:, None] + Q[..., 2])
         lower[c] = np.maximum(lower[c], np.where(ok, np.minimum(D, _polygon_piece_gap(
             _pieces(pe), Q[..., :2])), 0.0))
         mat = _material(pe, xb)

@@ -21,6 +21,7 @@ from cadlink.detector.mesh_entities import (
     triangles_entity_distance,
 )
 from cadlink.detector.pairs import entity_pair
+from cadlink.detector.triangles import axis_range, closest_on_triangles
 from cadlink.entities import (
     Entity,
     GeometryError,
@@ -550,3 +551,48 @@ def test_capsule_cap_distance():
     assert up - lo <= 1e-3
     assert np.isclose(np.linalg.norm(pa - pb), up)
     assert np.allclose(pb, [0.3, 0.0, 0.3], atol=1e-3)
+
+
+# ---------------------------------------------------------------------------
+# the triangle kernels against sampling
+# ---------------------------------------------------------------------------
+def samples(T: np.ndarray, m: int = 81) -> np.ndarray:
+    """Points ``(n, s, 3)`` of triangles on a barycentric grid."""
+    g = np.linspace(0.0, 1.0, m)
+    a, b = np.meshgrid(g, g)
+    keep = a + b <= 1.0
+    a, b = a[keep], b[keep]
+    return (T[:, None, 0] + a[None, :, None] * (T[:, None, 1] - T[:, None, 0])
+            + b[None, :, None] * (T[:, None, 2] - T[:, None, 0]))
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1))
+def test_closest_points_and_axis_ranges_against_sampling(seed):
+    rng = np.random.default_rng(seed)
+    T = rng.normal(0.0, 1.0, (30, 3, 3))
+    p = rng.normal(0.0, 1.0, (30, 3))
+    S = samples(T)
+    q = closest_on_triangles(T, p)
+    d = np.linalg.norm(q - p, axis=1)
+    brute = np.linalg.norm(S - p[:, None], axis=2).min(axis=1)
+    assert (d <= brute + 1e-12).all()
+    assert (off_triangle(T, q) < 1e-9).all()
+    # the distance to the z axis over the triangles clipped to a slab
+    z0, z1 = -0.3, 0.5
+    dmin, dmax, pmin, pmax = axis_range(T, z0, z1)
+    rho = np.hypot(S[..., 0], S[..., 1])
+    inside = (S[..., 2] >= z0) & (S[..., 2] <= z1)
+    lo = np.where(inside, rho, np.inf).min(axis=1)
+    hi = np.where(inside, rho, -np.inf).max(axis=1)
+    has = inside.any(axis=1)
+    assert (dmin[has] <= lo[has] + 1e-12).all() and (dmax[has] >= hi[has] - 1e-12).all()
+    assert np.allclose(np.hypot(pmin[has, 0], pmin[has, 1]), dmin[has])
+    assert np.allclose(np.hypot(pmax[has, 0], pmax[has, 1]), dmax[has])
+    # the attaining points lie in the clipped triangles
+    for x in (pmin[has], pmax[has]):
+        assert (off_triangle(T[has], x) < 1e-9).all()
+        assert ((x[:, 2] >= z0 - 1e-12) & (x[:, 2] <= z1 + 1e-12)).all()
+    # sampling is within its resolution of the exact range
+    step = np.linalg.norm(T - T[:, [1, 2, 0]], axis=2).max(axis=1) / 80
+    assert (lo[has] - dmin[has] <= 4 * step[has]).all()
