@@ -47,7 +47,7 @@ from .boundary_curves import boundary_curves
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import clearance
-from .meshes import mesh_distance, mesh_shells, tree_box, triangle_entity, triangle_name
+from .meshes import mesh_distance, mesh_shells, mesh_triangle_entity, tree_box, triangle_name
 from .newton import closest_pair
 from .subdivision import paired_extent, split
 
@@ -491,7 +491,7 @@ def _near_triangles(solid: Solid, mesh, offset: int, pe: PosedEntity, pad: float
     tris = tree_box(mesh.bvh, hull.lo, hull.hi, inv.matrix3, inv.translation, pad)
     pairs = []
     for i in tris:
-        tri = triangle_entity(mesh, int(i), triangle_name(solid.name, offset, [i])[0])
+        tri = mesh_triangle_entity(mesh, int(i), triangle_name(solid.name, offset, [i])[0])
         pairs.append((tri.hull.posed(solid.pose).gap(hull), PosedEntity(tri, solid.pose), pe))
     return sorted(pairs, key=lambda x: x[0])
 

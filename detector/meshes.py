@@ -51,11 +51,27 @@ from cadlink.entities import Entity, Loop, Plane, Region, Transform
 if TYPE_CHECKING:
     from cadlink.entities import Bvh, TriangleMesh
 
-__all__ = ["MeshDistance", "MeshHits", "closest_on_segments", "closest_on_triangles",
-           "mesh_candidates", "mesh_contacts", "mesh_distance", "mesh_probes", "mesh_shells",
-           "mesh_verdict", "points_in_mesh", "relative_pose", "self_intersections", "tree_box",
-           "tree_pairs", "triangle_contacts", "triangle_distance", "triangle_entity",
-           "triangle_name"]
+__all__ = [
+    "MeshDistance",
+    "MeshHits",
+    "closest_on_segments",
+    "closest_on_triangles",
+    "mesh_candidates",
+    "mesh_contacts",
+    "mesh_distance",
+    "mesh_probes",
+    "mesh_shells",
+    "mesh_triangle_entity",
+    "mesh_verdict",
+    "points_in_mesh",
+    "relative_pose",
+    "self_intersections",
+    "tree_box",
+    "tree_pairs",
+    "triangle_contacts",
+    "triangle_distance",
+    "triangle_name",
+]
 
 #: Half-size of an empty (padding) node: it overlaps nothing and is never near.
 _EMPTY = -1e150
@@ -794,7 +810,7 @@ def mesh_shells(solid) -> list[tuple[int, TriangleMesh, int]]:
 _TRIANGLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def triangle_entity(mesh: TriangleMesh, index: int, name: str) -> Entity:
+def mesh_triangle_entity(mesh: TriangleMesh, index: int, name: str) -> Entity:
     """Triangle ``index`` of a mesh as a planar entity (solid frame), for the
     generic entity algorithms (built once per triangle)."""
     cache = _TRIANGLES.setdefault(mesh, {})

@@ -31,7 +31,8 @@ from .core import (
 )
 from .distance import free_distance
 from .gjk import gjk_verdict
-from .meshes import mesh_shells, mesh_verdict, tree_box, triangle_entity, triangle_name
+from .mesh_entities import triangles_entity
+from .meshes import mesh_shells, mesh_verdict, tree_box, triangle_name
 from .pairs import entity_pair
 from .rays import point_in_solid
 
@@ -178,21 +179,21 @@ def _posed_entities(solid: Solid) -> list[tuple[Entity, PosedEntity, PosedHull]]
 
 
 def _triangles_entity(mesh, pose: Transform, offset: int, name: str, pe: PosedEntity,
-                      hull: PosedHull, ctx: Context, first_only: bool):
-    """The mesh triangles (near the entity's world box) that interfere
-    with a posed entity: ``[(triangle name, EntityPairResult)]``."""
+                      hull: PosedHull, ctx: Context) -> tuple[list[str], np.ndarray, bool]:
+    """The mesh triangles (near the entity's world box) that interfere with
+    a posed entity, by the batched kernel
+    (:func:`detector.mesh_entities.triangles_entity`): their names, world
+    witness points, and whether every one only touches."""
     inv = pose.inverse()
     tris = tree_box(mesh.bvh, hull.lo, hull.hi, inv.matrix3, inv.translation,
                     ctx.tol.geometric)
-    out = []
-    for i in tris:
-        tname = triangle_name(name, offset, [i])[0]
-        r = entity_pair(PosedEntity(triangle_entity(mesh, int(i), tname), pose), pe, ctx)
-        if r.colliding:
-            out.append((tname, r))
-            if first_only:
-                break
-    return out
+    if not len(tris):
+        return [], np.zeros((0, 3)), True
+    corners = pose.apply(mesh.corners[tris].reshape(-1, 3)).reshape(-1, 3, 3)
+    hits = triangles_entity(corners, pe, ctx)
+    k = np.flatnonzero(hits.colliding)
+    return (triangle_name(name, offset, tris[k]), hits.points[k],
+            bool(np.all(hits.touching[k])))
 
 
 def _with_meshes(a: Solid, b: Solid, ctx: Context, first_only: bool) -> CollisionResult:
@@ -222,11 +223,12 @@ def _with_meshes(a: Solid, b: Solid, ctx: Context, first_only: bool) -> Collisio
             for e, pe, h in ents:
                 if h.separated(mesh_side.world_hull(), tol):
                     continue
-                for tname, r in _triangles_entity(mesh, mesh_side.pose, offset, mesh_side.name,
-                                                  pe, h, ctx, first_only):
-                    touching &= r.touching
-                    names = (e.name, tname) if swap else (tname, e.name)
-                    _record(res, [names], r.points, r.polylines)
+                tnames, points, touch = _triangles_entity(mesh, mesh_side.pose, offset,
+                                                          mesh_side.name, pe, h, ctx)
+                if tnames:
+                    touching &= touch
+                    _record(res, [(e.name, n) if swap else (n, e.name) for n in tnames],
+                            points)
                     if first_only:
                         res.touching = touching
                         return res
