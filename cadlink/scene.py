@@ -31,6 +31,7 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdPhysics, Vt
 
 from cadlink.detector import CollisionRequest, Context, context_for
 from cadlink.detector.kinematics import Kinematics
+from cadlink.detector.meshes import self_intersections
 from cadlink.entities import (
     SURFACES,
     GeometryError,
@@ -648,11 +649,8 @@ def _mesh_shape(file: str, prim: Usd.Prim, owner: str, name: str, source: str,
     except GeometryError as exc:
         raise SceneError(exc.message, file, str(prim.GetPath()), attribute) from None
     tm = solid.meshes[0]
-    # self-intersections (issue 16, the mesh detector's
-    # cadlink.detector.meshes.self_intersections(mesh) -> (k, 2) crossing
-    # triangle pairs): at merge, import it and count len(self_intersections(tm));
-    # None says "not computed" in the reports until then
-    crossings = None
+    # the properly crossing pairs of triangles not sharing a vertex
+    crossings = len(self_intersections(tm))
     return solid, MeshShape(owner, str(prim.GetPath()), source, mesh_file, polygons,
                             len(tm.triangles), int(tm.dropped), bool(tm.closed), tm.problem,
                             _approximation(prim), crossings)

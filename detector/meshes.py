@@ -906,7 +906,7 @@ def self_intersections(mesh: TriangleMesh, tol: float = 0.0) -> np.ndarray:
     (an edge of one through the inside of the other, beyond ``tol``),
     ``i < j``; triangles sharing a vertex are left out (they meet by
     construction)."""
-    ia, ib = tree_pairs(mesh.bvh, mesh.bvh, np.eye(3), np.zeros(3), tol)
+    ia, ib = mesh_candidates(mesh, mesh, np.eye(3), np.zeros(3), tol)
     keep = ia < ib
     ia, ib = ia[keep], ib[keep]
     T = mesh.triangles
