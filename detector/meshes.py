@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,16 +45,14 @@ try:
 except ImportError:                     # pragma: no cover - numpy traversal instead
     numba = None
 
-from cadlink.entities import Entity, Loop, Plane, Region, Transform
+from cadlink.entities import Bvh, Entity, Loop, Plane, Region, Transform, TriangleMesh
 
-if TYPE_CHECKING:
-    from cadlink.entities import Bvh, TriangleMesh
+from .triangles import closest_on_triangles, dot
 
 __all__ = [
     "MeshDistance",
     "MeshHits",
     "closest_on_segments",
-    "closest_on_triangles",
     "mesh_candidates",
     "mesh_contacts",
     "mesh_distance",
@@ -174,7 +171,7 @@ def _flat(mesh: TriangleMesh) -> tuple:
         _FLAT[key] = (np.ascontiguousarray(np.vstack(cs)), np.ascontiguousarray(np.vstack(hs)),
                       off, bvh.depth, np.ascontiguousarray(leaves),
                       np.ascontiguousarray(mesh.corners), np.ascontiguousarray(n),
-                      np.ascontiguousarray(_dot(n, mesh.corners[:, 0])))
+                      np.ascontiguousarray(dot(n, mesh.corners[:, 0])))
         weakref.finalize(mesh, _FLAT.pop, key, None)
     return _FLAT[key]
 
@@ -320,7 +317,7 @@ if numba is not None:
 
 
 def _closest_point_triangle(p, a, b, c, out):
-    """Scalar :func:`closest_on_triangles` (compiled): the closest point of
+    """Scalar :func:`detector.triangles.closest_on_triangles` (compiled): the closest point of
     triangle ``a b c`` to ``p`` into ``out``."""
     ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     ac0, ac1, ac2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
@@ -575,47 +572,13 @@ def tree_box(bvh: Bvh, lo: np.ndarray, hi: np.ndarray, R: np.ndarray, t: np.ndar
 # ---------------------------------------------------------------------------
 # batched triangle geometry
 # ---------------------------------------------------------------------------
-def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return np.einsum("...i,...i->...", x, y)
-
-
-def closest_on_triangles(P: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """The closest points of triangles ``T (n, 3, 3)`` to points ``P (n, 3)``
-    (Ericson's Voronoi-region form: a vertex, an edge or the interior)."""
-    a, b, c = T[:, 0], T[:, 1], T[:, 2]
-    ab, ac, ap = b - a, c - a, P - a
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    bp = P - b
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    cp = P - c
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
-    vc = d1 * d4 - d3 * d2
-    vb = d5 * d2 - d1 * d6
-    va = d3 * d6 - d5 * d4
-    with np.errstate(invalid="ignore", divide="ignore"):
-        on_ab = a + (d1 / (d1 - d3))[:, None] * ab
-        on_ac = a + (d2 / (d2 - d6))[:, None] * ac
-        w_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        on_bc = b + w_bc[:, None] * (c - b)
-        s = 1.0 / (va + vb + vc)
-        inner = a + (vb * s)[:, None] * ab + (vc * s)[:, None] * ac
-    conds = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (vc <= 0) & (d1 >= 0) & (d3 <= 0),
-             (d6 >= 0) & (d5 <= d6), (vb <= 0) & (d2 >= 0) & (d6 <= 0),
-             (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
-    choice = np.select(conds, np.arange(6), 6)
-    out = np.where((choice == 6)[:, None], inner, 0.0)
-    for k, q in enumerate((a, b, on_ab, c, on_ac, on_bc)):
-        out = np.where((choice == k)[:, None], q, out)
-    return out
-
-
 def closest_on_segments(p1, q1, p2, q2) -> tuple[np.ndarray, np.ndarray]:
     """The closest points ``(x1, x2)`` of segment pairs ``p1 q1`` and
     ``p2 q2`` (``(n, 3)`` each; Ericson's clamped form, segments of
     positive length)."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
-    c, b = _dot(d1, r), _dot(d1, d2)
+    a, e, f = dot(d1, d1), dot(d2, d2), dot(d2, r)
+    c, b = dot(d1, r), dot(d1, d2)
     denom = a * e - b * b
     with np.errstate(invalid="ignore", divide="ignore"):
         # parallel segments (denom ~ 0): any s; start from p1
@@ -642,7 +605,7 @@ def _edge_crossings(A: np.ndarray, B: np.ndarray, tol: float
     nb = np.cross(B[:, 1] - B[:, 0], B[:, 2] - B[:, 0])
     area2 = np.linalg.norm(nb, axis=1)
     nb = nb / area2[:, None]
-    s = _dot(A - B[:, :1], nb[:, None, :])                       # (n, 3) heights of A's corners
+    s = dot(A - B[:, :1], nb[:, None, :])                       # (n, 3) heights of A's corners
     sp, sq = s[:, _EDGES[:, 0]], s[:, _EDGES[:, 1]]
     P, Q = A[:, _EDGES[:, 0]], A[:, _EDGES[:, 1]]
     straddle = ((sp <= 0) & (sq >= 0) | (sp >= 0) & (sq <= 0)) & (sp != sq)
@@ -654,7 +617,7 @@ def _edge_crossings(A: np.ndarray, B: np.ndarray, tol: float
     inward = np.cross(nb[:, None, :], e)                        # (n, 3, 3)
     inward /= np.linalg.norm(inward, axis=2, keepdims=True)
     rel = x[:, :, None, :] - B[:, None, _EDGES[:, 0], :]        # (n, 3 edges of A, 3 of B, 3)
-    margin = np.min(_dot(rel, inward[:, None, :, :]), axis=2)   # (n, 3)
+    margin = np.min(dot(rel, inward[:, None, :, :]), axis=2)   # (n, 3)
     scale = np.sqrt(area2)[:, None]
     hit = straddle & (margin >= -1e-12 * scale)
     proper = straddle & (np.minimum(-np.minimum(sp, sq), np.maximum(sp, sq)) > tol) & \
@@ -666,8 +629,8 @@ def _candidates(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The 15 candidate closest-point pairs of triangle pairs ``(n, 15, 3)``
     each: A's corners on B, B's corners on A, the 9 edge–edge pairs."""
     n = len(A)
-    VA = closest_on_triangles(A.reshape(-1, 3), np.repeat(B, 3, axis=0)).reshape(n, 3, 3)
-    VB = closest_on_triangles(B.reshape(-1, 3), np.repeat(A, 3, axis=0)).reshape(n, 3, 3)
+    VA = closest_on_triangles(np.repeat(B, 3, axis=0), A.reshape(-1, 3)).reshape(n, 3, 3)
+    VB = closest_on_triangles(np.repeat(A, 3, axis=0), B.reshape(-1, 3)).reshape(n, 3, 3)
     ia, ib = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
     ea0, ea1 = A[:, _EDGES[ia, 0]].reshape(-1, 3), A[:, _EDGES[ia, 1]].reshape(-1, 3)
     eb0, eb1 = B[:, _EDGES[ib, 0]].reshape(-1, 3), B[:, _EDGES[ib, 1]].reshape(-1, 3)
@@ -696,7 +659,7 @@ def _distance(A: np.ndarray, B: np.ndarray, tol: float = 0.0):
     if not n:
         return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
     cand_a, cand_b = _candidates(A, B)
-    d2 = _dot(cand_a - cand_b, cand_a - cand_b)
+    d2 = dot(cand_a - cand_b, cand_a - cand_b)
     k = np.argmin(d2, axis=1)
     rows = np.arange(n)
     pa, pb = cand_a[rows, k], cand_b[rows, k]
@@ -727,7 +690,7 @@ def _plane_separated(A: np.ndarray, B: np.ndarray, pad: float) -> np.ndarray:
     for X, Y in ((A, B), (B, A)):
         n = np.cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
-        s = _dot(X - Y[:, :1], n[:, None, :])
+        s = dot(X - Y[:, :1], n[:, None, :])
         out |= np.all(s > pad, axis=1) | np.all(s < -pad, axis=1)
     return out
 
@@ -780,9 +743,9 @@ def points_in_mesh(points: np.ndarray, mesh: TriangleMesh, chunk: int = 1 << 21)
         V = C[None, :, :, :] - P[s:s + step, None, None, :]       # (p, m, 3, 3)
         L = np.linalg.norm(V, axis=3)
         a, b, c = V[:, :, 0], V[:, :, 1], V[:, :, 2]
-        num = _dot(a, np.cross(b, c))
-        den = (L[..., 0] * L[..., 1] * L[..., 2] + _dot(a, b) * L[..., 2]
-               + _dot(a, c) * L[..., 1] + _dot(b, c) * L[..., 0])
+        num = dot(a, np.cross(b, c))
+        den = (L[..., 0] * L[..., 1] * L[..., 2] + dot(a, b) * L[..., 2]
+               + dot(a, c) * L[..., 1] + dot(b, c) * L[..., 0])
         w = np.arctan2(num, den).sum(axis=1) / (2.0 * np.pi)
         out[s:s + step] = w > 0.5
     return out
@@ -842,11 +805,11 @@ def mesh_probes(mesh: TriangleMesh, pose: Transform, points: np.ndarray, tol: fl
         if not len(tri):
             continue
         C, n = mesh.corners[tri], mesh.normals[tri]
-        h = np.abs(_dot(p - C[:, 0], n))
+        h = np.abs(dot(p - C[:, 0], n))
         e = C[:, _EDGES[:, 1]] - C[:, _EDGES[:, 0]]
         inward = np.cross(n[:, None, :], e)
         inward /= np.linalg.norm(inward, axis=2, keepdims=True)
-        margin = np.min(_dot(p - C[:, _EDGES[:, 0]], inward), axis=1)
+        margin = np.min(dot(p - C[:, _EDGES[:, 0]], inward), axis=1)
         ok = (h <= 2.0 * tol) & (margin > band)
         if ok.any():
             w = n[ok] @ R.T

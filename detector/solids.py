@@ -53,9 +53,13 @@ def context_for(solids: Iterable[Solid], request: CollisionRequest | None = None
 def _candidates(solid: Solid, hull: PosedHull,
                 pad: float) -> list[tuple[Entity, PosedEntity, PosedHull]]:
     """The solid's positive entities whose hulls are not separated from
-    ``hull`` (the other solid's), posed, with their world hulls."""
-    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), h)
-            for e, h in zip(solid.positives, solid.entity_hulls(), strict=True)
+    ``hull`` (the other solid's), posed, with their world hulls — those of
+    its analytic shells only (a mesh shell's faces are not built)."""
+    if any(m is not None for m in solid.meshes):
+        hulls = [(e, e.hull.posed(solid.pose)) for e in solid.analytic_positives]
+    else:
+        hulls = zip(solid.positives, solid.entity_hulls(), strict=True)
+    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), h) for e, h in hulls
             if not h.separated(hull, pad)]
 
 
@@ -112,25 +116,25 @@ def _verdict(a: Solid, b: Solid, ctx: Context, first_only: bool,
         if v is not None and first_only and not _nested((la, ha), (lb, hb), pad):
             # they meet and neither box holds the other: the surfaces cross
             return CollisionResult(a.name, b.name, True, "surface", v[1], points=v[2][None])
+    res = CollisionResult(a.name, b.name, False, touching=True)
     if any(m is not None for m in (*a.meshes, *b.meshes)):
-        return _with_meshes(a, b, ctx, first_only)
-    res = CollisionResult(a.name, b.name, False)
-    ents_b = _candidates(b, hull_a, pad)
-    touching = True
-    for ea, pa, h1 in _candidates(a, hull_b, pad):
+        if _mesh_surfaces(a, b, ctx, first_only, res):
+            return res
+    ents_a, ents_b = _candidates(a, hull_b, pad), _candidates(b, hull_a, pad)
+    for ea, pa, h1 in ents_a:
         for eb, pb, h2 in ents_b:
             if h1.separated(h2, pad):
                 continue
             r = entity_pair(pa, pb, ctx)
             if r.colliding:
-                touching &= r.touching
+                res.touching &= r.touching
                 _record(res, [(ea.name, eb.name)], r.points, r.polylines)
                 if first_only:
-                    res.touching = touching
                     return res
     if res.colliding:
-        res.touching = touching and not shares_volume(a, b, res.points, ctx)
+        res.touching = res.touching and not shares_volume(a, b, res.points, ctx)
         return res
+    res.touching = False
     return _containment(a, b, ctx, res)
 
 
@@ -171,13 +175,6 @@ def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> Coll
     return res
 
 
-def _posed_entities(solid: Solid) -> list[tuple[Entity, PosedEntity, PosedHull]]:
-    """The positive entities of the solid's analytic shells, posed, with
-    their world hulls (a mesh shell's faces are not built)."""
-    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), e.hull.posed(solid.pose))
-            for e in solid.analytic_positives]
-
-
 def _triangles_entity(mesh, pose: Transform, offset: int, name: str, pe: PosedEntity,
                       hull: PosedHull, ctx: Context) -> tuple[list[str], np.ndarray, bool]:
     """The mesh triangles (near the entity's world box) that interfere with
@@ -196,59 +193,36 @@ def _triangles_entity(mesh, pose: Transform, offset: int, name: str, pe: PosedEn
             bool(np.all(hits.touching[k])))
 
 
-def _with_meshes(a: Solid, b: Solid, ctx: Context, first_only: bool) -> CollisionResult:
-    """The verdict of two solids of which one at least has a mesh shell:
-    mesh shells against mesh shells on their hierarchies and triangles
-    (:func:`detector.meshes.mesh_verdict`), mesh shells against the other's
-    analytic entities on the triangles near each entity's box, analytic
-    entities against analytic entities as for any solids; then shared
-    volume or containment as for any solids."""
+def _mesh_surfaces(a: Solid, b: Solid, ctx: Context, first_only: bool,
+                   res: CollisionResult) -> bool:
+    """The surface interference of two solids of which one at least has a
+    mesh shell, recorded in ``res``: mesh shells against mesh shells on their
+    hierarchies and triangles (:func:`detector.meshes.mesh_verdict`), mesh
+    shells against the other's analytic entities on the triangles near each
+    entity's box. True when ``first_only`` and a pair interferes (done)."""
     tol = ctx.tol.geometric
-    res = CollisionResult(a.name, b.name, False)
-    touching = True
     for _, ma, oa in mesh_shells(a):
         for _, mb, ob in mesh_shells(b):
             h = mesh_verdict(ma, a.pose, mb, b.pose, tol, first_only)
             if len(h):
-                touching &= not bool(h.crossing.any())
+                res.touching &= not bool(h.crossing.any())
                 _record(res, list(zip(triangle_name(a.name, oa, h.ia),
                                       triangle_name(b.name, ob, h.ib), strict=True)), h.points)
                 if first_only:
-                    res.touching = touching
-                    return res
-    ents_a, ents_b = _posed_entities(a), _posed_entities(b)
-    hull_b = b.world_hull()
-    for mesh_side, ents, swap in ((a, ents_b, False), (b, ents_a, True)):
+                    return True
+    for mesh_side, other, swap in ((a, b, False), (b, a, True)):
+        hull = mesh_side.world_hull()
         for _, mesh, offset in mesh_shells(mesh_side):
-            for e, pe, h in ents:
-                if h.separated(mesh_side.world_hull(), tol):
-                    continue
+            for e, pe, h in _candidates(other, hull, tol):
                 tnames, points, touch = _triangles_entity(mesh, mesh_side.pose, offset,
                                                           mesh_side.name, pe, h, ctx)
                 if tnames:
-                    touching &= touch
+                    res.touching &= touch
                     _record(res, [(e.name, n) if swap else (n, e.name) for n in tnames],
                             points)
                     if first_only:
-                        res.touching = touching
-                        return res
-    for ea, pa, h1 in ents_a:
-        if h1.separated(hull_b, tol):
-            continue
-        for eb, pb, h2 in ents_b:
-            if h1.separated(h2, tol):
-                continue
-            r = entity_pair(pa, pb, ctx)
-            if r.colliding:
-                touching &= r.touching
-                _record(res, [(ea.name, eb.name)], r.points, r.polylines)
-                if first_only:
-                    res.touching = touching
-                    return res
-    if res.colliding:
-        res.touching = touching and not shares_volume(a, b, res.points, ctx)
-        return res
-    return _containment(a, b, ctx, res)
+                        return True
+    return False
 
 
 def _nested(box_i, box_o, pad: float, one_way: bool = False) -> bool:
