@@ -154,6 +154,7 @@ def _tree_pairs_numpy(a: Bvh, b: Bvh, R: np.ndarray, t: np.ndarray,
 
 
 _FLAT: dict[int, tuple] = {}
+_FLAT_NODES: dict[int, tuple] = {}
 
 
 def _flat(mesh: TriangleMesh) -> tuple:
@@ -164,16 +165,67 @@ def _flat(mesh: TriangleMesh) -> tuple:
     key = id(mesh)
     if key not in _FLAT:
         bvh = mesh.bvh
-        cs, hs = _nodes(bvh)
-        off = np.cumsum([0] + [len(c) for c in cs]).astype(np.int64)
-        leaves = bvh.leaf_triangles(np.arange(len(bvh.lo[-1])))
+        (c, h), off, leaves = _flat_nodes(bvh)
         n = mesh.normals
-        _FLAT[key] = (np.ascontiguousarray(np.vstack(cs)), np.ascontiguousarray(np.vstack(hs)),
-                      off, bvh.depth, np.ascontiguousarray(leaves),
+        _FLAT[key] = (c, h, off, bvh.depth, leaves,
                       np.ascontiguousarray(mesh.corners), np.ascontiguousarray(n),
                       np.ascontiguousarray(dot(n, mesh.corners[:, 0])))
         weakref.finalize(mesh, _FLAT.pop, key, None)
     return _FLAT[key]
+
+
+def _flat_nodes(bvh: Bvh) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+    """Every level's node centres and half-sizes in one array each, the
+    levels' offsets into them, and the leaves' triangles ``(leaves, leaf)``
+    (computed once per hierarchy)."""
+    key = id(bvh)
+    if key not in _FLAT_NODES:
+        cs, hs = _nodes(bvh)
+        off = np.cumsum([0] + [len(c) for c in cs]).astype(np.int64)
+        leaves = bvh.leaf_triangles(np.arange(len(bvh.lo[-1])))
+        _FLAT_NODES[key] = ((np.ascontiguousarray(np.vstack(cs)),
+                             np.ascontiguousarray(np.vstack(hs))), off,
+                            np.ascontiguousarray(leaves))
+        weakref.finalize(bvh, _FLAT_NODES.pop, key, None)
+    return _FLAT_NODES[key]
+
+
+def _apart(ca, ha, na, cb, hb, nb, R, Ra, t, pad, d) -> bool:
+    """Whether box ``na`` of ``(ca, ha)`` (centres, half-sizes) and box
+    ``nb`` of ``(cb, hb)``, b's frame placed in a's by ``(R, t)``, are more
+    than ``pad`` apart along one of the 15 separating axes (``Ra = |R|``
+    slightly widened; ``d`` scratch space for the centre offset)."""
+    apart = False
+    for k in range(3):
+        d[k] = R[k, 0] * cb[nb, 0] + R[k, 1] * cb[nb, 1] + R[k, 2] * cb[nb, 2] + t[k] \
+            - ca[na, k]
+        ext = ha[na, k] + Ra[k, 0] * hb[nb, 0] + Ra[k, 1] * hb[nb, 1] + Ra[k, 2] * hb[nb, 2]
+        if abs(d[k]) - ext > pad:
+            apart = True
+            break
+    if not apart:
+        for k in range(3):
+            e = R[0, k] * d[0] + R[1, k] * d[1] + R[2, k] * d[2]
+            ext = hb[nb, k] + Ra[0, k] * ha[na, 0] + Ra[1, k] * ha[na, 1] \
+                + Ra[2, k] * ha[na, 2]
+            if abs(e) - ext > pad:
+                apart = True
+                break
+    if not apart:
+        # the 9 edge-edge axes a_k x b_m (pad not divided by |a_k x b_m| <= 1:
+        # conservative)
+        for k in range(3):
+            k1, k2 = (k + 1) % 3, (k + 2) % 3
+            for m in range(3):
+                m1, m2 = (m + 1) % 3, (m + 2) % 3
+                ra = ha[na, k1] * Ra[k2, m] + ha[na, k2] * Ra[k1, m]
+                rb = hb[nb, m1] * Ra[k, m2] + hb[nb, m2] * Ra[k, m1]
+                if abs(d[k2] * R[k1, m] - d[k1] * R[k2, m]) - ra - rb > pad:
+                    apart = True
+                    break
+            if apart:
+                break
+    return apart
 
 
 def _near_pairs_kernel(ca, ha, offa, da, leaves_a, Ca, Na, Da,
@@ -197,37 +249,7 @@ def _near_pairs_kernel(ca, ha, offa, da, leaves_a, Ca, Na, Da,
         sp -= 1
         i, la, j, lb = stack[sp, 0], stack[sp, 1], stack[sp, 2], stack[sp, 3]
         na, nb = offa[la] + i, offb[lb] + j
-        apart = False
-        for k in range(3):
-            d[k] = R[k, 0] * cb[nb, 0] + R[k, 1] * cb[nb, 1] + R[k, 2] * cb[nb, 2] + t[k] \
-                - ca[na, k]
-            ext = ha[na, k] + Ra[k, 0] * hb[nb, 0] + Ra[k, 1] * hb[nb, 1] + Ra[k, 2] * hb[nb, 2]
-            if abs(d[k]) - ext > pad:
-                apart = True
-                break
-        if not apart:
-            for k in range(3):
-                e = R[0, k] * d[0] + R[1, k] * d[1] + R[2, k] * d[2]
-                ext = hb[nb, k] + Ra[0, k] * ha[na, 0] + Ra[1, k] * ha[na, 1] \
-                    + Ra[2, k] * ha[na, 2]
-                if abs(e) - ext > pad:
-                    apart = True
-                    break
-        if not apart:
-            # the 9 edge-edge axes a_k x b_m (pad not divided by |a_k x b_m| <= 1:
-            # conservative)
-            for k in range(3):
-                k1, k2 = (k + 1) % 3, (k + 2) % 3
-                for m in range(3):
-                    m1, m2 = (m + 1) % 3, (m + 2) % 3
-                    ra = ha[na, k1] * Ra[k2, m] + ha[na, k2] * Ra[k1, m]
-                    rb = hb[nb, m1] * Ra[k, m2] + hb[nb, m2] * Ra[k, m1]
-                    if abs(d[k2] * R[k1, m] - d[k1] * R[k2, m]) - ra - rb > pad:
-                        apart = True
-                        break
-                if apart:
-                    break
-        if apart:
+        if _apart(ca, ha, na, cb, hb, nb, R, Ra, t, pad, d):
             continue
         if la < da and lb < db:
             for u in range(2):
@@ -312,8 +334,40 @@ def _near_pairs_kernel(ca, ha, offa, da, leaves_a, Ca, Na, Da,
     return out_a, out_b, count
 
 
+def _box_kernel(cs, hs, off, depth, leaves, cb, hb, R, t, pad):
+    """Depth-first traversal of a flattened hierarchy against one box
+    (centre ``cb``, half-sizes ``hb``, ``(1, 3)``; its frame placed in the
+    mesh's by ``(R, t)``): the triangles of the leaves within ``pad``."""
+    Ra = np.abs(R) + 1e-12
+    stack = np.empty((2 * (depth + 2), 2), dtype=np.int64)
+    stack[0, 0] = 0
+    stack[0, 1] = 0
+    sp = 1
+    out = np.empty(leaves.shape[0] * leaves.shape[1], dtype=np.int64)
+    count = 0
+    d = np.empty(3)
+    while sp > 0:
+        sp -= 1
+        i, level = stack[sp, 0], stack[sp, 1]
+        if _apart(cs, hs, off[level] + i, cb, hb, 0, R, Ra, t, pad, d):
+            continue
+        if level < depth:
+            for u in range(2):
+                stack[sp, 0] = 2 * i + u
+                stack[sp, 1] = level + 1
+                sp += 1
+            continue
+        for x in range(leaves.shape[1]):
+            if leaves[i, x] >= 0:
+                out[count] = leaves[i, x]
+                count += 1
+    return out[:count]
+
+
 if numba is not None:
+    _apart = numba.njit(cache=True, nogil=True)(_apart)
     _near_pairs_kernel = numba.njit(cache=True, nogil=True)(_near_pairs_kernel)
+    _box_kernel = numba.njit(cache=True, nogil=True)(_box_kernel)
 
 
 def _closest_point_triangle(p, a, b, c, out):
@@ -551,11 +605,16 @@ def tree_box(bvh: Bvh, lo: np.ndarray, hi: np.ndarray, R: np.ndarray, t: np.ndar
     """The triangles (sorted indices) of leaves within ``pad`` of the box
     ``[lo, hi]`` given in another frame, placed in the mesh's frame by
     ``x_mesh = R x_box + t``: every triangle closer than ``pad`` to the box
-    is among them."""
+    is among them (compiled when numba is installed)."""
     cs, hs = _nodes(bvh)
     R, t = np.asarray(R, float), np.asarray(t, float)
     lo, hi = np.asarray(lo, float).reshape(1, 3), np.asarray(hi, float).reshape(1, 3)
     cb, hb = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    if numba is not None:
+        flat, off, leaves = _flat_nodes(bvh)
+        return np.sort(_box_kernel(flat[0], flat[1], off, bvh.depth, leaves, cb, hb,
+                                   np.ascontiguousarray(R), np.ascontiguousarray(t),
+                                   float(pad)))
     Ra = np.abs(R)
     NA = np.zeros(1, dtype=np.int64)
     for level in range(bvh.depth + 1):

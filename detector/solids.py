@@ -176,13 +176,16 @@ def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> Coll
 
 
 def _triangles_entity(mesh, pose: Transform, offset: int, name: str, pe: PosedEntity,
-                      hull: PosedHull, ctx: Context) -> tuple[list[str], np.ndarray, bool]:
-    """The mesh triangles (near the entity's world box) that interfere with
+                      ctx: Context) -> tuple[list[str], np.ndarray, bool]:
+    """The mesh triangles (near the entity's box in its own frame: tight
+    for a tilted cylinder, where its world box is not) that interfere with
     a posed entity, by the batched kernel
     (:func:`detector.mesh_entities.triangles_entity`): their names, world
     witness points, and whether every one only touches."""
-    inv = pose.inverse()
-    tris = tree_box(mesh.bvh, hull.lo, hull.hi, inv.matrix3, inv.translation,
+    e = pe.entity
+    lo, hi = e.surface.extent(np.eye(3), e.rect[None, :])
+    place = pose.inverse() @ pe.world           # entity frame -> mesh frame
+    tris = tree_box(mesh.bvh, lo[0], hi[0], place.matrix3, place.translation,
                     ctx.tol.geometric)
     if not len(tris):
         return [], np.zeros((0, 3)), True
@@ -213,9 +216,9 @@ def _mesh_surfaces(a: Solid, b: Solid, ctx: Context, first_only: bool,
     for mesh_side, other, swap in ((a, b, False), (b, a, True)):
         hull = mesh_side.world_hull()
         for _, mesh, offset in mesh_shells(mesh_side):
-            for e, pe, h in _candidates(other, hull, tol):
+            for e, pe, _ in _candidates(other, hull, tol):
                 tnames, points, touch = _triangles_entity(mesh, mesh_side.pose, offset,
-                                                          mesh_side.name, pe, h, ctx)
+                                                          mesh_side.name, pe, ctx)
                 if tnames:
                     res.touching &= touch
                     _record(res, [(e.name, n) if swap else (n, e.name) for n in tnames],
