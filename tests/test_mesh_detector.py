@@ -208,7 +208,7 @@ def _arrays(tm: trimesh.Trimesh):
 BOX = trimesh.creation.box((1.0, 0.7, 0.4))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=12, deadline=None)     # each exact box distance takes seconds
 @given(POSES, st.booleans())
 def test_box_mesh_verdicts_and_distances_equal_the_box_entities(pose, first_only):
     mesh = mesh_solid("m", *_arrays(BOX))
