@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from cadlink.entities import SURFACES
+
 from .closed_forms import CLOSED_FORMS
 from .core import Context, EntityPairResult, PosedEntity
 from .patch_patch import patch_patch
@@ -26,9 +28,9 @@ PAIR_ALGORITHMS: dict[tuple[str, str], list[PairFn]] = {}
 for _key, _fn in CLOSED_FORMS.items():
     PAIR_ALGORITHMS.setdefault(_key, []).append(_fn)
 PAIR_ALGORITHMS.setdefault(("plane", "plane"), []).append(plane_plane)
-for _kind in ("cylinder", "cone", "sphere", "torus", "catenoid", "revolution", "ruled",
-              "bicubic"):
-    PAIR_ALGORITHMS.setdefault(("plane", _kind), []).append(plane_patch)
+for _kind in SURFACES:
+    if _kind != "plane":
+        PAIR_ALGORITHMS.setdefault(("plane", _kind), []).append(plane_patch)
 
 
 def entity_pair(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult:

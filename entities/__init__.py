@@ -10,6 +10,7 @@ from .edges import Edges
 from .entity import Entity, Sign
 from .errors import CadlinkError, GeometryError, SceneError, UnsupportedError, entity_context
 from .mesh import Bvh, TriangleMesh
+from .nurbs import Nurbs, NurbsCurve
 from .primitives import (
     box_solid,
     capsule_solid,
@@ -55,6 +56,8 @@ __all__ = [
     "EntityMesh",
     "GeometryError",
     "Loop",
+    "Nurbs",
+    "NurbsCurve",
     "Plane",
     "Region",
     "Revolution",

@@ -17,6 +17,7 @@ from .analytic import Catenoid, Cone, Cylinder, Plane, Sphere, Torus
 from .bicubic import Bicubic
 from .entity import Entity
 from .errors import GeometryError, entity_context
+from .nurbs import Nurbs
 from .regions import Region
 from .splines import Revolution, Ruled
 from .surface import Surface
@@ -41,6 +42,10 @@ SURFACES: dict[str, tuple[type[Surface], list[tuple[str, str, Any]]]] = {
                       ("director", "director", None)]),
     "bicubic": (Bicubic, [("controlPoints", "control_points", None),
                           ("basis", "basis", "hermite")]),
+    "nurbs": (Nurbs, [("uDegree", "u_degree", None), ("vDegree", "v_degree", None),
+                      ("uKnots", "u_knots", None), ("vKnots", "v_knots", None),
+                      ("points", "control_points", None), ("weights", "weights", ()),
+                      ("uPeriodic", "u_periodic", False), ("vPeriodic", "v_periodic", False)]),
 }
 
 
@@ -68,9 +73,9 @@ def _map_surface(kind: str, attrs: dict, frame: Transform, linear: np.ndarray
         e1 = DR[:, 0] / np.linalg.norm(DR[:, 0])
         Rn = np.column_stack([e1, np.cross(n, e1), n])
         return Transform(Rn, t), Rn[:, :2].T @ DR[:, :2]
-    if kind in ("bicubic", "ruled"):
+    if kind in ("bicubic", "ruled", "nurbs"):
         M = R.T @ D @ R       # affine-invariant: map the control data
-        for name in ("controlPoints", "directrix", "director"):
+        for name in ("controlPoints", "directrix", "director", "points"):
             if attrs.get(name) is not None:
                 attrs[name] = np.asarray(attrs[name], dtype=float) @ M.T
         return Transform(R, t), np.eye(2)
@@ -122,7 +127,7 @@ def mapped_attributes(kind: str, attributes: Mapping[str, Any], frame: Transform
     """An entity's contract attributes and frame under a linear map of its
     solid (a scale; ``linear`` (3, 3), non-singular), exactly where the
     entity stays of its kind, as the scene contract lists (``docs/scene.md``):
-    planes and bicubic and ruled surfaces under any map (straight edges stay
+    planes and bicubic, ruled and NURBS surfaces under any map (straight edges stay
     straight, control data is mapped), arcs only where the map is a
     similarity within their plane, cylinders and cones under an equal scale
     across their axis, the other kinds under a uniform scale.
