@@ -143,13 +143,16 @@ def _project(pe: PosedEntity, p: np.ndarray, st: np.ndarray, iterations: int = 3
     best_f = np.full(n, np.inf)
     best_y, best_x = y.copy(), np.zeros((n, 3))
     eye = np.eye(2)
-    for _ in range(iterations):
-        ev = s.evaluate(y[:, 0], y[:, 1], 2)
+    act = np.arange(n)          # rows still moving: a row stops once its step
+    for _ in range(iterations):  # (clipped to the rect) is below rounding
+        ya, pa, ma = y[act], p[act], mu[act]
+        ev = s.evaluate(ya[:, 0], ya[:, 1], 2)
         x = w.apply(ev.p)
-        g = x - p
+        g = x - pa
         f = np.einsum("ij,ij->i", g, g)
-        better = f < best_f
-        best_f[better], best_y[better], best_x[better] = f[better], y[better], x[better]
+        better = f < best_f[act]
+        i = act[better]
+        best_f[i], best_y[i], best_x[i] = f[better], ya[better], x[better]
         du, dv = w.apply_vector(ev.du), w.apply_vector(ev.dv)
         J = np.stack([du, dv], axis=2)                                    # (n, 3, 2)
         H = J.transpose(0, 2, 1) @ J
@@ -167,15 +170,17 @@ def _project(pe: PosedEntity, p: np.ndarray, st: np.ndarray, iterations: int = 3
         H = np.where(((det > 0) & (H[:, 0, 0] > 0))[:, None, None], H, JtJ)
         diag = np.maximum(np.abs(np.diagonal(H, axis1=1, axis2=2)),
                           1e-12 * np.abs(H).trace(axis1=1, axis2=2)[:, None] + 1e-300)
-        damp = mu[:, None, None] * (diag[:, :, None] * eye)
+        damp = ma[:, None, None] * (diag[:, :, None] * eye)
         step = -np.linalg.solve(H + damp, grad[..., None])[..., 0]
         step = np.where(np.isfinite(step), step, 0.0)
-        y_new = np.clip(y + step, lo, hi)
+        y_new = np.clip(ya + step, lo, hi)
         x_new = w.apply(s.points(y_new[:, 0], y_new[:, 1]))
-        ok = np.einsum("ij,ij->i", x_new - p, x_new - p) <= f
-        y = np.where(ok[:, None], y_new, y)
-        mu = np.where(ok, np.maximum(mu * 0.1, 1e-12), mu * 10.0)
-        if np.all(np.abs(step) <= 1e-13 * (1 + np.abs(y))):
+        ok = np.einsum("ij,ij->i", x_new - pa, x_new - pa) <= f
+        y[act] = np.where(ok[:, None], y_new, ya)
+        mu[act] = np.where(ok, np.maximum(ma * 0.1, 1e-12), ma * 10.0)
+        still = np.any(np.abs(y_new - ya) > 1e-13 * (1 + np.abs(y[act])), axis=1)
+        act = act[still]
+        if not len(act):
             break
     ev = w.apply(s.points(y[:, 0], y[:, 1]))
     f = np.einsum("ij,ij->i", ev - p, ev - p)

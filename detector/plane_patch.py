@@ -71,33 +71,41 @@ def _hunt_newton(q: PosedEntity, o, n, rects, tol) -> np.ndarray:
     """Roots of f in each rect: Newton along the middle v-line (Eq. 29 for a
     plane: u <- u - f / f_u), along the middle u-line, and the minimum-norm
     (Moore–Penrose) step for one equation in two unknowns from the centre,
-    ``Δ = -f ∇f / |∇f|²``. Converged roots inside their rect."""
-    cu = 0.5 * (rects[:, 0] + rects[:, 1])
-    cv = 0.5 * (rects[:, 2] + rects[:, 3])
-    found = []
-    for mode in ("u", "v", "uv"):
-        u, v = cu.copy(), cv.copy()
-        ok = np.zeros(len(u), dtype=bool)
-        for _ in range(25):
-            f, fu, fv = _signed(q, o, n, u, v)
-            ok = np.abs(f) < tol
-            if ok.all():
-                break
-            with np.errstate(divide="ignore", invalid="ignore"):
-                if mode == "u":
-                    u = np.where(ok, u, u - f / fu)
-                elif mode == "v":
-                    v = np.where(ok, v, v - f / fv)
-                else:
-                    g2 = fu * fu + fv * fv
-                    u = np.where(ok, u, u - f * fu / g2)
-                    v = np.where(ok, v, v - f * fv / g2)
-            u = np.where(np.isfinite(u), u, cu)
-            v = np.where(np.isfinite(v), v, cv)
-        ok &= ((u >= rects[:, 0] - 1e-12) & (u <= rects[:, 1] + 1e-12)
-               & (v >= rects[:, 2] - 1e-12) & (v <= rects[:, 3] + 1e-12))
-        found.append(np.column_stack([u[ok], v[ok]]))
-    return np.vstack(found)
+    ``Δ = -f ∇f / |∇f|²``. Converged roots inside their rect.
+
+    The three modes iterate side by side, one evaluation per step for the
+    rows still moving (a converged row keeps its (u, v), so its f is known):
+    the same iterates as running the modes one after the other."""
+    k = len(rects)
+    cu = np.tile(0.5 * (rects[:, 0] + rects[:, 1]), 3)
+    cv = np.tile(0.5 * (rects[:, 2] + rects[:, 3]), 3)
+    mode = np.repeat(np.arange(3), k)              # 0: along u, 1: along v, 2: both
+    u, v = cu.copy(), cv.copy()
+    ok = np.zeros(3 * k, dtype=bool)
+    live = np.ones(3 * k, dtype=bool)              # rows whose mode has not converged
+    for _ in range(25):
+        act = np.flatnonzero(live & ~ok)
+        if not len(act):
+            break
+        f, fu, fv = _signed(q, o, n, u[act], v[act])
+        good = np.abs(f) < tol
+        ok[act] = good
+        # a mode stops once all its rows are converged
+        done = np.bincount(mode[ok], minlength=3) == k
+        live &= ~done[mode]
+        m = ~good & live[act]
+        i, f, fu, fv, md = act[m], f[m], fu[m], fv[m], mode[act[m]]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g2 = fu * fu + fv * fv
+            du = np.where(md == 0, f / fu, np.where(md == 2, f * fu / g2, 0.0))
+            dv = np.where(md == 1, f / fv, np.where(md == 2, f * fv / g2, 0.0))
+            nu, nv = u[i] - du, v[i] - dv
+        u[i] = np.where(np.isfinite(nu), nu, cu[i])
+        v[i] = np.where(np.isfinite(nv), nv, cv[i])
+    r = np.tile(rects, (3, 1))
+    ok &= ((u >= r[:, 0] - 1e-12) & (u <= r[:, 1] + 1e-12)
+           & (v >= r[:, 2] - 1e-12) & (v <= r[:, 3] + 1e-12))
+    return np.column_stack([u[ok], v[ok]])
 
 
 def plane_patch(p: PosedEntity, q: PosedEntity, ctx: Context) -> EntityPairResult | None:

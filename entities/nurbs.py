@@ -23,6 +23,7 @@ polynomials), in homogeneous coordinates ``(w P, w)``. From those:
 
 from __future__ import annotations
 
+from functools import cache
 from math import comb, factorial
 
 import numpy as np
@@ -35,6 +36,7 @@ __all__ = ["Basis", "Nurbs", "NurbsCurve"]
 _ROUND = 64.0 * np.finfo(float).eps
 _CHUNK = 8192
 _CLOSED = 1e-9
+_CACHED = 1 << 20      # largest net array (floats) kept by Nurbs._nets
 
 
 def _integer(value, parameter: str, least: int) -> int:
@@ -47,22 +49,58 @@ def _integer(value, parameter: str, least: int) -> int:
     return k
 
 
+@cache
 def _bern_inv(p: int) -> np.ndarray:
     """Power coefficients on [0, 1] -> Bezier control values (degree p)."""
     return np.array([[comb(k, a) / comb(p, a) if a <= k else 0.0 for a in range(p + 1)]
                      for k in range(p + 1)])
 
 
-def _restrict(lo: np.ndarray, hi: np.ndarray, p: int) -> np.ndarray:
-    """``(m, p+1, p+1)`` maps from power coefficients on [0, 1] to the Bezier
-    control values of the restriction to ``[lo, hi]`` (``s = lo + (hi - lo) s'``)."""
+@cache
+def _restrict_tables(p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The degree-p constants of :func:`_restrict` (binomials, mask, exponents)."""
     i = np.arange(p + 1)
     binom = np.array([[float(comb(k, a)) for k in range(p + 1)] for a in range(p + 1)])
     upper = i[:, None] <= i[None, :]
     exp = np.where(upper, i[None, :] - i[:, None], 0)
+    return binom * upper, exp, i[None, :, None], _bern_inv(p)
+
+
+def _restrict(lo: np.ndarray, hi: np.ndarray, p: int) -> np.ndarray:
+    """``(m, p+1, p+1)`` maps from power coefficients on [0, 1] to the Bezier
+    control values of the restriction to ``[lo, hi]`` (``s = lo + (hi - lo) s'``)."""
+    binom, exp, i, inv = _restrict_tables(p)
     h = (hi - lo)[:, None, None]
-    t = binom * lo[:, None, None] ** exp * h ** i[None, :, None] * upper
-    return _bern_inv(p) @ t
+    t = binom * lo[:, None, None] ** exp * h ** i
+    return inv @ t
+
+
+@cache
+def _power_tables(p: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(order+1, p+1)`` factors ``k! / (k-r)!`` (0 for k < r) and exponents
+    ``max(k - r, 0)`` of ``d^r/ds^r s^k``."""
+    i = np.arange(p + 1)
+    c = np.array([[factorial(k) / factorial(k - r) if k >= r else 0.0 for k in i]
+                  for r in range(order + 1)])
+    return c, np.maximum(i[None, :] - np.arange(order + 1)[:, None], 0)
+
+
+@cache
+def _binomials(d: int) -> np.ndarray:
+    return np.array([float(comb(d, k)) for k in range(d + 1)])
+
+
+def _reduce(values: np.ndarray, owner: np.ndarray, n: int, ufunc) -> np.ndarray:
+    """``ufunc`` (np.minimum / np.maximum) of the rows of ``values`` per owner
+    ``0..n-1``; ``owner`` is sorted and names every owner (one reduceat), else
+    the unbuffered ``ufunc.at``."""
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    if len(starts) == n and (n == 0 or owner[-1] == n - 1):
+        return ufunc.reduceat(values, starts, axis=0) if n else values[:0]
+    fill = np.inf if ufunc is np.minimum else -np.inf
+    out = np.full((n, *values.shape[1:]), fill)
+    ufunc.at(out, owner, values)
+    return out
 
 
 class Basis:
@@ -117,6 +155,7 @@ class Basis:
         self.breaks = np.append(t[j], t[count])
         self.first = j - p
         self.coefficients = np.stack([self._span(int(k)) for k in j])
+        self.bernstein = np.stack([self._bernstein(int(k)) for k in j])
 
     def _span(self, j: int) -> np.ndarray:
         """Cox–de Boor on polynomials of the span ``[t_j, t_j+1]``, ``u = t_j + h s``."""
@@ -146,6 +185,66 @@ class Basis:
             N = new
         return N
 
+    def _bernstein(self, j: int) -> np.ndarray:
+        """The same recursion in the Bernstein basis of the span: ``[a, k]`` is
+        the k-th Bezier coefficient of the a-th basis function. Each level
+        multiplies by a linear factor ``α (1 - s) + β s`` with α, β >= 0 on the
+        span, which degree elevation turns into sums of non-negative terms: no
+        cancellation, unlike the power basis (whose coefficients reach
+        ``C(p, p/2)^2`` and lose digits at high degree)."""
+        t, p = self.knots, self.degree
+        N = np.ones((1, 1))
+        for k in range(1, p + 1):
+            e = np.arange(k + 1)
+            down, up = (k - e) / k, e / k            # elevation weights of c_e, c_{e-1}
+            new = np.zeros((k + 1, k + 1))
+            for a in range(k + 1):
+                i = j - k + a
+                acc = np.zeros(k + 1)
+                for prev, num0, num1, den in (
+                        (N[a - 1] if a >= 1 else None, t[j] - t[i], t[j + 1] - t[i],
+                         t[i + k] - t[i]),
+                        (N[a] if a <= k - 1 else None, t[i + k + 1] - t[j],
+                         t[i + k + 1] - t[j + 1], t[i + k + 1] - t[i + 1])):
+                    if prev is None or not den > 0:
+                        continue
+                    al, be = num0 / den, num1 / den
+                    acc[:k] += down[:k] * al * prev
+                    acc[1:] += up[1:] * be * prev
+                new[a] = acc
+            N = new
+        return N
+
+    def derivative_table(self, s: np.ndarray, order: int) -> np.ndarray:
+        """Weights of the span's Bezier coefficients in ``d^r/ds^r`` for
+        r = 0..order, ``(order+1, n, p+1)``: the Bernstein polynomials of
+        degree p - r times the r-th forward differences (times p!/(p-r)!), so
+        a value is a short sum of bounded terms (a parameter far outside the
+        domain overflows to inf, which callers see as non-finite values)."""
+        p = self.degree
+        s = np.asarray(s, dtype=float).reshape(-1)
+        n = len(s)
+        out = np.zeros((order + 1, n, p + 1))
+        S, C = np.empty((n, p + 1)), np.empty((n, p + 1))          # s^k, (1 - s)^k
+        S[:, 0] = C[:, 0] = 1.0
+        t = 1.0 - s
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(1, p + 1):
+                np.multiply(S[:, k - 1], s, out=S[:, k])
+                np.multiply(C[:, k - 1], t, out=C[:, k])
+            for r in range(min(order, p) + 1):
+                d = p - r
+                W = _binomials(d) * S[:, :d + 1] * C[:, d::-1]      # B^d_k(s), (n, d+1)
+                for e in range(d + 1, p + 1):
+                    # d/ds sum b_k B^e_k = e sum (b_(k+1) - b_k) B^(e-1)_k: the
+                    # weight of b_k is B^(e-1)_(k-1) - B^(e-1)_k
+                    V = np.zeros((n, e + 1))
+                    V[:, 1:] = W
+                    V[:, :-1] -= W
+                    W = V
+                out[r] = W * (factorial(p) / factorial(d)) if r else W
+        return out
+
     @property
     def domain(self) -> tuple[float, float]:
         return float(self.breaks[0]), float(self.breaks[-1])
@@ -166,20 +265,23 @@ class Basis:
         t = np.asarray(t, dtype=float)
         if self.periodic:
             t = lo + np.mod(t - lo, hi - lo)
-        j = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, self.spans - 1)
+        j = np.searchsorted(self.breaks, t, side="right") - 1
+        j = np.minimum(np.maximum(j, 0), self.spans - 1)
         h = self.breaks[j + 1] - self.breaks[j]
         return j, (t - self.breaks[j]) / h, h
 
+    def power_table(self, s: np.ndarray, order: int) -> np.ndarray:
+        """``d^r/ds^r [1 s ... s^p]`` for r = 0..order as one ``(order+1, n, p+1)``
+        array (each power of s computed once; a parameter far outside the
+        domain overflows to inf, which callers see as non-finite values)."""
+        c, e = _power_tables(self.degree, order)
+        with np.errstate(over="ignore", invalid="ignore"):
+            S = np.asarray(s, dtype=float)[:, None] ** np.arange(self.degree + 1)
+            return c[:, None, :] * S[:, e].transpose(1, 0, 2)
+
     def powers(self, s: np.ndarray, order: int) -> list[np.ndarray]:
         """``d^r/ds^r [1 s ... s^p]`` for r = 0..order, each ``(n, p+1)``."""
-        p = self.degree
-        i = np.arange(p + 1)
-        out = []
-        for r in range(order + 1):
-            c = np.array([factorial(k) / factorial(k - r) if k >= r else 0.0 for k in i])
-            e = np.maximum(i - r, 0)
-            out.append(c * s[:, None] ** e)
-        return out
+        return list(self.power_table(s, order))
 
     def pieces(self, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The spans covered by intervals ``[lo_k, hi_k]``: rows ``(k, span,
@@ -247,20 +349,28 @@ def _homogeneous(points, weights, shape: tuple[int, ...], names: tuple[str, str]
     return np.concatenate([P * w[..., None], w[..., None]], axis=-1)
 
 
+@cache
+def _keys(order: int) -> tuple[tuple[int, int], ...]:
+    """``(a, b)`` with ``a + b <= order``, by total order then a descending:
+    ``(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), ...``."""
+    return tuple((a, t - a) for t in range(order + 1) for a in range(t, -1, -1))
+
+
 def _quotient(A: dict, order: int, two: bool) -> dict:
     """Derivatives of ``x = A[:-1] / A[-1]`` from those of the homogeneous
     ``A`` (keys ``(a, b)``; one-variable when not ``two``), Leibniz's rule."""
     w = A[(0, 0)][:, -1:]
     X = {}
-    keys = [(a, t - a) for t in range(order + 1) for a in range(t, -1, -1)] if two else \
-        [(a, 0) for a in range(order + 1)]
-    for a, b in keys:
-        acc = A[(a, b)][:, :-1].copy()
-        for i in range(a + 1):
-            for j in range(b + 1):
-                if i or j:
-                    acc -= comb(a, i) * comb(b, j) * A[(i, j)][:, -1:] * X[(a - i, b - j)]
-        X[(a, b)] = acc / w
+    keys = _keys(order) if two else [(a, 0) for a in range(order + 1)]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        # far outside the domain w may overflow: non-finite values, not warnings
+        for a, b in keys:
+            acc = A[(a, b)][:, :-1].copy()
+            for i in range(a + 1):
+                for j in range(b + 1):
+                    if i or j:
+                        acc -= comb(a, i) * comb(b, j) * A[(i, j)][:, -1:] * X[(a - i, b - j)]
+            X[(a, b)] = acc / w
     return X
 
 
@@ -293,6 +403,7 @@ class NurbsCurve:
         b = self.basis
         net = np.stack([self.homogeneous[f:f + b.degree + 1] for f in b.first])  # (m, p+1, d+1)
         self.coefficients = np.einsum("mai,mac->mic", b.coefficients, net)
+        self.bezier_nets = np.einsum("mak,mac->mkc", b.bernstein, net)
         if periodic:
             ends = self.points(np.array(b.domain))
             if np.linalg.norm(ends[0] - ends[1]) > _CLOSED * (1 + np.abs(ends).max()):
@@ -324,11 +435,10 @@ class NurbsCurve:
         """Points and derivatives ``[x, x', ...]`` up to ``order``, each ``(n, dim)``."""
         t = np.atleast_1d(np.asarray(t, dtype=float)).reshape(-1)
         j, s, h = self.basis.locate(t)
-        P = self.basis.powers(s, order)
-        K = self.coefficients[j]
-        A = {(r, 0): np.einsum("ni,nic->nc", P[r], K) / h[:, None] ** r
-             for r in range(order + 1)}
-        X = _quotient(A, order, False)
+        P = self.basis.derivative_table(s, order)                # (o+1, n, p+1)
+        A = np.matmul(P[:, :, None, :], self.bezier_nets[j])[:, :, 0]    # (o+1, n, d+1)
+        A = A / h[None, :, None] ** np.arange(order + 1)[:, None, None]
+        X = _quotient({(r, 0): A[r] for r in range(order + 1)}, order, False)
         return [X[(r, 0)] for r in range(order + 1)]
 
     def points(self, t) -> np.ndarray:
@@ -340,7 +450,7 @@ class NurbsCurve:
         (each piece split at the spans it covers)."""
         k, span, s0, s1 = self.basis.pieces(t0, t1)
         M = _restrict(s0, s1, self.degree)
-        return k, np.einsum("rai,ric->rac", M, self.coefficients[span])
+        return k, np.matmul(M, self.coefficients[span])
 
     def box(self, t0, t1) -> np.ndarray:
         """Boxes ``(n, 2 dim)`` ``[x0, x1, y0, y1, ...]`` of the curve over
@@ -350,10 +460,8 @@ class NurbsCurve:
         k, net = self.bezier(t0, t1)
         Q = net[..., :-1] / net[..., -1:]
         slack = _ROUND * (np.abs(Q).max(axis=1) + 1e-300) * self.degree
-        lo = np.full((len(t0), self.dim), np.inf)
-        hi = np.full((len(t0), self.dim), -np.inf)
-        np.minimum.at(lo, k, Q.min(axis=1) - slack)
-        np.maximum.at(hi, k, Q.max(axis=1) + slack)
+        lo = _reduce(Q.min(axis=1) - slack, k, len(t0), np.minimum)
+        hi = _reduce(Q.max(axis=1) + slack, k, len(t0), np.maximum)
         return np.stack([lo, hi], axis=-1).reshape(len(t0), -1)
 
     def __eq__(self, other: object) -> bool:
@@ -421,6 +529,15 @@ class Nurbs(Surface):
                                     net)
         self.coefficients = K
         self._abs = np.abs(K)
+        # the spans' homogeneous Bezier nets (non-negative combinations of the
+        # control points): what evaluation uses
+        KB = np.empty_like(K)
+        for a, fa in enumerate(U.first):
+            for b, fb in enumerate(V.first):
+                net = self.homogeneous[fa:fa + p + 1, fb:fb + q + 1]
+                KB[a, b] = np.einsum("ak,bl,abc->klc", U.bernstein[a], V.bernstein[b], net)
+        self.bezier_nets = KB
+        self._net_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.periods = (U.period, V.period)
         self.default_u_range = U.domain
         self.default_v_range = V.domain
@@ -488,35 +605,59 @@ class Nurbs(Surface):
         u = np.asarray(u, dtype=float).reshape(-1)
         v = np.asarray(v, dtype=float).reshape(-1)
         n = len(u)
-        keys = [(a, t - a) for t in range(order + 1) for a in range(t, -1, -1)]
+        if n <= _CHUNK:
+            return self._chunk(u, v, order)
+        keys = _keys(order)
         out = {k: np.empty((n, 3)) for k in keys}
         for s in range(0, n, _CHUNK):
             e = min(n, s + _CHUNK)
-            ju, su, hu = self.u.locate(u[s:e])
-            jv, sv, hv = self.v.locate(v[s:e])
-            Pu = self.u.powers(su, order)
-            Pv = self.v.powers(sv, order)
-            K = self.coefficients[ju, jv]                        # (m, p+1, q+1, 4)
-            KU = [np.einsum("mi,mijc->mjc", Pu[a], K) / hu[:, None, None] ** a
-                  for a in range(order + 1)]
-            A = {(a, b): np.einsum("mjc,mj->mc", KU[a], Pv[b]) / hv[:, None] ** b
-                 for a, b in keys}
-            X = _quotient(A, order, True)
+            X = self._chunk(u[s:e], v[s:e], order)
             for k in keys:
                 out[k][s:e] = X[k]
         return out
 
+    def _chunk(self, u: np.ndarray, v: np.ndarray, order: int) -> dict:
+        """:meth:`derivatives` of one chunk: each point's span Bezier net
+        ``(p+1, q+1, 4)`` contracted with the Bernstein derivative weights of u
+        (one batched matmul for every order), then of v per order pair; the
+        quotient rule where the net is rational."""
+        ju, su, hu = self.u.locate(u)
+        jv, sv, hv = self.v.locate(v)
+        m, p1, q1 = len(u), self.u.degree + 1, self.v.degree + 1
+        Pu = self.u.derivative_table(su, order)                  # (o+1, m, p+1)
+        Pv = self.v.derivative_table(sv, order)                  # (o+1, m, q+1)
+        K = self.bezier_nets[ju, jv].reshape(m, p1, q1 * 4)
+        KU = np.matmul(Pu[:, :, None, :], K).reshape(order + 1, m, q1, 4)
+        hu = hu[:, None, None]
+        hv = hv[:, None]
+        KU = [KU[0]] + [KU[a] / hu ** a for a in range(1, order + 1)]
+        A = {}
+        for a, b in _keys(order):
+            # A[a, b][m, c] = sum_j KU[a][m, j, c] Pv[b][m, j]
+            x = (np.einsum("mjc,mj->mc", KU[a], Pv[b]) if q1 <= 4 else
+                 np.matmul(Pv[b][:, None, :], KU[a])[:, 0])
+            A[a, b] = x / hv ** b if b else x
+        if not self._rational:
+            # w = 1 identically: the homogeneous partials are the partials
+            return {k: x[:, :3] for k, x in A.items()}
+        return _quotient(A, order, True)
+
     def _evaluate(self, u, v, order):
         X = self.derivatives(u, v, order)
-        keys = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)]
-        return [X[k] for k in keys[:{0: 1, 1: 3, 2: 6}[order]]]
+        return [X[k] for k in _keys(order)]
 
     # bounds -------------------------------------------------------------------
     def _nets(self, rects) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Bezier nets of every (rect, span x span) piece: owner ``(r,)``,
         homogeneous control points ``(r, (p+1)(q+1), 4)`` and their rounding
-        magnitudes (same shape)."""
+        magnitudes (same shape). The last few rect sets are remembered: the
+        subdivision search asks for extents along several direction sets of
+        the same rects (a plane's normal, then the box axes)."""
         r = as_rects(rects)
+        key = r.tobytes()
+        hit = self._net_cache.get(key)
+        if hit is not None:
+            return hit
         ku, su, u0, u1 = self.u.pieces(r[:, 0], r[:, 1])
         kv, sv, v0, v1 = self.v.pieces(r[:, 2], r[:, 3])
         n = len(r)
@@ -528,14 +669,28 @@ class Nurbs(Surface):
         local = np.arange(len(owner)) - np.repeat(np.cumsum(cu * cv) - cu * cv, cu * cv)
         iu = ou[owner] + local // cv[owner]
         iv = ov[owner] + local % cv[owner]
-        Mu = _restrict(u0[iu], u1[iu], self.u.degree)
-        Mv = _restrict(v0[iv], v1[iv], self.v.degree)
-        K = self.coefficients[su[iu], sv[iv]]
-        net = np.einsum("rai,rijc,rbj->rabc", Mu, K, Mv)
-        mag = np.einsum("rai,rijc,rbj->rabc", np.abs(Mu), self._abs[su[iu], sv[iv]],
-                        np.abs(Mv))
+        p1, q1 = self.u.degree + 1, self.v.degree + 1
+        Mu = _restrict(u0[iu], u1[iu], self.u.degree)             # (m, a, i)
+        Mv = _restrict(v0[iv], v1[iv], self.v.degree)[:, None]    # (m, 1, b, j)
         m = len(owner)
-        return owner, net.reshape(m, -1, 4), mag.reshape(m, -1, 4)
+        spans = (su[iu], sv[iv])
+
+        def through(Mu, K, Mv):
+            # net[r, a, b, c] = sum_ij Mu[r, a, i] K[r, i, j, c] Mv[r, b, j]
+            T = np.matmul(Mu, K[spans].reshape(m, p1, -1)).reshape(m, p1, q1, 4)
+            return np.matmul(Mv, T).reshape(m, -1, 4)
+
+        out = (owner, through(Mu, self.coefficients, Mv),
+               through(np.abs(Mu), self._abs, np.abs(Mv)))
+        if out[1].size <= _CACHED:
+            cache = self._net_cache
+            try:
+                while len(cache) >= 4:
+                    cache.pop(next(iter(cache)), None)
+            except (RuntimeError, StopIteration):    # another thread changed it: no matter
+                pass
+            cache[key] = out
+        return out
 
     @staticmethod
     def _bounds(dA, w, eA, ew):
@@ -558,24 +713,19 @@ class Nurbs(Surface):
         eA = mag[..., :3] @ np.abs(d).T
         w = net[..., 3:]
         lo, hi = self._bounds(dA, w, eA, mag[..., 3:])
-        out_lo = np.full((len(r), len(d)), np.inf)
-        out_hi = np.full((len(r), len(d)), -np.inf)
-        np.minimum.at(out_lo, owner, lo.min(axis=1))
-        np.maximum.at(out_hi, owner, hi.max(axis=1))
-        return out_lo, out_hi
+        return (_reduce(lo.min(axis=1), owner, len(r), np.minimum),
+                _reduce(hi.max(axis=1), owner, len(r), np.maximum))
 
     def paired_extent(self, directions, rects, chunk: int = 0):
         d = np.asarray(directions, dtype=float).reshape(-1, 3)
         r = as_rects(rects)
         owner, net, mag = self._nets(r)
-        dA = np.einsum("rcx,rx->rc", net[..., :3], d[owner])
-        eA = np.einsum("rcx,rx->rc", mag[..., :3], np.abs(d[owner]))
+        do = d[owner][:, :, None]
+        dA = np.matmul(net[..., :3], do)[..., 0]
+        eA = np.matmul(mag[..., :3], np.abs(do))[..., 0]
         lo, hi = self._bounds(dA, net[..., 3], eA, mag[..., 3])
-        out_lo = np.full(len(r), np.inf)
-        out_hi = np.full(len(r), -np.inf)
-        np.minimum.at(out_lo, owner, lo.min(axis=1))
-        np.maximum.at(out_hi, owner, hi.max(axis=1))
-        return out_lo, out_hi
+        return (_reduce(lo.min(axis=1), owner, len(r), np.minimum),
+                _reduce(hi.max(axis=1), owner, len(r), np.maximum))
 
     def domain(self):
         return (None if self.u.periodic else self.u.domain,
