@@ -377,10 +377,13 @@ _CONTRACT_TYPES = {
     **dict.fromkeys(("radius", "halfAngle", "majorRadius", "minorRadius", "a"), _REAL),
     **dict.fromkeys(("uRange", "vRange"), _types("double2", "float2", "half2")),
     **dict.fromkeys(("loops:points", "profile"), _types("double2[]", "float2[]", "half2[]")),
-    **dict.fromkeys(("loops:bulges", "profileParams", "ruledParams"),
-                    _types("double[]", "float[]", "half[]")),
-    **dict.fromkeys(("directrix", "director", "controlPoints"),
+    **dict.fromkeys(("loops:bulges", "profileParams", "ruledParams", "uKnots", "vKnots",
+                     "weights"), _types("double[]", "float[]", "half[]")),
+    **dict.fromkeys(("directrix", "director", "controlPoints", "points"),
                     _types("double3[]", "float3[]", "half3[]")),
+    **dict.fromkeys(("uDegree", "vDegree"), _types("int", "uint", "int64", "uint64")),
+    **dict.fromkeys(("uPeriodic", "vPeriodic"), _types("bool")),
+    "omitted": _types("string[]", "token[]"),
     "loops:counts": _types("int[]", "uint[]", "int64[]", "uint64[]"),
     "closed": _types("bool"),
     "meshFile": _types("asset"),
@@ -835,6 +838,7 @@ def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) 
         role = _role(file, prim)
         if role == "solid":  # nested solids are solids of their own
             out.owners.setdefault(body or path, []).append(("solid", prim))
+            out.incomplete += _omitted(file, prim, body or path)
         if role is not None:
             continue
         mesh = prim.IsA(UsdGeom.Mesh)
@@ -854,6 +858,20 @@ def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) 
                 "or mark display meshes purpose = \"render\")"))
             continue
         out.owners.setdefault(body or path, []).append(("mesh" if mesh else "native", prim))
+    return out
+
+
+def _omitted(file: str, prim: Usd.Prim, owner: str) -> list[Incomplete]:
+    """What the scene's writer left out of a solid (``cadlink:omitted``,
+    ``"what: why"`` each: the faces a STEP import could not map)."""
+    attr = prim.GetAttribute("cadlink:omitted")
+    if not (attr and attr.HasAuthoredValue()):
+        return []
+    _typed(file, attr)
+    out = []
+    for text in attr.Get() or ():
+        what, _, why = str(text).partition(": ")
+        out.append(Incomplete(owner, what, why or "left out by the tool that wrote the scene"))
     return out
 
 
@@ -1034,12 +1052,9 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
     if not os.path.isfile(file):
         raise SceneError("no such file", file)
     if file.lower().endswith(STEP_SUFFIXES):
-        imp = import_step(file)
-        if not allow_incomplete:
-            refuse(file, imp.unmapped)
-        scene = _read(step_stage(imp), file, allow_incomplete)
+        # the stage names each unmapped face on its solid (cadlink:omitted)
+        scene = _read(step_stage(import_step(file)), file, allow_incomplete)
         scene.inline = True
-        scene.incomplete = list(imp.unmapped) + scene.incomplete
         return scene
     try:
         layer = Sdf.Layer.Find(file)

@@ -704,7 +704,8 @@ def step_stage(imp: StepImport):
         parent = s.path.rsplit("/", 1)[0]
         if not stage.GetPrimAtPath(parent):
             UsdGeom.Xform.Define(stage, parent)
-        author_solid(stage, s.solid, s.path)
+        author_solid(stage, s.solid, s.path,
+                     [f"{u.what}: {u.why}" for u in imp.unmapped if u.path == s.path])
         V, F = s.mesh
         if len(F):
             mesh = UsdGeom.Mesh.Define(stage, f"{s.path}/mesh")

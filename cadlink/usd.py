@@ -8,6 +8,8 @@ imports and round-trip tests produce scenes any USD tool opens.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
@@ -32,8 +34,11 @@ _TYPES = {
     "uRange": _T.Double2, "vRange": _T.Double2,
     "loops:points": _T.Double2Array, "loops:counts": _T.IntArray,
     "loops:bulges": _T.DoubleArray,
+    "uDegree": _T.Int, "vDegree": _T.Int, "uKnots": _T.DoubleArray, "vKnots": _T.DoubleArray,
+    "points": _T.Double3Array, "weights": _T.DoubleArray, "uPeriodic": _T.Bool,
+    "vPeriodic": _T.Bool, "omitted": _T.StringArray,
 }
-_UNIFORM = {"basis"}
+_UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted"}
 
 
 def new_stage(path: str | None = None, meters_per_unit: float = 1.0,
@@ -66,6 +71,12 @@ def _set(prim: Usd.Prim, name: str, value, type_name=None) -> None:
         value = Vt.DoubleArray([float(x) for x in value])
     elif type_name == _T.IntArray:
         value = Vt.IntArray([int(x) for x in value])
+    elif type_name == _T.Int:
+        value = int(value)
+    elif type_name == _T.Bool:
+        value = bool(value)
+    elif type_name == _T.StringArray:
+        value = Vt.StringArray([str(x) for x in value])
     attr.Set(value)
 
 
@@ -74,17 +85,23 @@ def _prim_path(solid_path: str, entity: Entity, index: int) -> str:
     return f"{solid_path}/{leaf}"
 
 
-def author_solid(stage: Usd.Stage, solid: Solid, path: str | None = None) -> Usd.Prim:
+def author_solid(stage: Usd.Stage, solid: Solid, path: str | None = None,
+                 omitted: Sequence[str] = ()) -> Usd.Prim:
     """Write ``solid`` as a ``cadlink:role = "solid"`` Xform with entity children.
 
     The solid's pose becomes its transform op, each positive entity's frame
     the entity prim's; negative entities carry their host's surface token, a
-    ``cadlink:host`` relationship and their region only.
+    ``cadlink:host`` relationship and their region only. ``omitted`` lists
+    what the writer left out of the solid (``"what: why"``, a STEP face it
+    could not map), as ``cadlink:omitted``: readers refuse such a solid as
+    incomplete input, so a partial import is never checked as if whole.
     """
     path = path or solid.name
     prim = UsdGeom.Xform.Define(stage, path).GetPrim()
     UsdGeom.Xformable(prim).AddTransformOp().Set(_matrix(solid.pose))
     _set(prim, "role", "solid", _T.Token)
+    if omitted:
+        _set(prim, "omitted", omitted)
     if not solid.closed:
         prim.CreateAttribute("cadlink:closed", _T.Bool, custom=False,
                              variability=Sdf.VariabilityUniform).Set(False)

@@ -16,6 +16,7 @@ from cadlink.cli import main
 from cadlink.detector import CollisionRequest, check_solids
 from cadlink.entities import SceneError, Transform, sphere_solid
 from cadlink.scene import load_scene
+from cadlink.usd import author_solid, new_stage
 
 SPHERES = """#usda 1.0
 (
@@ -209,3 +210,26 @@ def test_the_pair_tolerance_scales_with_the_pair(gap):
             pb = Transform.from_translation(shift * s + [s * (2 + gap), 0, 0])
             r = check_solids(a.posed(pa), b.posed(pb), CollisionRequest(curves=False))
             assert r.colliding == (gap < 2e-9), (s, shift)
+
+
+def test_a_solid_with_omissions_is_incomplete_input(tmp_path, capsys):
+    """``cadlink:omitted`` (what ``import-step`` could not map) makes the
+    solid incomplete input: refused by default, listed with the flag, and its
+    verdicts marked incomplete — a partial import is never checked as whole."""
+    path = tmp_path / "partial.usda"
+    stage = new_stage(str(path))
+    author_solid(stage, sphere_solid("/A", 1.0), "/A",
+                 omitted=["face 3 (OtherSurface): no cadlink surface for this kind"])
+    author_solid(stage, sphere_solid("/B", 1.0, pose=Transform(translation=[1.5, 0, 0])), "/B")
+    stage.GetRootLayer().Save()
+    assert main(["check", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "/A: face 3 (OtherSurface)" in err and "--allow-incomplete" in err, err
+    scene = load_scene(path, allow_incomplete=True)
+    assert [(r.path, r.what) for r in scene.incomplete] == [("/A", "face 3 (OtherSurface)")]
+    rep = tmp_path / "r.json"
+    assert main(["check", str(path), "--allow-incomplete", "--no-progress", "--json",
+                 str(rep)]) == 1
+    d = json.loads(rep.read_text())
+    assert d["summary"]["incomplete"] == 1
+    assert [p["complete"] for f in d["frames"] for p in f["pairs"]] == [False]

@@ -730,7 +730,11 @@ def test_usd_round_trip(step, imported, step_files, tmp_path, name):
     out = tmp_path / f"{name}.usda"
     step.write_usd(imp, out)
     assert out.is_file()
-    scene = load_scene(str(out))
+    if imp.unmapped:      # the written scene names its omissions: refused as the STEP file is
+        with pytest.raises(CadlinkError, match="cannot be read completely"):
+            load_scene(str(out))
+    scene = load_scene(str(out), allow_incomplete=bool(imp.unmapped))
+    assert [str(r) for r in scene.incomplete] == [str(r) for r in imp.unmapped]
     assert scene.meters_per_unit == 1.0
     _same_scene(scene, imp)
     for ss in scene.solids:
