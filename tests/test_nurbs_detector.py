@@ -168,6 +168,15 @@ def placement(kind: str, g: float, seed: int, s: float = 1.0):
         plate = plate_with_holes("b", (2 * s, s), 2 * t, ((0.0, 0.0, rh),), pose=M)
         p = M @ Transform.from_translation([0, 0, t + np.sqrt((R + g) ** 2 - rh ** 2)])
         return nurbs_sphere("a", R, p), sphere_solid("a", R, pose=p), plate
+    if kind == "edge":           # a sphere off the box's edge x = hx, z = hz
+        c = np.array([HALF_BOX[0] * s, 0.07 * s, hz]) + (s + g) * np.array([W, 0, W])
+        p = M @ Transform.from_translation(c)
+        return nurbs_sphere("a", s, p), sphere_solid("a", s, pose=p), box
+    if kind == "cyl-edge":       # a cylinder parallel to the box's edge y = hy, z = hz
+        c = np.array([0.03 * s, HALF_BOX[1] * s, hz]) + (0.4 * s + g) * np.array([0, W, W])
+        p = M @ Transform.from_translation(c) @ Transform.from_euler("y", np.pi / 2)
+        return (nurbs_cylinder("a", 0.4 * s, 2 * s, p), cylinder_solid("a", 0.4 * s, 2 * s,
+                                                                       pose=p), box)
     if kind == "pair":           # a NURBS sphere beside a NURBS cylinder's side
         p = M @ Transform.from_translation([s + 0.5 * s + g, 0, 0.1 * s])
         cyl = nurbs_cylinder("b", s, 2 * s, M)
@@ -175,7 +184,7 @@ def placement(kind: str, g: float, seed: int, s: float = 1.0):
     raise ValueError(kind)
 
 
-KINDS = ("sphere", "cylinder", "torus", "box", "hole", "pair")
+KINDS = ("sphere", "cylinder", "torus", "box", "hole", "pair", "edge", "cyl-edge")
 
 
 # ---------------------------------------------------------------------------
@@ -277,7 +286,7 @@ def test_grazing_verdicts_equal_the_analytic_ones(kind, g):
     assert got.colliding == want.colliding and got.kind == want.kind
 
 
-@pytest.mark.parametrize("kind", ["sphere", "cylinder", "hole", "pair"])
+@pytest.mark.parametrize("kind", ["cylinder", "hole", "pair", "edge"])
 def test_distances_contain_the_closed_form(kind):
     g = 1e-6 if kind != "pair" else 0.05
     nurbs, analytic, other = placement(kind, g, seed=7 + KINDS.index(kind))
