@@ -90,6 +90,30 @@ def _binomials(d: int) -> np.ndarray:
     return np.array([float(comb(d, k)) for k in range(d + 1)])
 
 
+@cache
+def _table_plan(p: int, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constants of :meth:`Basis.derivative_table`: for r = 0..order the
+    Bernstein polynomials ``C(d, k) s^k (1-s)^(d-k)`` of degree d = p - r
+    (column gathers ``ks``, ``ds`` and the binomials, stacked), and the block
+    matrix taking them to the weights of the p + 1 Bezier coefficients: the
+    r-th derivative of ``sum b_k B^p_k`` is ``p!/(p-r)! sum_j (Δ^r b)_j
+    B^(p-r)_j``, with the forward differences ``(Δb)_j = b_(j+1) - b_j``."""
+    ks, ds, binom, M = [], [], [], []
+    for r in range(min(order, p) + 1):
+        d = p - r
+        k = np.arange(d + 1)
+        ks.append(k)
+        ds.append(d - k)
+        binom.append(_binomials(d))
+        D = np.eye(p + 1)
+        for _ in range(r):
+            D = D[1:] - D[:-1]
+        block = np.zeros((d + 1, order + 1, p + 1))
+        block[:, r, :] = D * (factorial(p) / factorial(d))
+        M.append(block.reshape(d + 1, -1))
+    return (np.concatenate(ks), np.concatenate(ds), np.concatenate(binom), np.vstack(M))
+
+
 def _reduce(values: np.ndarray, owner: np.ndarray, n: int, ufunc) -> np.ndarray:
     """``ufunc`` (np.minimum / np.maximum) of the rows of ``values`` per owner
     ``0..n-1``; ``owner`` is sorted and names every owner (one reduceat), else
@@ -224,11 +248,20 @@ class Basis:
         p = self.degree
         s = np.asarray(s, dtype=float).reshape(-1)
         n = len(s)
-        out = np.zeros((order + 1, n, p + 1))
-        S, C = np.empty((n, p + 1)), np.empty((n, p + 1))          # s^k, (1 - s)^k
-        S[:, 0] = C[:, 0] = 1.0
-        t = 1.0 - s
         with np.errstate(over="ignore", invalid="ignore"):
+            if n <= 64:
+                # few points: a fixed handful of operations (one small product)
+                ks, ds, binom, M = _table_plan(p, order)
+                e = np.arange(p + 1)
+                B = binom * (s[:, None] ** e)[:, ks] * ((1.0 - s)[:, None] ** e)[:, ds]
+                W = (B @ M).reshape(n, order + 1, p + 1)
+                return np.ascontiguousarray(W.transpose(1, 0, 2))
+            # many: elementwise only (a threaded BLAS product of this shape
+            # costs more than it saves on a shared machine)
+            out = np.zeros((order + 1, n, p + 1))
+            S, C = np.empty((n, p + 1)), np.empty((n, p + 1))      # s^k, (1 - s)^k
+            S[:, 0] = C[:, 0] = 1.0
+            t = 1.0 - s
             for k in range(1, p + 1):
                 np.multiply(S[:, k - 1], s, out=S[:, k])
                 np.multiply(C[:, k - 1], t, out=C[:, k])
@@ -243,7 +276,7 @@ class Basis:
                     V[:, :-1] -= W
                     W = V
                 out[r] = W * (factorial(p) / factorial(d)) if r else W
-        return out
+            return out
 
     @property
     def domain(self) -> tuple[float, float]:
@@ -621,8 +654,9 @@ class Nurbs(Surface):
     def _chunk(self, u: np.ndarray, v: np.ndarray, order: int) -> dict:
         """:meth:`derivatives` of one chunk: each point's span Bezier net
         ``(p+1, q+1, 4)`` contracted with the Bernstein derivative weights of u
-        (one batched matmul for every order), then of v per order pair; the
-        quotient rule where the net is rational."""
+        (one batched matmul for every order), then of v (one contraction for
+        few points, else one per order pair); the quotient rule where the net
+        is rational."""
         ju, su, hu = self.u.locate(u)
         jv, sv, hv = self.v.locate(v)
         m, p1, q1 = len(u), self.u.degree + 1, self.v.degree + 1
@@ -630,15 +664,22 @@ class Nurbs(Surface):
         Pv = self.v.derivative_table(sv, order)                  # (o+1, m, q+1)
         K = self.bezier_nets[ju, jv].reshape(m, p1, q1 * 4)
         KU = np.matmul(Pu[:, :, None, :], K).reshape(order + 1, m, q1, 4)
-        hu = hu[:, None, None]
-        hv = hv[:, None]
-        KU = [KU[0]] + [KU[a] / hu ** a for a in range(1, order + 1)]
-        A = {}
-        for a, b in _keys(order):
-            # A[a, b][m, c] = sum_j KU[a][m, j, c] Pv[b][m, j]
-            x = (np.einsum("mjc,mj->mc", KU[a], Pv[b]) if q1 <= 4 else
-                 np.matmul(Pv[b][:, None, :], KU[a])[:, 0])
-            A[a, b] = x / hv ** b if b else x
+        r = np.arange(order + 1)
+        if order:
+            KU = KU / hu[None, :, None, None] ** r[:, None, None, None]
+        if m <= 64:
+            # few points: every order pair in one contraction (fixed cost first)
+            AB = np.einsum("amjc,bmj->abmc", KU, Pv)
+            if order:
+                AB = AB / hv[None, None, :, None] ** r[None, :, None, None]
+            A = {k: AB[k] for k in _keys(order)}
+        else:
+            A = {}
+            for a, b in _keys(order):
+                # A[a, b][m, c] = sum_j KU[a][m, j, c] Pv[b][m, j]
+                x = (np.einsum("mjc,mj->mc", KU[a], Pv[b]) if q1 <= 4 else
+                     np.matmul(Pv[b][:, None, :], KU[a])[:, 0])
+                A[a, b] = x / hv[:, None] ** b if b else x
         if not self._rational:
             # w = 1 identically: the homogeneous partials are the partials
             return {k: x[:, :3] for k, x in A.items()}
