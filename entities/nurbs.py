@@ -8,17 +8,22 @@ multiplicities expanded, the USD ``uKnots``); its domain is
 a clamped closed net meets with C0 only): evaluation wraps parameters by the
 period ``t_n - t_p``.
 
-Every non-empty span is converted once to the power basis of its local
-parameter ``s in [0, 1]`` (:class:`Basis`, by the Cox–de Boor recursion on
-polynomials), in homogeneous coordinates ``(w P, w)``. From those:
+Every non-empty span is converted once, in homogeneous coordinates
+``(w P, w)`` and in its local parameter ``s in [0, 1]``, to its Bezier net
+(:class:`Basis` ``bernstein``, the Cox–de Boor recursion in the Bernstein
+basis: sums of non-negative terms) and to the power basis (``coefficients``).
+From those:
 
-- points and partial derivatives of any order, exactly (the quotient rule
-  for rational nets, Leibniz's formula in two variables);
+- points and partial derivatives of any order, from the Bezier nets with
+  Bernstein derivative weights (a value is a short sum of bounded terms:
+  ~1e-15 relative at degree 10, where the power basis loses ~1e-11), by the
+  quotient rule for rational nets (Leibniz's formula in two variables);
 - extents: the restriction to any parameter sub-rectangle of a span is
-  re-expressed exactly as a rational Bezier patch, whose Euclidean control
-  points bound it (the convex-hull property; weights > 0), with the rounding
-  of the re-expression allowed for. Smaller rectangles give tighter bounds,
-  which is the subdivision search's refinement.
+  re-expressed exactly as a rational Bezier patch (from the power
+  coefficients), whose Euclidean control points bound it (the convex-hull
+  property; weights > 0), with the rounding of the re-expression allowed
+  for. Smaller rectangles give tighter bounds, which is the subdivision
+  search's refinement.
 """
 
 from __future__ import annotations

@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import NdBSpline
 from scipy.spatial.transform import Rotation
 
+from cadlink.crossvalidation import crossval
 from cadlink.detector import CollisionRequest, DistanceRequest, check_solids, distance
 from cadlink.entities import (
     Entity,
@@ -41,8 +42,10 @@ from cadlink.entities import (
     sphere_solid,
     torus_solid,
 )
+from cadlink.scene import load_scene
+from cadlink.usd import author_solid, new_stage
 
-VERDICT = CollisionRequest(first_only=True)
+VERDICT = CollisionRequest(first_only=True, curves=False)    # a verdict: no polylines
 W = np.sqrt(0.5)
 # the unit circle: 9 control points, knots at the quarter turns (t in [0, 4])
 CIRCLE_KNOTS = np.array([0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 4], float)
@@ -286,6 +289,22 @@ def test_grazing_verdicts_equal_the_analytic_ones(kind, g):
     assert got.colliding == want.colliding and got.kind == want.kind
 
 
+def test_traced_curves_lie_on_both_surfaces():
+    # the NURBS cylinder (radius 1) 0.05 into the box's top face: the curves
+    # run where the side cuts the top face and the side faces' upper band;
+    # every point is on the side (radius 1) and on the box's boundary
+    nurbs, _, box = placement("cylinder", -0.05, seed=2)
+    res = check_solids(nurbs, box)
+    assert res.colliding and not res.touching and res.polylines
+    inv_a, inv_b = nurbs.pose.inverse(), box.pose.inverse()
+    tol = 1e-9 * max(nurbs.size, box.size)          # the tracer's corrector tolerance
+    for line in res.polylines:
+        xa, xb = inv_a.apply(line), inv_b.apply(line)
+        assert np.abs(np.hypot(xa[:, 0], xa[:, 1]) - 1.0).max() < tol
+        assert np.abs((np.abs(xb) - HALF_BOX).max(axis=1)).max() < tol
+        assert np.all(xb[:, 2] >= HALF_BOX[2] - 0.05 - tol)
+
+
 @pytest.mark.parametrize("kind", ["cylinder", "hole", "pair", "edge"])
 def test_distances_contain_the_closed_form(kind):
     g = 1e-6 if kind != "pair" else 0.05
@@ -334,10 +353,6 @@ def test_nurbs_solids_tessellate_watertight(name):
 
 
 def test_crossval_on_a_scene_with_a_nurbs_solid(tmp_path):
-    from cadlink.crossvalidation import crossval
-    from cadlink.scene import load_scene
-    from cadlink.usd import author_solid, new_stage
-
     path = tmp_path / "nurbs.usda"
     stage = new_stage(str(path))
     # a NURBS cylinder 0.05 into a box, and a sphere 0.05 clear of the box
