@@ -41,7 +41,7 @@ __all__ = ["Basis", "Nurbs", "NurbsCurve"]
 _ROUND = 64.0 * np.finfo(float).eps
 _CHUNK = 8192
 _CLOSED = 1e-9
-_CACHED = 1 << 20      # largest net array (floats) kept by Nurbs._nets
+_CACHED = 1 << 17      # largest net array (floats, 1 MiB) kept by Nurbs._nets, two sets
 
 
 def _integer(value, parameter: str, least: int) -> int:
@@ -698,9 +698,10 @@ class Nurbs(Surface):
     def _nets(self, rects) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Bezier nets of every (rect, span x span) piece: owner ``(r,)``,
         homogeneous control points ``(r, (p+1)(q+1), 4)`` and their rounding
-        magnitudes (same shape). The last few rect sets are remembered: the
-        subdivision search asks for extents along several direction sets of
-        the same rects (a plane's normal, then the box axes)."""
+        magnitudes (same shape). The last two (small) rect sets are
+        remembered: the subdivision search asks for extents along several
+        direction sets of the same rects (a plane's normal, then the box
+        axes)."""
         r = as_rects(rects)
         key = r.tobytes()
         hit = self._net_cache.get(key)
@@ -733,7 +734,7 @@ class Nurbs(Surface):
         if out[1].size <= _CACHED:
             cache = self._net_cache
             try:
-                while len(cache) >= 4:
+                while len(cache) >= 2:
                     cache.pop(next(iter(cache)), None)
             except (RuntimeError, StopIteration):    # another thread changed it: no matter
                 pass
@@ -774,6 +775,11 @@ class Nurbs(Surface):
         lo, hi = self._bounds(dA, net[..., 3], eA, mag[..., 3])
         return (_reduce(lo.min(axis=1), owner, len(r), np.minimum),
                 _reduce(hi.max(axis=1), owner, len(r), np.maximum))
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_net_cache"] = {}             # a cache, not state: never pickled
+        return state
 
     def domain(self):
         return (None if self.u.periodic else self.u.domain,
