@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from cadlink.entities import SURFACES
 from cadlink.entities.surface import TWO_PI
 
 from ..core import Context, EntityPairResult, PosedEntity
@@ -22,6 +23,7 @@ from .common import (
     sqrt_diff,
     unit,
 )
+from .cores import core_clearance
 from .planar_material import (
     PlaneFrame,
     circle_curve,
@@ -519,3 +521,18 @@ CLOSED_FORMS: dict[tuple[str, str], ClosedForm] = {
     ("sphere", "cone"): coaxial,
     ("sphere", "torus"): coaxial,
 }
+
+
+# A sphere or cylinder against anything, after the closed forms above (which
+# take the untrimmed cases exactly): free when the other entity stays clear
+# of its core (:mod:`.cores`; any trim, any kind, the near misses of fillets).
+_seen: set[frozenset[str]] = set()
+for _kind in SURFACES:
+    for _core_kind in ("sphere", "cylinder"):
+        if frozenset((_core_kind, _kind)) in _seen:
+            continue
+        _seen.add(frozenset((_core_kind, _kind)))
+        _key = (_kind, _core_kind) if (_kind, _core_kind) in CLOSED_FORMS else (_core_kind, _kind)
+        CLOSED_FORMS[_key] = (_first_of(CLOSED_FORMS[_key], core_clearance)
+                              if _key in CLOSED_FORMS else core_clearance)
+del _seen

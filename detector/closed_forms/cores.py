@@ -1,0 +1,113 @@
+"""Clearance from a core: a trimmed sphere or cylinder proven free of any entity.
+
+Every point of a sphere (any trim) is at distance R from its centre, and
+every point of a cylinder over its rect's v-range (any u-trim) is at
+distance r from its axis segment ``p0 + v ax, v in [v0, v1]``: the surface
+lies on the boundary of the *core*'s offset, the set of points at distance
+ρ from a point or a segment. So when every point of the other entity's rect
+is farther than ``ρ + tol`` from the core, no point of it is within ``tol``
+of the trimmed entity (the other's material lies in its rect, the entity's
+in its untrimmed surface), and the pair is free — whatever the trims, holes
+and kinds. That is the common case of near-contact fillets and corners:
+a filleted solid is a core swept by a ball, so its cores lie inside it, at
+more than ρ from anything outside.
+
+The distance is bounded below, exactly, on a subdivision of the other's
+rect (batched per level): for a point core ``|x - c| >= d . (x - c)`` for
+the unit ``d`` from the core to the rect's centre image
+(:meth:`entities.Surface.paired_extent`); for a segment, the distance to
+the line is at least ``d . (x - p0)`` for a unit ``d`` normal to the axis
+and the axial overshoot past ``[v0, v1]`` at least that of the extent
+along the axis, so ``dist >= hypot(line bound, overshoot bound)``.
+Sub-rects proven clear drop out, the rest split in four. The test declines
+(None, the general algorithm decides) as soon as the image of a centre is
+itself within ``ρ + tol`` of the core (the untrimmed surfaces really come
+that close), or after a bounded number of levels or rects.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core import Context, EntityPairResult, PosedEntity
+from ..subdivision import paired_extent, split
+from .common import free
+
+__all__ = ["core_clearance"]
+
+#: Subdivision levels and live sub-rects before the test gives up.
+_LEVELS = 9
+_MAX_RECTS = 1024
+
+
+def _core(pe: PosedEntity):
+    """``(origin, unit axis, s0, s1, rho)``: the world point (``s0 = s1 = 0``)
+    or segment ``origin + s axis, s in [s0, s1]`` whose points are all at
+    distance ``rho`` from the entity's surface; None for other kinds."""
+    kind = pe.entity.surface.kind
+    w = pe.world
+    if kind == "sphere":
+        return np.array(w.translation), None, 0.0, 0.0, float(pe.entity.surface.radius)
+    if kind == "cylinder":
+        _, _, v0, v1 = (float(x) for x in pe.entity.rect)
+        if not (np.isfinite(v0) and np.isfinite(v1)):
+            return None
+        return (np.array(w.translation), np.array(w.matrix3[:, 2]), v0, v1,
+                float(pe.entity.surface.radius))
+    return None
+
+
+def _clear(core, other: PosedEntity, tol: float) -> bool:
+    """Whether every point of ``other``'s rect is farther than ``rho + tol``
+    from the core (proven by the exact bounds above)."""
+    o, ax, s0, s1, rho = core
+    limit = rho + tol
+    surf, w = other.entity.surface, other.world
+    M, t = w.matrix3, w.translation
+    rects = np.asarray(other.entity.rect, float)[None]
+    if not np.all(np.isfinite(rects)):
+        return False
+    ax_local = None if ax is None else (ax @ M)[None]         # d . (M x + t) = (M^T d) . x
+    for _ in range(_LEVELS):
+        cu = 0.5 * (rects[:, 0] + rects[:, 1])
+        cv = 0.5 * (rects[:, 2] + rects[:, 3])
+        x = surf.points(cu, cv) @ M.T + t - o                   # centre images, core frame
+        if ax is None:
+            d = x
+            foot = np.zeros(len(x))
+        else:
+            s = x @ ax
+            d = x - s[:, None] * ax
+            foot = np.clip(s, s0, s1)
+        far = np.sqrt(np.einsum("ij,ij->i", d, d))
+        dist = far if ax is None else np.hypot(far, s - foot)
+        if np.any(dist <= limit) or not np.all(np.isfinite(dist)):
+            return False                                         # the surfaces come close
+        d = d / np.where(far > 0, far, 1.0)[:, None]
+        lo, _ = paired_extent(surf, d @ M, rects)
+        bound = np.maximum(lo + d @ t - d @ o, 0.0)
+        if ax is not None:
+            alo, ahi = surf.extent(ax_local, rects)
+            off = float(ax @ t - ax @ o)
+            over = np.maximum.reduce([s0 - (ahi[:, 0] + off), (alo[:, 0] + off) - s1,
+                                      np.zeros(len(rects))])
+            bound = np.hypot(bound, over)
+        rects = rects[~(bound > limit)]
+        if not len(rects):
+            return True
+        if 4 * len(rects) > _MAX_RECTS:
+            return False
+        rects = split(rects)
+    return False
+
+
+def core_clearance(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
+    """Free when one entity is a sphere or v-ranged cylinder (any trim) and
+    the other's whole rect is farther than ``radius + tol`` from its core
+    (see the module docs); None otherwise (never a colliding verdict)."""
+    tol = ctx.tol.geometric
+    for pe, other in ((a, b), (b, a)):
+        core = _core(pe)
+        if core is not None and _clear(core, other, tol):
+            return free("core_clearance")
+    return None
