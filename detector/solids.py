@@ -150,7 +150,8 @@ def _record(res: CollisionResult, names: list[tuple[str, str]], points: np.ndarr
 def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> CollisionResult:
     """No surfaces meet: when both solids are closed, a shell of one lies
     wholly inside the other or outside it, as one of its points does (a
-    mesh shell's point: one of its vertices)."""
+    mesh shell's point: one of its vertices). That point outside the other's
+    hull settles "outside" before the exact boxes of both are computed."""
     if not (a.closed and b.closed):
         return res
     pad = ctx.tol.geometric
@@ -164,10 +165,12 @@ def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> Coll
                 few = inner.pose.apply(mesh.vertices[::max(1, len(mesh.vertices) // 16)])
                 if np.any(few < hull_o.lo - pad) or np.any(few > hull_o.hi + pad):
                     continue
+            p = inner.pose.apply(mesh.vertices[:1])[0] if mesh is not None else \
+                _material_point(inner, inner.pose, k)
+            if np.any(hull_o.directions @ p > hull_o.offsets + pad):
+                continue        # a point of the shell outside the other's hull: not inside
             box_o = outer.bounds() if box_o is None else box_o
             if _nested(inner.shell_bounds(k), box_o, pad, one_way=True):
-                p = inner.pose.apply(mesh.vertices[:1])[0] if mesh is not None else \
-                    _material_point(inner, inner.pose, k)
                 if point_in_solid(p, outer, ctx):
                     res.colliding, res.kind, res.inside = True, "containment", inner.name
                     res.points = p[None]

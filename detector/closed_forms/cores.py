@@ -13,12 +13,12 @@ a filleted solid is a core swept by a ball, so its cores lie inside it, at
 more than ρ from anything outside.
 
 The distance is bounded below, exactly, on a subdivision of the other's
-rect (batched per level): for a point core ``|x - c| >= d . (x - c)`` for
-the unit ``d`` from the core to the rect's centre image
-(:meth:`entities.Surface.paired_extent`); for a segment, the distance to
-the line is at least ``d . (x - p0)`` for a unit ``d`` normal to the axis
-and the axial overshoot past ``[v0, v1]`` at least that of the extent
-along the axis, so ``dist >= hypot(line bound, overshoot bound)``.
+rect (batched per level): with ``q`` the core point nearest to a
+sub-rect's centre image and ``d`` the unit vector from ``q`` to it, ``d``
+is normal to a plane through ``q`` that has the whole (convex) core behind
+it, so every ``x`` is at least ``d . (x - q)`` from the core — bounded
+below over the sub-rect by :meth:`entities.Surface.paired_extent`, and
+tight to second order in the sub-rect's size.
 Sub-rects proven clear drop out, the rest split in four. The test declines
 (None, the general algorithm decides) as soon as the image of a centre is
 itself within ``ρ + tol`` of the core (the untrimmed surfaces really come
@@ -36,8 +36,8 @@ from .common import free
 __all__ = ["core_clearance"]
 
 #: Subdivision levels and live sub-rects before the test gives up.
-_LEVELS = 9
-_MAX_RECTS = 1024
+_LEVELS = 8
+_MAX_RECTS = 512
 
 
 def _core(pe: PosedEntity):
@@ -67,31 +67,19 @@ def _clear(core, other: PosedEntity, tol: float) -> bool:
     rects = np.asarray(other.entity.rect, float)[None]
     if not np.all(np.isfinite(rects)):
         return False
-    ax_local = None if ax is None else (ax @ M)[None]         # d . (M x + t) = (M^T d) . x
     for _ in range(_LEVELS):
         cu = 0.5 * (rects[:, 0] + rects[:, 1])
         cv = 0.5 * (rects[:, 2] + rects[:, 3])
-        x = surf.points(cu, cv) @ M.T + t - o                   # centre images, core frame
-        if ax is None:
-            d = x
-            foot = np.zeros(len(x))
-        else:
-            s = x @ ax
-            d = x - s[:, None] * ax
-            foot = np.clip(s, s0, s1)
-        far = np.sqrt(np.einsum("ij,ij->i", d, d))
-        dist = far if ax is None else np.hypot(far, s - foot)
+        x = surf.points(cu, cv) @ M.T + t                        # centre images (world)
+        q = np.broadcast_to(o, x.shape) if ax is None else \
+            o + np.clip((x - o) @ ax, s0, s1)[:, None] * ax      # their nearest core points
+        d = x - q
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         if np.any(dist <= limit) or not np.all(np.isfinite(dist)):
             return False                                         # the surfaces come close
-        d = d / np.where(far > 0, far, 1.0)[:, None]
-        lo, _ = paired_extent(surf, d @ M, rects)
-        bound = np.maximum(lo + d @ t - d @ o, 0.0)
-        if ax is not None:
-            alo, ahi = surf.extent(ax_local, rects)
-            off = float(ax @ t - ax @ o)
-            over = np.maximum.reduce([s0 - (ahi[:, 0] + off), (alo[:, 0] + off) - s1,
-                                      np.zeros(len(rects))])
-            bound = np.hypot(bound, over)
+        d = d / dist[:, None]
+        lo, _ = paired_extent(surf, d @ M, rects)                # d . (M x + t) = (M^T d) . x
+        bound = lo + np.einsum("ij,j->i", d, t) - np.einsum("ij,ij->i", d, q)
         rects = rects[~(bound > limit)]
         if not len(rects):
             return True
