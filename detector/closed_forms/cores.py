@@ -36,7 +36,7 @@ from .common import free
 __all__ = ["core_clearance"]
 
 #: Subdivision levels and live sub-rects before the test gives up.
-_LEVELS = 8
+_LEVELS = 5
 _MAX_RECTS = 512
 
 
@@ -83,9 +83,9 @@ def _clear(core, other: PosedEntity, tol: float) -> bool:
         rects = rects[~(bound > limit)]
         if not len(rects):
             return True
-        if 4 * len(rects) > _MAX_RECTS:
+        if 16 * len(rects) > _MAX_RECTS:
             return False
-        rects = split(rects)
+        rects = split(rects, 4)
     return False
 
 
