@@ -36,6 +36,7 @@ from .planar_material import (
     segment_curve,
 )
 from .profiles import meet, profile
+from .witness import crossing_witness
 
 __all__ = [
     "CLOSED_FORMS",
@@ -536,3 +537,9 @@ for _kind in SURFACES:
         CLOSED_FORMS[_key] = (_first_of(CLOSED_FORMS[_key], core_clearance)
                               if _key in CLOSED_FORMS else core_clearance)
 del _seen
+
+# Trimmed planes, spheres and cylinders: an exact crossing point in both
+# materials decides a colliding pair before any search (:mod:`.witness`).
+for _key in (("plane", "sphere"), ("plane", "cylinder"), ("sphere", "sphere"),
+             ("sphere", "cylinder"), ("cylinder", "cylinder")):
+    CLOSED_FORMS[_key] = _first_of(CLOSED_FORMS[_key], crossing_witness)

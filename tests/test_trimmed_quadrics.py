@@ -1,8 +1,9 @@
-"""The core-clearance closed form (detector.closed_forms.cores): a trimmed
-sphere or cylinder against any entity placed at a known distance from its
-core, near contact (1e-4 apart or into it): free exactly when the general
-search says free, never free when it says colliding, and free by the core
-test itself at the fillet-like near misses it exists for."""
+"""Closed forms for trimmed spheres and cylinders (fillets, corners), near
+contact: an entity placed at a known distance from the core (1e-4 apart or
+into it). Core clearance (detector.closed_forms.cores) is free exactly when
+the general search says free and never free when it says colliding; the
+crossing witness (detector.closed_forms.witness) is never colliding when the
+pair is free, and its witness is a point of both surfaces and materials."""
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from cadlink.detector.closed_forms.cores import core_clearance
+from cadlink.detector.closed_forms.witness import crossing_witness
 from cadlink.detector.core import Context, PosedEntity
 from cadlink.detector.pairs import entity_pair
 from cadlink.detector.patch_patch import patch_patch
@@ -126,3 +128,49 @@ def test_bound_is_exact_on_samples(core_kind):
                          local[:, 2] - np.clip(local[:, 2], s0, s1))
         assert d.min() > rho + TOL
         assert d.min() < rho + 3e-4          # and the sampled approach is that close
+
+
+QUADRICS = ("plane", "cylinder", "sphere")
+
+
+def surface_gap(pe: PosedEntity, x: np.ndarray) -> np.ndarray:
+    """Distance of world points to the entity's untrimmed plane, sphere or cylinder."""
+    w = pe.world
+    q = (x - w.translation) @ w.matrix3
+    kind = pe.entity.surface.kind
+    if kind == "plane":
+        return np.abs(q[:, 2])
+    if kind == "sphere":
+        return np.abs(np.linalg.norm(q, axis=1) - pe.entity.surface.radius)
+    return np.abs(np.hypot(q[:, 0], q[:, 1]) - pe.entity.surface.radius)
+
+
+@pytest.mark.parametrize("core_kind", ["sphere", "cylinder"])
+@pytest.mark.parametrize("other_kind", QUADRICS)
+def test_crossing_witness(core_kind, other_kind):
+    """1e-4 into the core's surface: a witness on both surfaces (to rounding)
+    and in both materials, for most placements; 1e-4 clear: never one."""
+    found = 0
+    for seed in range(8):
+        a, b = pair(seed, core_kind, other_kind, -1e-4)
+        for x, y in ((a, b), (b, a)):
+            res = crossing_witness(x, y, CTX)
+            if res is None:
+                continue
+            found += 1
+            assert res.colliding and not res.touching and res.method == "crossing_witness"
+            p = res.points
+            assert surface_gap(a, p).max() < 1e-12 and surface_gap(b, p).max() < 1e-12
+            for pe in (a, b):
+                w = pe.world
+                q = (p - w.translation) @ w.matrix3
+                if pe.entity.surface.kind == "plane":
+                    uv = q[:, :2]
+                else:
+                    s = q[:, 2] if pe.entity.surface.kind == "cylinder" else \
+                        np.arcsin(q[:, 2] / pe.entity.surface.radius)
+                    uv = np.column_stack([np.arctan2(q[:, 1], q[:, 0]), s])
+                assert pe.material(uv).all()
+        a, b = pair(seed, core_kind, other_kind, 1e-4)
+        assert crossing_witness(a, b, CTX) is None and crossing_witness(b, a, CTX) is None
+    assert found >= 8
