@@ -31,6 +31,16 @@ and closest approaches as extra cuts). Between two cuts the combined indicator
 Π is constant, so Π at each cut and at each midpoint classifies the whole
 curve; a midpoint inside the material by more than the band is a penetration.
 
+Trimmed spheres and cylinders (fillets, corner patches: loops or partial
+ranges, which the forms above decline) have two closed forms that never
+guess: *core clearance* (:mod:`.cores`) proves a sphere or cylinder free of
+any entity that stays farther than its radius plus ``tol`` from its centre
+or axis segment, by exact supporting-plane bounds on a subdivision of the
+other's rect; the *crossing witness* (:mod:`.witness`) finds an exact
+intersection point of the untrimmed plane, sphere or cylinder surfaces
+(generator lines, circles) in both materials at a clear crossing angle.
+Either one declines whatever it cannot prove.
+
 The package holds the closed forms and their table (:mod:`.forms`; the
 table is exported here, for :mod:`detector.pairs`), the
 planar-material classifier (:mod:`.planar_material`), the meridian-profile

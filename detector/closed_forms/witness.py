@@ -11,7 +11,8 @@ in both materials (Π_a Π_b = 1, the test :func:`detector.patch_patch`
 applies to its Newton roots), where the surfaces cross at a clear angle,
 is an interference witness — a penetrating verdict without any search.
 
-This only ever answers *colliding*: when no sample lands in both materials
+It serves verdicts without polylines (``ctx.curves`` false) and
+only ever answers *colliding*: when no sample lands in both materials
 (a free pair, or an interference between samples) it declines (None) and
 the other algorithms decide; whatever the trims, so it takes the fillets
 and corner patches that the untrimmed closed forms do not.
@@ -155,7 +156,11 @@ def _on_circle(sp: PosedEntity, other: PosedEntity) -> np.ndarray:
 def crossing_witness(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
     """Colliding (penetrating) with a witness point when an exact intersection
     point of the untrimmed surfaces (see the module docs) lies in both
-    materials at a crossing angle; None otherwise (never a free verdict)."""
+    materials at a crossing angle; None otherwise (never a free verdict), and
+    always when the context traces curves (a verdict only: ``ctx.curves``
+    false, as ``CollisionRequest(curves=False)`` asks)."""
+    if ctx.curves:
+        return None                       # a traced verdict needs the curves: the search's
     kinds = {a.entity.surface.kind, b.entity.surface.kind}
     if not kinds <= {"plane", "sphere", "cylinder"} or kinds == {"plane"}:
         return None
