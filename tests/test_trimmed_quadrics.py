@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from cadlink.detector.closed_forms.cores import core_clearance
+from cadlink.detector.closed_forms.cores import core_clearance, core_distance
 from cadlink.detector.closed_forms.witness import crossing_witness
 from cadlink.detector.core import Context, PosedEntity
 from cadlink.detector.pairs import entity_pair
@@ -174,3 +174,49 @@ def test_crossing_witness(core_kind, other_kind):
         a, b = pair(seed, core_kind, other_kind, 1e-4)
         assert crossing_witness(a, b, CTX) is None and crossing_witness(b, a, CTX) is None
     assert found >= 8
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.integers(0, 2**32 - 1))
+def test_core_distance_against_samples(seed):
+    """Point / segment cores (parallel, crossing, degenerate): the closed-form
+    distance is attained by sampled points and no sample pair is closer."""
+    rng = np.random.default_rng(seed)
+
+    def core():
+        o = rng.normal(size=3)
+        if rng.random() < 0.3:
+            return o, None, 0.0, 0.0, 0.1
+        ax = rng.normal(size=3)
+        ax /= np.linalg.norm(ax)
+        s0 = rng.uniform(-1, 0.5)
+        return o, ax, s0, s0 + rng.uniform(0, 1.5) * (rng.random() < 0.9), 0.1
+
+    ca, cb = core(), core()
+    if rng.random() < 0.3 and ca[1] is not None:     # parallel segments
+        cb = (cb[0], ca[1], cb[2], cb[3], cb[4])
+    s = np.linspace(0, 1, 2001)
+
+    def points(c):
+        o, ax, s0, s1, _ = c
+        return o[None] if ax is None else o + (s0 + s * (s1 - s0))[:, None] * ax
+
+    pa, pb = points(ca), points(cb)
+    d2 = (np.einsum("ij,ij->i", pa, pa)[:, None] + np.einsum("ij,ij->i", pb, pb)[None]
+          - 2 * pa @ pb.T)
+    sampled = float(np.sqrt(max(d2.min(), 0.0)))
+    exact = core_distance(ca, cb)
+    assert exact <= sampled + 1e-12
+    assert exact >= sampled - 3e-3           # the sample spacing
+
+
+def test_cores_apart_are_free():
+    """A trimmed sphere and cylinder facing each other, their cores a little
+    farther apart than the two radii: free; a little closer: declined."""
+    sph = Entity(Sphere(0.1), Region(u_range=(0.0, HALF), v_range=(0.0, HALF)))
+    cyl = Entity(Cylinder(0.05), Region(u_range=(np.pi - 0.5, np.pi + 0.5), v_range=(-0.3, 0.3)))
+    for gap, free_by_cores in ((1e-4, True), (-1e-4, False)):
+        a = PosedEntity(sph, Transform())
+        b = PosedEntity(cyl, Transform.from_frame([0.15 + gap, 0.0, 0.0], [0.0, 0.0, 1.0]))
+        res = core_clearance(a, b, CTX)
+        assert (res is not None) == free_by_cores

@@ -10,7 +10,10 @@ of the trimmed entity (the other's material lies in its rect, the entity's
 in its untrimmed surface), and the pair is free — whatever the trims, holes
 and kinds. That is the common case of near-contact fillets and corners:
 a filleted solid is a core swept by a ball, so its cores lie inside it, at
-more than ρ from anything outside.
+more than ρ from anything outside. Two entities that both have cores are
+free, without any subdivision, when the cores (points, segments) are
+farther apart than the two radii plus ``tol``: every point of one surface
+is then farther than ``tol`` from every point of the other.
 
 The distance is bounded below, exactly, on a subdivision of the other's
 rect (batched per level): with ``q`` the core point nearest to a
@@ -19,7 +22,7 @@ is normal to a plane through ``q`` that has the whole (convex) core behind
 it, so every ``x`` is at least ``d . (x - q)`` from the core — bounded
 below over the sub-rect by :meth:`entities.Surface.paired_extent`, and
 tight to second order in the sub-rect's size.
-Sub-rects proven clear drop out, the rest split in four. The test declines
+Sub-rects proven clear drop out, the rest split in 4 x 4. The test declines
 (None, the general algorithm decides) as soon as the image of a centre is
 itself within ``ρ + tol`` of the core (the untrimmed surfaces really come
 that close), or after a bounded number of levels or rects.
@@ -33,7 +36,7 @@ from ..core import Context, EntityPairResult, PosedEntity
 from ..subdivision import paired_extent, split
 from .common import free
 
-__all__ = ["core_clearance"]
+__all__ = ["core_clearance", "core_distance"]
 
 #: Subdivision levels and live sub-rects before the test gives up.
 _LEVELS = 5
@@ -89,11 +92,58 @@ def _clear(core, other: PosedEntity, tol: float) -> bool:
     return False
 
 
+def _segment(core) -> tuple[np.ndarray, np.ndarray]:
+    """The core as ``(start, end - start)`` (a point: a zero vector)."""
+    o, ax, s0, s1, _ = core
+    if ax is None:
+        return o, np.zeros(3)
+    return o + s0 * ax, (s1 - s0) * ax
+
+
+def _clamp(x: float) -> float:
+    return min(max(x, 0.0), 1.0)
+
+
+def core_distance(ca, cb) -> float:
+    """The distance between two cores (points or segments), by the clamped
+    closest-point parameters of two segments (Ericson, Real-Time Collision
+    Detection, 5.1.9)."""
+    (p1, d1), (p2, d2) = _segment(ca), _segment(cb)
+    r = p1 - p2
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    if a == 0.0 and e == 0.0:
+        s = t = 0.0
+    elif a == 0.0:
+        s, t = 0.0, _clamp(f / e)
+    else:
+        c = float(d1 @ r)
+        if e == 0.0:
+            s, t = _clamp(-c / a), 0.0
+        else:
+            b = float(d1 @ d2)
+            den = a * e - b * b
+            s = _clamp((b * f - c * e) / den) if den > 0.0 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = _clamp(-c / a), 0.0
+            elif t > 1.0:
+                s, t = _clamp((b - c) / a), 1.0
+    return float(np.linalg.norm(p1 + s * d1 - p2 - t * d2))
+
+
 def core_clearance(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
     """Free when one entity is a sphere or v-ranged cylinder (any trim) and
-    the other's whole rect is farther than ``radius + tol`` from its core
-    (see the module docs); None otherwise (never a colliding verdict)."""
+    the other's whole rect is farther than ``radius + tol`` from its core,
+    or both are and their cores are farther apart than the two radii plus
+    ``tol`` (see the module docs); None otherwise (never a colliding
+    verdict)."""
     tol = ctx.tol.geometric
+    ca, cb = _core(a), _core(b)
+    if ca is not None and cb is not None:
+        scale = max(float(np.abs(np.concatenate([ca[0], cb[0]])).max()), abs(ca[2]), abs(ca[3]),
+                    abs(cb[2]), abs(cb[3]), 1.0)
+        if core_distance(ca, cb) > ca[4] + cb[4] + tol + 1e-12 * scale:
+            return free("core_clearance")
     for pe, other in ((a, b), (b, a)):
         core = _core(pe)
         if core is not None and _clear(core, other, tol):
