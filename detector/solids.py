@@ -58,9 +58,23 @@ def _candidates(solid: Solid, hull: PosedHull,
     if any(m is not None for m in solid.meshes):
         hulls = [(e, e.hull.posed(solid.pose)) for e in solid.analytic_positives]
     else:
-        hulls = zip(solid.positives, solid.entity_hulls(), strict=True)
-    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), h) for e, h in hulls
-            if not h.separated(hull, pad)]
+        hulls = list(zip(solid.positives, solid.entity_hulls(), strict=True))
+    apart = _boxes_apart([h for _, h in hulls], [hull], pad)[:, 0]
+    return [(e, PosedEntity(e, solid.pose, solid.holes(e)), h)
+            for (e, h), out in zip(hulls, apart, strict=True)
+            if not out and not h.separated(hull, pad)]
+
+
+def _boxes_apart(ha: list[PosedHull], hb: list[PosedHull], pad: float) -> np.ndarray:
+    """``(len(ha), len(hb))`` bools: :meth:`PosedHull.box_separated` of every
+    pair at once (the same comparisons), so that the per-pair hull test only
+    runs where the boxes meet."""
+    if not ha or not hb:
+        return np.zeros((len(ha), len(hb)), dtype=bool)
+    la, ua = np.array([h.lo for h in ha]), np.array([h.hi for h in ha])
+    lb, ub = np.array([h.lo for h in hb]), np.array([h.hi for h in hb])
+    return (np.any(ua[:, None] < lb[None] - pad, axis=2)
+            | np.any(ub[None] < la[:, None] - pad, axis=2))
 
 
 def _material_point(solid: Solid, pose: Transform, shell: int = 0) -> np.ndarray:
@@ -121,9 +135,10 @@ def _verdict(a: Solid, b: Solid, ctx: Context, first_only: bool,
         if _mesh_surfaces(a, b, ctx, first_only, res):
             return res
     ents_a, ents_b = _candidates(a, hull_b, pad), _candidates(b, hull_a, pad)
-    for ea, pa, h1 in ents_a:
-        for eb, pb, h2 in ents_b:
-            if h1.separated(h2, pad):
+    apart = _boxes_apart([h for *_, h in ents_a], [h for *_, h in ents_b], pad)
+    for i, (ea, pa, h1) in enumerate(ents_a):
+        for j, (eb, pb, h2) in enumerate(ents_b):
+            if apart[i, j] or h1.separated(h2, pad):
                 continue
             r = entity_pair(pa, pb, ctx)
             if r.colliding:
