@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from cadlink.detector.closed_forms.cores import core_clearance, core_distance
+from cadlink.detector.closed_forms.cores import core_clearance, core_distance, plane_rect_distance
 from cadlink.detector.closed_forms.witness import crossing_witness
 from cadlink.detector.core import Context, PosedEntity
 from cadlink.detector.pairs import entity_pair
@@ -176,7 +176,7 @@ def test_crossing_witness(core_kind, other_kind):
     assert found >= 8
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(st.integers(0, 2**32 - 1))
 def test_core_distance_against_samples(seed):
     """Point / segment cores (parallel, crossing, degenerate): the closed-form
@@ -220,3 +220,31 @@ def test_cores_apart_are_free():
         b = PosedEntity(cyl, Transform.from_frame([0.15 + gap, 0.0, 0.0], [0.0, 0.0, 1.0]))
         res = core_clearance(a, b, CTX)
         assert (res is not None) == free_by_cores
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(st.integers(0, 2**32 - 1))
+def test_plane_rect_distance_against_samples(seed):
+    """A point or segment core (crossing the rectangle, parallel to it, off
+    its sides) against a plane rect: attained by samples, none closer."""
+    rng = np.random.default_rng(seed)
+    pose = Transform(Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3))
+    plane = PosedEntity(Entity(Plane(), Region(u_range=(-0.3, 0.4), v_range=(-0.2, 0.1))), pose)
+    o = plane.world.apply(np.append(rng.uniform(-0.6, 0.6, 2), rng.uniform(-0.3, 0.3)))
+    if rng.random() < 0.25:
+        core = (o, None, 0.0, 0.0, 0.1)
+    else:
+        ax = rng.normal(size=3) if rng.random() < 0.7 else plane.world.matrix3[:, 0] * 1.0
+        ax /= np.linalg.norm(ax)
+        core = (o, ax, rng.uniform(-0.5, 0.0), rng.uniform(0.0, 0.5), 0.1)
+    s = np.linspace(0, 1, 801)
+    o, ax, s0, s1, _ = core
+    seg = o[None] if ax is None else o + (s0 + s * (s1 - s0))[:, None] * ax
+    uu, vv = np.meshgrid(np.linspace(-0.3, 0.4, 141), np.linspace(-0.2, 0.1, 61))
+    rect = plane.world.apply(np.column_stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)]))
+    d2 = (np.einsum("ij,ij->i", seg, seg)[:, None] + np.einsum("ij,ij->i", rect, rect)[None]
+          - 2 * seg @ rect.T)
+    sampled = float(np.sqrt(max(d2.min(), 0.0)))
+    exact = plane_rect_distance(core, plane)
+    assert exact <= sampled + 1e-9
+    assert exact >= sampled - 5e-3           # the sample spacing

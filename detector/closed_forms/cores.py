@@ -13,7 +13,8 @@ a filleted solid is a core swept by a ball, so its cores lie inside it, at
 more than ρ from anything outside. Two entities that both have cores are
 free, without any subdivision, when the cores (points, segments) are
 farther apart than the two radii plus ``tol``: every point of one surface
-is then farther than ``tol`` from every point of the other.
+is then farther than ``tol`` from every point of the other. A plane's rect
+is a world rectangle, whose distance to a core is closed-form too.
 
 The distance is bounded below, exactly, on a subdivision of the other's
 rect (batched per level): with ``q`` the core point nearest to a
@@ -36,7 +37,7 @@ from ..core import Context, EntityPairResult, PosedEntity
 from ..subdivision import paired_extent, split
 from .common import free
 
-__all__ = ["core_clearance", "core_distance"]
+__all__ = ["core_clearance", "core_distance", "cores_apart", "plane_rect_distance"]
 
 #: Subdivision levels and live sub-rects before the test gives up.
 _LEVELS = 5
@@ -131,6 +132,63 @@ def core_distance(ca, cb) -> float:
     return float(np.linalg.norm(p1 + s * d1 - p2 - t * d2))
 
 
+def plane_rect_distance(core, plane: PosedEntity) -> float:
+    """The distance between a core and the plane entity's rect (a world
+    rectangle): zero where the segment passes through it, else the least of
+    its end points' distances to the rectangle and its distances to the
+    rectangle's four sides (an interior closest pair of a segment parallel
+    to the plane is matched at a side or an end)."""
+    w = plane.world
+    start, step = _segment(core)
+    p0 = (start - w.translation) @ w.matrix3
+    p1 = p0 + step @ w.matrix3
+    u0, u1, v0, v1 = (float(x) for x in plane.entity.rect)
+
+    def to_rect(p):
+        return float(np.linalg.norm([max(u0 - p[0], 0.0, p[0] - u1),
+                                     max(v0 - p[1], 0.0, p[1] - v1), p[2]]))
+
+    if p0[2] * p1[2] <= 0.0 and p0[2] != p1[2]:
+        x = p0 + (p0[2] / (p0[2] - p1[2])) * (p1 - p0)
+        if u0 <= x[0] <= u1 and v0 <= x[1] <= v1:
+            return 0.0
+    seg = (p0, None, 0.0, 0.0, 0.0) if not step.any() else \
+        (p0, (p1 - p0) / np.linalg.norm(p1 - p0), 0.0, float(np.linalg.norm(p1 - p0)), 0.0)
+    corners = [np.array(c) for c in ((u0, v0, 0.0), (u1, v0, 0.0), (u1, v1, 0.0), (u0, v1, 0.0))]
+    sides = []
+    for c, d in zip(corners, corners[1:] + corners[:1], strict=True):
+        length = float(np.linalg.norm(d - c))
+        sides.append(core_distance(seg, (c, (d - c) / length, 0.0, length, 0.0)) if length > 0
+                     else core_distance(seg, (c, None, 0.0, 0.0, 0.0)))
+    return min(to_rect(p0), to_rect(p1), *sides)
+
+
+def cores_apart(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
+    """Free when both entities are spheres or v-ranged cylinders (any trim)
+    whose cores are farther apart than the two radii plus ``tol``, or one is
+    and the other a plane whose rect is farther than its radius plus ``tol``
+    from its core; None otherwise (the closed-form half of
+    :func:`core_clearance`)."""
+    ca, cb = _core(a), _core(b)
+    if ca is None and cb is None:
+        return None
+    if ca is None or cb is None:
+        core, pl = (ca, b) if cb is None else (cb, a)
+        if pl.entity.surface.kind != "plane" or not np.all(np.isfinite(pl.entity.rect)):
+            return None
+        scale = max(float(np.abs(core[0]).max()), abs(core[2]), abs(core[3]),
+                    float(np.abs(pl.world.translation).max()),
+                    float(np.abs(pl.entity.rect).max()), 1.0)
+        gap = plane_rect_distance(core, pl) - core[4]
+    else:
+        scale = max(float(np.abs(np.concatenate([ca[0], cb[0]])).max()), abs(ca[2]),
+                    abs(ca[3]), abs(cb[2]), abs(cb[3]), 1.0)
+        gap = core_distance(ca, cb) - ca[4] - cb[4]
+    if gap > ctx.tol.geometric + 1e-12 * scale:
+        return free("core_clearance")
+    return None
+
+
 def core_clearance(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
     """Free when one entity is a sphere or v-ranged cylinder (any trim) and
     the other's whole rect is farther than ``radius + tol`` from its core,
@@ -138,12 +196,9 @@ def core_clearance(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairRe
     ``tol`` (see the module docs); None otherwise (never a colliding
     verdict)."""
     tol = ctx.tol.geometric
-    ca, cb = _core(a), _core(b)
-    if ca is not None and cb is not None:
-        scale = max(float(np.abs(np.concatenate([ca[0], cb[0]])).max()), abs(ca[2]), abs(ca[3]),
-                    abs(cb[2]), abs(cb[3]), 1.0)
-        if core_distance(ca, cb) > ca[4] + cb[4] + tol + 1e-12 * scale:
-            return free("core_clearance")
+    res = cores_apart(a, b, ctx)
+    if res is not None:
+        return res
     for pe, other in ((a, b), (b, a)):
         core = _core(pe)
         if core is not None and _clear(core, other, tol):

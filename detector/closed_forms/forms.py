@@ -23,7 +23,7 @@ from .common import (
     sqrt_diff,
     unit,
 )
-from .cores import core_clearance
+from .cores import core_clearance, cores_apart
 from .planar_material import (
     PlaneFrame,
     circle_curve,
@@ -538,8 +538,12 @@ for _kind in SURFACES:
                               if _key in CLOSED_FORMS else core_clearance)
 del _seen
 
-# Trimmed planes, spheres and cylinders: an exact crossing point in both
-# materials decides a colliding pair before any search (:mod:`.witness`).
-for _key in (("plane", "sphere"), ("plane", "cylinder"), ("sphere", "sphere"),
-             ("sphere", "cylinder"), ("cylinder", "cylinder")):
-    CLOSED_FORMS[_key] = _first_of(CLOSED_FORMS[_key], crossing_witness)
+# Trimmed planes, spheres and cylinders: cores apart (instant), then an exact
+# crossing point in both materials decides a colliding pair before any
+# search (:mod:`.witness`), then the core clearance's subdivision.
+for _key, _fns in {("plane", "sphere"): (plane_sphere,),
+                   ("plane", "cylinder"): (plane_cylinder,),
+                   ("sphere", "sphere"): (sphere_sphere, coaxial),
+                   ("sphere", "cylinder"): (sphere_cylinder, coaxial),
+                   ("cylinder", "cylinder"): (coaxial, parallel_cylinders)}.items():
+    CLOSED_FORMS[_key] = _first_of(*_fns, cores_apart, crossing_witness, core_clearance)

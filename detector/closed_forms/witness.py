@@ -33,6 +33,8 @@ _SAMPLES = 256
 _CROSSING_SIN = 1e-3
 #: A root counts when it is this fraction of the tolerance from both surfaces.
 _ON = 0.01
+#: Relative margin of the rect prefilter (far above the region's param tolerance).
+_RECT_SLACK = 1e-6
 
 
 def _off_surface(pe: PosedEntity, x: np.ndarray) -> np.ndarray:
@@ -46,6 +48,22 @@ def _off_surface(pe: PosedEntity, x: np.ndarray) -> np.ndarray:
     if kind == "sphere":
         return np.abs(np.linalg.norm(q, axis=1) - pe.entity.surface.radius)
     return np.abs(np.hypot(q[:, 0], q[:, 1]) - pe.entity.surface.radius)
+
+
+def _near_rect(pe: PosedEntity, uv: np.ndarray) -> np.ndarray:
+    """Parameters within ``_RECT_SLACK`` of the entity's rect (a period
+    apart along a periodic direction): the only ones that can be material,
+    so the region tests run on those alone."""
+    r = pe.entity.rect
+    ok = np.ones(len(uv), dtype=bool)
+    for k, period in enumerate(pe.entity.surface.periods):
+        lo, hi = r[2 * k], r[2 * k + 1]
+        slack = _RECT_SLACK * max(hi - lo, 1.0)
+        x = uv[:, k]
+        if period is not None:
+            x = lo - slack + np.mod(x - (lo - slack), period)
+        ok &= (x >= lo - slack) & (x <= hi + slack)
+    return ok
 
 
 def _params(pe: PosedEntity, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -177,6 +195,10 @@ def crossing_witness(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPair
     if not len(x):
         return None
     (pa, na), (pb, nb) = _params(a, x), _params(b, x)
+    near = _near_rect(a, pa) & _near_rect(b, pb)
+    if not near.any():
+        return None
+    x, pa, pb, na, nb = x[near], pa[near], pb[near], na[near], nb[near]
     ok = (a.material(pa) * b.material(pb)).astype(bool)
     if ok.any():
         sin = np.linalg.norm(np.cross(na[ok], nb[ok]), axis=1)
