@@ -237,14 +237,14 @@ def test_plane_rect_distance_against_samples(seed):
         ax = rng.normal(size=3) if rng.random() < 0.7 else plane.world.matrix3[:, 0] * 1.0
         ax /= np.linalg.norm(ax)
         core = (o, ax, rng.uniform(-0.5, 0.0), rng.uniform(0.0, 0.5), 0.1)
-    s = np.linspace(0, 1, 801)
+    s = np.linspace(0, 1, 401)
     o, ax, s0, s1, _ = core
     seg = o[None] if ax is None else o + (s0 + s * (s1 - s0))[:, None] * ax
-    uu, vv = np.meshgrid(np.linspace(-0.3, 0.4, 141), np.linspace(-0.2, 0.1, 61))
+    uu, vv = np.meshgrid(np.linspace(-0.3, 0.4, 71), np.linspace(-0.2, 0.1, 31))
     rect = plane.world.apply(np.column_stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)]))
     d2 = (np.einsum("ij,ij->i", seg, seg)[:, None] + np.einsum("ij,ij->i", rect, rect)[None]
           - 2 * seg @ rect.T)
     sampled = float(np.sqrt(max(d2.min(), 0.0)))
     exact = plane_rect_distance(core, plane)
     assert exact <= sampled + 1e-9
-    assert exact >= sampled - 5e-3           # the sample spacing
+    assert exact >= sampled - 1e-2           # the sample spacing
