@@ -91,7 +91,7 @@ def _on_generators(cy: PosedEntity, other: PosedEntity) -> np.ndarray:
     w = cy.world
     r = cy.entity.surface.radius
     u0, u1, v0, v1 = cy.entity.rect
-    u = np.linspace(u0, u1, _SAMPLES)
+    u = u0 + (np.arange(_SAMPLES) + 0.5) / _SAMPLES * (u1 - u0)   # none on the rect's sides
     ax = w.matrix3[:, 2]
     base = w.translation + r * (np.cos(u)[:, None] * w.matrix3[:, 0]
                                 + np.sin(u)[:, None] * w.matrix3[:, 1])
