@@ -1,5 +1,9 @@
 """Planar boundary edges: straight lines and circular arcs in bulge form.
 
+A loop's NURBS curve edges appear here only as flagged chords
+(:attr:`Edges.curve`); their geometry is the loop's
+:class:`~entities.nurbs.NurbsCurve` (:attr:`entities.regions.Loop.curves`).
+
 :class:`Edges` is the one representation of the straight and circular-arc
 edges of the (u, v) plane (the edges of a :class:`entities.regions.Loop`,
 the sides of a range rectangle): their ends and bulges, and the arcs' sweeps,
@@ -92,7 +96,7 @@ def arc_geometry(a: np.ndarray, b: np.ndarray, bulge: np.ndarray
     return theta, w, center, radius
 
 
-_FIELDS = ("a", "b", "bulge", "theta", "w", "center", "radius")
+_FIELDS = ("a", "b", "bulge", "theta", "w", "center", "radius", "curve")
 
 
 def _readonly(x: np.ndarray) -> np.ndarray:
@@ -121,6 +125,11 @@ class Edges:
         Center of each arc's circle; NaN for straight edges.
     radius : (m,) ndarray
         Radius of each arc's circle; 0 for straight edges (use :attr:`is_arc`).
+    curve : (m,) ndarray of bool
+        True for a NURBS curve edge (a loop's ``nurbs`` edge form): its geometry
+        is the loop's :class:`~entities.nurbs.NurbsCurve`, *not* these arrays,
+        which hold only its chord (bulge 0). A consumer that cannot handle
+        the curve itself must decline when ``curve.any()`` (never use the chord).
     """
 
     a: np.ndarray
@@ -130,15 +139,19 @@ class Edges:
     w: np.ndarray
     center: np.ndarray
     radius: np.ndarray
+    curve: np.ndarray
 
     @classmethod
-    def from_bulges(cls, a, b, bulge) -> Edges:
-        """The edges ``a -> b`` ``(m, 2)`` with bulges ``(m,)``, arcs derived once."""
+    def from_bulges(cls, a, b, bulge, curve=None) -> Edges:
+        """The edges ``a -> b`` ``(m, 2)`` with bulges ``(m,)``, arcs derived once;
+        ``curve`` ``(m,)`` marks NURBS curve edges (bulge 0, chord only)."""
         a = np.array(a, dtype=float).reshape(-1, 2)
         b = np.array(b, dtype=float).reshape(-1, 2)
         bu = np.array(bulge, dtype=float).reshape(-1)
+        cu = np.zeros(len(bu), dtype=bool) if curve is None else \
+            np.array(curve, dtype=bool).reshape(-1)
         theta, w, center, radius = arc_geometry(a, b, bu)
-        return cls(*(_readonly(x) for x in (a, b, bu, theta, w, center, radius)))
+        return cls(*(_readonly(x) for x in (a, b, bu, theta, w, center, radius, cu)))
 
     @classmethod
     def concat(cls, parts: Iterable[Edges]) -> Edges:
@@ -157,6 +170,11 @@ class Edges:
     def take(self, idx) -> Edges:
         """The edges ``idx`` (an index array or mask), as computed here."""
         return Edges(*(_readonly(getattr(self, f)[idx]) for f in _FIELDS))
+
+    @property
+    def has_curves(self) -> bool:
+        """True when some edge is a NURBS curve (see :attr:`curve`)."""
+        return bool(self.curve.any())
 
     @property
     def is_arc(self) -> np.ndarray:
@@ -193,7 +211,7 @@ class Edges:
         sgn = 1.0 if np.linalg.det(M) > 0 else -1.0
         return Edges(*(_readonly(x) for x in (
             self.a @ M.T + t, self.b @ M.T + t, sgn * self.bulge, sgn * self.theta,
-            self.w @ M.T, self.center @ M.T + t, self.radius.copy())))
+            self.w @ M.T, self.center @ M.T + t, self.radius.copy(), self.curve.copy())))
 
     def points(self, idx: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Points of edges ``idx`` at parameters ``tau`` in ``[0, 1]`` (same length);

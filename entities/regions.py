@@ -71,6 +71,7 @@ import numpy as np
 
 from .edges import Edges
 from .errors import GeometryError
+from .nurbs import NurbsCurve
 from .surface import TWO_PI
 from .tolerance import TOL
 
@@ -202,6 +203,133 @@ def _segment_area(chord: np.ndarray, bulge: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------
+# NURBS curve edges
+# ---------------------------------------------------------------------------
+#: Gauss-Legendre nodes on [0, 1] for the curve edges' area integral (each
+#: span cut in _AREA_CUTS pieces): exact for polynomial curves up to degree
+#: ~11, far below 1e-15 relative for the rational ones of CAD.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
+_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W
+_AREA_CUTS = 8
+#: Curve ends must meet their loop vertices to this fraction of the loop's size.
+CURVE_END_TOL = 1e-9
+#: The subdivision of a curve edge stops after this many halvings (then the
+#: point counts as on the curve).
+_MAX_LEVELS = 64
+#: Relative rounding of a re-expressed Bezier net (as in entities.nurbs).
+_ROUND_REL = 64.0 * np.finfo(float).eps
+
+
+def _loop_size(p: np.ndarray, curves: Sequence[NurbsCurve | None]) -> float:
+    """The larger side of the box of the vertices and every curve's control points."""
+    pts = [p] + [c.control_points for c in curves if c is not None]
+    allp = np.concatenate(pts)
+    return float(np.max(np.ptp(allp, axis=0))) if len(allp) else 0.0
+
+
+def _as_curves(curves, p: np.ndarray, bu: np.ndarray) -> tuple[NurbsCurve | None, ...]:
+    """Validate a loop's ``curves`` (None or one item per vertex)."""
+    k = len(p)
+    if curves is None:
+        return (None,) * k
+    try:
+        cv = tuple(curves)
+    except TypeError:
+        raise GeometryError(f"curves must be a sequence (got {type(curves).__name__})",
+                            "loops:curveEdges") from None
+    if len(cv) != k:
+        raise GeometryError(f"needs one item (a curve or None) per vertex ({k} vertices, "
+                            f"{len(cv)} items)", "loops:curveEdges")
+    size = _loop_size(p, [c for c in cv if isinstance(c, NurbsCurve)])
+    for i, c in enumerate(cv):
+        if c is None:
+            continue
+        if not isinstance(c, NurbsCurve) or c.dim != 2:
+            raise GeometryError(f"edge {i}: a curve edge must be a 2-D NurbsCurve "
+                                f"(got {c!r})", "loops:curvePoints")
+        if bu[i] != 0:
+            raise GeometryError(f"edge {i} is a curve edge: its bulge must be 0 "
+                                f"(got {bu[i]!r})", "loops:bulges")
+        ends = c.points(np.array(c.domain))
+        want = np.stack([p[i], p[(i + 1) % k]])
+        gap = np.hypot(*(ends - want).T)
+        if np.any(gap > CURVE_END_TOL * size):
+            j = int(np.argmax(gap))
+            raise GeometryError(
+                f"edge {i}: the curve's {'start' if j == 0 else 'end'} "
+                f"{ends[j].tolist()} is not vertex {(i + j) % k} {want[j].tolist()} "
+                f"(gap {float(gap[j]):.3g} > {CURVE_END_TOL:g} x size {size:.6g})",
+                "loops:curvePoints")
+    return cv
+
+
+def reversed_curve(c: NurbsCurve) -> NurbsCurve:
+    """The curve ``c`` traversed backwards over the same domain (``t -> lo + hi - t``)."""
+    lo, hi = c.domain
+    w = c.weights
+    return NurbsCurve(c.degree, (lo + hi) - c.knots[::-1], c.control_points[::-1],
+                      None if np.all(w == 1.0) else w[::-1], c.basis.periodic)
+
+
+def mapped_curve(c: NurbsCurve, matrix, offset) -> NurbsCurve:
+    """The curve under the affine map ``x -> M x + o`` of the plane (exact on the
+    control points: a NURBS curve is affinely invariant)."""
+    M = np.asarray(matrix, dtype=float)
+    o = np.asarray(offset, dtype=float)
+    w = c.weights
+    return NurbsCurve(c.degree, c.knots, c.control_points @ M.T + o,
+                      None if np.all(w == 1.0) else w, c.basis.periodic)
+
+
+def _curve_area(c: NurbsCurve) -> float:
+    """``(1/2) integral (x y' - y x') dt`` over the curve (Gauss-Legendre per piece)."""
+    brk = c.basis.breaks
+    cuts = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None]
+            * (np.arange(_AREA_CUTS + 1) / _AREA_CUTS)[None, :])
+    t0, t1 = cuts[:, :-1].reshape(-1), cuts[:, 1:].reshape(-1)
+    h = t1 - t0
+    t = (t0[:, None] + h[:, None] * _GL_X[None, :]).reshape(-1)
+    x, dx = c.derivatives(t, 1)
+    f = (x[:, 0] * dx[:, 1] - x[:, 1] * dx[:, 0]).reshape(len(h), -1)
+    return 0.5 * float(np.sum(f @ _GL_W * h))
+
+
+def _curve_samples(c: NurbsCurve, max_angle: float, max_length: float | None) -> np.ndarray:
+    """Parameters ``t_0 = lo < ... < t_m = hi`` of a curve whose pieces turn by at
+    most ``max_angle`` (tangent directions at both ends and the middle) and
+    have chords of at most ``max_length``; refined by halving, level by level."""
+    brk = c.basis.breaks
+    todo = np.stack([brk[:-1], brk[1:]], axis=1)
+    done = []
+    for _ in range(40):
+        if not len(todo):
+            break
+        t0, t1 = todo[:, 0], todo[:, 1]
+        tm = 0.5 * (t0 + t1)
+        x0, d0 = c.derivatives(t0, 1)
+        xm, dm = c.derivatives(tm, 1)
+        x1, d1 = c.derivatives(t1, 1)
+
+        def turn(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.abs(np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+                                     np.sum(u * v, axis=1)))
+
+        ch0, ch1 = xm - x0, x1 - xm
+        bad = ((turn(d0, dm) > max_angle) | (turn(dm, d1) > max_angle)
+               | (turn(ch0, ch1) > max_angle))
+        if max_length is not None:
+            bad |= np.hypot(*(x1 - x0).T) > max_length
+        bad &= (t1 - t0) > 1e-12 * (brk[-1] - brk[0])
+        done.append(todo[~bad])
+        todo = np.concatenate([np.stack([t0[bad], tm[bad]], axis=1),
+                               np.stack([tm[bad], t1[bad]], axis=1)])
+    done.append(todo)
+    pieces = np.concatenate(done)
+    t = np.unique(np.concatenate([pieces[:, 0], [brk[-1]]]))
+    return t
+
+
+# ---------------------------------------------------------------------------
 # Loop
 # ---------------------------------------------------------------------------
 class Loop:
@@ -227,9 +355,9 @@ class Loop:
         non-finite bulges or a count different from the vertices'.
     """
 
-    __slots__ = ("_area", "_bbox", "_bulges", "_edges", "_points")
+    __slots__ = ("_area", "_bbox", "_bulges", "_curves", "_edges", "_points")
 
-    def __init__(self, points, bulges=None):
+    def __init__(self, points, bulges=None, curves=None):
         try:
             p = np.array(points, dtype=float)
         except (TypeError, ValueError):
@@ -256,15 +384,19 @@ class Loop:
                 raise GeometryError("must be finite (NaN or infinity found)", "loops:bulges")
         # a bulge this small is a straight edge: its sagitta is below any band
         bu[np.abs(bu) <= TOL.zero] = 0.0
-        if k < 2:
-            raise GeometryError(f"a loop needs at least 2 vertices (got {k})", "loops:points")
-        if k == 2 and not np.any(bu != 0):
+        cv = _as_curves(curves, p, bu)
+        is_curve = np.array([c is not None for c in cv], dtype=bool)
+        if k < 1 or (k == 1 and not is_curve[0]):
+            raise GeometryError(
+                f"a loop needs at least 2 vertices, or 1 with a curve edge (got {k})",
+                "loops:points")
+        if k == 2 and not np.any((bu != 0) | is_curve):
             raise GeometryError(
                 "a loop of straight edges needs at least 3 vertices (got 2)", "loops:points")
         d = np.roll(p, -1, axis=0) - p
         chord = np.hypot(d[:, 0], d[:, 1])
-        size = float(np.max(np.ptp(p, axis=0)))
-        bad = np.flatnonzero(chord <= TOL.zero * size)
+        size = _loop_size(p, cv)
+        bad = np.flatnonzero((chord <= TOL.zero * size) & ~is_curve)
         if len(bad):
             i = int(bad[0])
             raise GeometryError(
@@ -272,6 +404,7 @@ class Loop:
                 f"({p[i].tolist()})", "loops:points")
         self._points = _readonly(p)
         self._bulges = _readonly(bu)
+        self._curves: tuple[NurbsCurve | None, ...] = cv
         self._edges: Edges | None = None
         self._bbox: tuple[float, float, float, float] | None = None
         self._area: float | None = None
@@ -303,7 +436,8 @@ class Loop:
         if not isinstance(other, Loop):
             return NotImplemented
         return (np.array_equal(self._points, other._points)
-                and np.array_equal(self._bulges, other._bulges))
+                and np.array_equal(self._bulges, other._bulges)
+                and self._curves == other._curves)
 
     def __hash__(self) -> int:
         return hash((len(self), float(self._points.sum()), float(self._bulges.sum())))
@@ -313,12 +447,26 @@ class Loop:
         """True when some edge is a circular arc."""
         return bool(np.any(self._bulges != 0))
 
+    @property
+    def curves(self) -> tuple[NurbsCurve | None, ...]:
+        """One item per edge: the 2-D :class:`~entities.nurbs.NurbsCurve` of a
+        curve edge (from ``points[i]`` to ``points[i+1]``), None for a line or arc."""
+        return self._curves
+
+    @property
+    def has_curves(self) -> bool:
+        """True when some edge is a NURBS curve."""
+        return any(c is not None for c in self._curves)
+
     # geometry ------------------------------------------------------------
     def edge_arrays(self) -> Edges:
-        """The loop's :class:`~entities.edges.Edges` (computed once, cached)."""
+        """The loop's :class:`~entities.edges.Edges` (computed once, cached).
+
+        Curve edges are there as chords flagged by :attr:`Edges.curve`."""
         if self._edges is None:
             self._edges = Edges.from_bulges(self._points, np.roll(self._points, -1, axis=0),
-                                            self._bulges)
+                                            self._bulges,
+                                            [c is not None for c in self._curves])
         return self._edges
 
     @property
@@ -333,19 +481,28 @@ class Loop:
             shoelace = 0.5 * float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
             chord = np.hypot(*(b - a).T)
             segments = float(np.sum(np.sign(self._bulges) * _segment_area(chord, self._bulges)))
+            # a curve edge: its own integral of (x dy - y dx) / 2 instead of its chord's
+            for i, c in enumerate(self._curves):
+                if c is not None:
+                    chord_term = 0.5 * (a[i, 0] * b[i, 1] - a[i, 1] * b[i, 0])
+                    segments += _curve_area(c) - chord_term
             self._area = shoelace + segments
         return self._area
 
     @property
     def bbox(self) -> tuple[float, float, float, float]:
-        """Exact bounding box ``(umin, umax, vmin, vmax)`` including arc bulges.
+        """Bounding box ``(umin, umax, vmin, vmax)`` including arc bulges and curves.
 
-        An arc adds each axis-extreme point of its circle that lies on it.
+        An arc adds each axis-extreme point of its circle that lies on it (exact);
+        a curve edge its certified box (:meth:`~entities.nurbs.NurbsCurve.box`,
+        never smaller than the curve).
         """
         if self._bbox is None:
             p = self._points
             arc = self._bulges != 0
             boxes = _arc_boxes(p[arc], np.roll(p, -1, axis=0)[arc], self._bulges[arc])
+            boxes = np.concatenate([boxes] + [c.box(*c.domain) for c in self._curves
+                                              if c is not None])
             self._bbox = (float(min(p[:, 0].min(), boxes[:, 0].min(initial=np.inf))),
                           float(max(p[:, 0].max(), boxes[:, 1].max(initial=-np.inf))),
                           float(min(p[:, 1].min(), boxes[:, 2].min(initial=np.inf))),
@@ -356,12 +513,20 @@ class Loop:
     def reversed(self) -> Loop:
         """The same point set traversed in the opposite orientation."""
         # new edge j is old edge k-2-j reversed: p[k-1-j] -> p[k-2-j], bulge -b
-        return Loop(self._points[::-1], -np.roll(self._bulges[::-1], -1))
+        k = len(self)
+        curves = None
+        if self.has_curves:
+            curves = [None if (c := self._curves[(k - 2 - j) % k]) is None
+                      else reversed_curve(c) for j in range(k)]
+        return Loop(self._points[::-1], -np.roll(self._bulges[::-1], -1), curves)
 
     def rolled(self, k: int) -> Loop:
         """The same loop starting at vertex ``k``."""
         k = int(k) % len(self)
-        return Loop(np.roll(self._points, -k, axis=0), np.roll(self._bulges, -k))
+        curves = None
+        if self.has_curves:
+            curves = self._curves[k:] + self._curves[:k]
+        return Loop(np.roll(self._points, -k, axis=0), np.roll(self._bulges, -k), curves)
 
     def polyline(self, max_angle: float, max_length: float | None = None) -> np.ndarray:
         """A closed polyline through every vertex, arcs sampled.
@@ -409,13 +574,25 @@ class Loop:
         arc = beta[edge] > 0
         half = 0.5 * (phi - theta[edge])
         cos_h, sin_h = np.cos(half), np.sin(half)
-        ux, uy = (d[edge] / c[edge, None]).T
+        with np.errstate(invalid="ignore", divide="ignore"):     # a closed curve edge
+            ux, uy = (d[edge] / c[edge, None]).T
         sub = np.where(arc, 2.0 * radius[edge] * np.sin(0.5 * np.abs(phi)), frac * c[edge])
         dirx = np.where(arc, ux * cos_h - uy * sin_h, ux)
         diry = np.where(arc, ux * sin_h + uy * cos_h, uy)
         out = a[edge] + sub[:, None] * np.stack([dirx, diry], axis=1)
         out[j == 0] = a[edge[j == 0]]
-        return out
+        if not self.has_curves:
+            return out
+        # curve edges: the vertex, then samples of the curve (adaptive)
+        parts = []
+        for i in range(len(a)):
+            rows = out[edge == i]
+            c = self._curves[i]
+            if c is not None:
+                t = _curve_samples(c, max_angle, max_length)
+                rows = np.concatenate([a[i:i + 1], c.points(t[1:])])
+            parts.append(rows)
+        return np.concatenate(parts)
 
     def winding(self, points, method: str = "crossing") -> np.ndarray:
         """Winding number of this loop about ``points`` (see :func:`winding_number`)."""
@@ -453,6 +630,10 @@ class _EdgeSet:
         self.ylo, self.yhi = np.minimum(self.ay, self.by), np.maximum(self.ay, self.by)
         arc = bu != 0
         self.is_arc = arc
+        # -- NURBS curve edges: (curve, start vertex, end vertex); their chords
+        # are in the chord arrays above, each curve adds (curve - chord)
+        self.curves = [(c, a[i], b[i]) for i, c in
+                       enumerate(c for lp in loops for c in lp.curves) if c is not None]
         # -- arcs
         ab = bu[arc]
         self.a_ax, self.a_ay = self.ax[arc], self.ay[arc]
@@ -479,7 +660,7 @@ class _EdgeSet:
         boxes = _arc_boxes(a[arc], b[arc], ab)
         self.a_ylo, self.a_yhi = boxes[:, 2].copy(), boxes[:, 3].copy()
         # -- straight edges
-        line = ~arc
+        line = ~arc & ~edges.curve
         self.l_ax, self.l_ay = self.ax[line], self.ay[line]
         self.l_dx, self.l_dy = dx[line], dy[line]
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
@@ -626,9 +807,206 @@ def _k_arc_dist(px, py, es: _EdgeSet, e) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------
+# NURBS curve edges: subdivision against the certified piece boxes
+# ---------------------------------------------------------------------------
+def _seg_cross(px, py, ax, ay, bx, by) -> np.ndarray:
+    """Signed crossings of the ray ``s + t (1, 0)``, t > 0, with segments ``a -> b``:
+    the rule of :func:`_k_chords`, bit for bit (so a segment and its reverse
+    cancel exactly, and a closed polygon's count is its winding number)."""
+    dx, dy = bx - ax, by - ay
+    se = np.where(dy >= 0, 1.0, -1.0)
+    k = (dx * se) * (py - ay)
+    k -= (dy * se) * (px - ax)
+    step = (ay <= py).astype(np.int64) - (by <= py).astype(np.int64)
+    return step * (k > 0)
+
+
+def _piece_boxes(c: NurbsCurve, t0, t1, x0, x1) -> np.ndarray:
+    """Certified boxes ``(r, 4)`` of curve pieces, grown to hold their chords' ends."""
+    box = c.box(t0, t1)
+    box[:, 0] = np.minimum(box[:, 0], np.minimum(x0[:, 0], x1[:, 0]))
+    box[:, 1] = np.maximum(box[:, 1], np.maximum(x0[:, 0], x1[:, 0]))
+    box[:, 2] = np.minimum(box[:, 2], np.minimum(x0[:, 1], x1[:, 1]))
+    box[:, 3] = np.maximum(box[:, 3], np.maximum(x0[:, 1], x1[:, 1]))
+    return box
+
+
+def _curve_start(c: NurbsCurve, a: np.ndarray, b: np.ndarray, m: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The curve's spans as pieces: ``t`` ``(s+1,)`` and vertices ``x`` ``(s+1, 2)``
+    (the loop's vertices at the two ends), each span cut in ``m``."""
+    brk = c.basis.breaks
+    t = np.concatenate([brk[:-1, None] + (brk[1:] - brk[:-1])[:, None]
+                        * (np.arange(m) / m)[None, :]]).reshape(-1)
+    t = np.append(t, brk[-1])
+    x = c.points(t)
+    x[0], x[-1] = a, b
+    return t, x, brk
+
+
+def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
+                   tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Winding of (curve ``a -> b``) minus (chord ``a -> b``) about points ``p``,
+    and which points are within the curve's band.
+
+    The closed path (curve piece, chord back) lies in the piece's box, so a
+    point outside it gets 0; a point inside has the piece halved: (piece -
+    chord) = (left half - its chord) + (right half - its chord) + the
+    triangle of the three chord ends, whose crossing count is exact. A point
+    stays only as long as it is within ``tol`` of a piece's box; it is on
+    the curve (band) once that box is at most ``tol / 2`` wide, which is
+    within ``2.2 tol`` of the curve, and every point within ``tol`` of it
+    gets there.
+    """
+    n = len(p)
+    w = np.zeros(n, dtype=np.int64)
+    near = np.zeros(n, dtype=bool)
+    if n == 0:
+        return w, near
+    t, x, _ = _curve_start(c, a, b, 1)
+    px, py = p[:, 0:1], p[:, 1:2]
+    # the polyline through the span ends, minus the chord
+    w += _seg_cross(px, py, x[:-1, 0][None], x[:-1, 1][None],
+                    x[1:, 0][None], x[1:, 1][None]).sum(axis=1)
+    w -= _seg_cross(p[:, 0], p[:, 1], a[0], a[1], b[0], b[1])
+    m = len(t) - 1
+    pid = np.repeat(np.arange(n), m)
+    t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
+    x0, x1 = np.tile(x[:-1], (n, 1)), np.tile(x[1:], (n, 1))
+    for level in range(_MAX_LEVELS + 1):
+        if not len(pid):
+            break
+        # one box per distinct piece (many points share a piece)
+        key = np.stack([t0, t1], axis=1)
+        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        first = np.zeros(len(uniq), dtype=np.int64)
+        first[inv] = np.arange(len(inv))
+        box = _piece_boxes(c, uniq[:, 0], uniq[:, 1], x0[first], x1[first])[inv]
+        q = p[pid]
+        keep = ((q[:, 0] >= box[:, 0] - tol) & (q[:, 0] <= box[:, 1] + tol)
+                & (q[:, 1] >= box[:, 2] - tol) & (q[:, 1] <= box[:, 3] + tol))
+        small = np.maximum(box[:, 1] - box[:, 0], box[:, 3] - box[:, 2]) <= 0.5 * tol
+        if level == _MAX_LEVELS:
+            small[:] = True
+        on = keep & small
+        near[pid[on]] = True
+        go = keep & ~small
+        pid, t0, t1, x0, x1, q = pid[go], t0[go], t1[go], x0[go], x1[go], q[go]
+        if not len(pid):
+            break
+        tm = 0.5 * (t0 + t1)
+        ut, ui = np.unique(tm, return_inverse=True)
+        xm = c.points(ut)[ui.reshape(-1)]
+        tri = (_seg_cross(q[:, 0], q[:, 1], x0[:, 0], x0[:, 1], xm[:, 0], xm[:, 1])
+               + _seg_cross(q[:, 0], q[:, 1], xm[:, 0], xm[:, 1], x1[:, 0], x1[:, 1])
+               - _seg_cross(q[:, 0], q[:, 1], x0[:, 0], x0[:, 1], x1[:, 0], x1[:, 1]))
+        np.add.at(w, pid, tri)
+        pid = np.concatenate([pid, pid])
+        t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+        x0, x1 = np.concatenate([x0, xm]), np.concatenate([xm, x1])
+    return w, near
+
+
+def _piece_bounds(c: NurbsCurve, t0: np.ndarray, t1: np.ndarray, q: np.ndarray
+                  ) -> np.ndarray:
+    """Lower bounds of the distance from ``q`` ``(r, 2)`` to curve pieces ``[t0, t1]``.
+
+    The piece lies in the convex hull of its rational Bezier net, which lies
+    within ``delta`` (the largest distance of a control point from the chord
+    of the net's two ends, plus rounding) of that chord; so ``dist(q, chord)
+    - delta`` bounds it from below. ``delta`` shrinks like the piece length
+    squared (unlike a box's width), so few pieces stay near the nearest point.
+    """
+    k, net = c.bezier(t0, t1)
+    if len(k) != len(t0):                     # a piece across a span break
+        lo = np.zeros(len(t0))
+        box = c.box(t0, t1)
+        gx = np.maximum(np.maximum(box[:, 0] - q[:, 0], q[:, 0] - box[:, 1]), 0.0)
+        gy = np.maximum(np.maximum(box[:, 2] - q[:, 1], q[:, 1] - box[:, 3]), 0.0)
+        lo[:] = np.hypot(gx, gy)
+        return lo
+    Q = net[..., :-1] / net[..., -1:]                           # (r, p+1, 2)
+    slack = _ROUND_REL * (np.abs(Q).max(axis=(1, 2)) + 1e-300) * c.degree
+    A, B = Q[:, 0], Q[:, -1]
+    d = B - A
+    dd = np.maximum(np.sum(d * d, axis=1), 1e-300)
+
+    def seg_dist(x: np.ndarray) -> np.ndarray:             # x (r, j, 2) to segments A B
+        r = x - A[:, None, :]
+        u = np.clip(np.sum(r * d[:, None, :], axis=2) / dd[:, None], 0.0, 1.0)
+        e = r - u[..., None] * d[:, None, :]
+        return np.hypot(e[..., 0], e[..., 1])
+
+    delta = seg_dist(Q).max(axis=1) + slack
+    return np.maximum(seg_dist(q[:, None, :])[:, 0] - delta, 0.0)
+
+
+def _curve_distance(p: np.ndarray, c: NurbsCurve, tol: float) -> np.ndarray:
+    """Distance from points ``p`` to the curve, within ``tol`` above the truth.
+
+    Branch and bound: the upper bound ``U`` is the distance to the nearest
+    evaluated curve point, the lower bound of a piece is
+    :func:`_piece_bounds`; a piece is dropped once its bound is ``>= U -
+    tol``, so the returned ``U`` is at most ``tol`` above the exact distance.
+    """
+    n = len(p)
+    brk = c.basis.breaks
+    m = 4
+    t = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None] * (np.arange(m) / m)[None, :])
+    t = np.append(t.reshape(-1), brk[-1])
+    x = c.points(t)
+    U = np.sqrt(((p[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+    k = len(t) - 1
+    pid = np.repeat(np.arange(n), k)
+    t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
+    for _ in range(_MAX_LEVELS):
+        if not len(pid):
+            break
+        q = p[pid]
+        go = _piece_bounds(c, t0, t1, q) < U[pid] - tol
+        pid, t0, t1, q = pid[go], t0[go], t1[go], q[go]
+        if not len(pid):
+            break
+        tm = 0.5 * (t0 + t1)
+        xm = c.points(tm)
+        np.minimum.at(U, pid, np.hypot(*(q - xm).T))
+        pid = np.concatenate([pid, pid])
+        t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+    return U
+
+
+def _curves_winding(p: np.ndarray, es: _EdgeSet, tol: float = TOL.param
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Sum over curve edges of (curve - chord) winding, and the curve band flags."""
+    w = np.zeros(len(p), dtype=np.int64)
+    near = np.zeros(len(p), dtype=bool)
+    for c, a, b in es.curves:
+        box = c.box(*c.domain)[0]
+        sel = np.flatnonzero(_in_box(p, (min(box[0], a[0], b[0]), max(box[1], a[0], b[0]),
+                                         min(box[2], a[1], b[1]), max(box[3], a[1], b[1])),
+                                     tol))
+        for i in range(0, len(sel), 4096):
+            s = sel[i:i + 4096]
+            dw, dn = _curve_winding(p[s], c, a, b, tol)
+            w[s] += dw
+            near[s] |= dn
+    return w, near
+
+
+def _curves_distance(p: np.ndarray, es: _EdgeSet, tol: float = 0.5 * TOL.param
+                     ) -> np.ndarray:
+    d = np.full(len(p), np.inf)
+    for c, _, _ in es.curves:
+        for i in range(0, len(p), 1024):
+            d[i:i + 1024] = np.minimum(d[i:i + 1024], _curve_distance(p[i:i + 1024], c, tol))
+    return d
+
+
+# ---------------------------------------------------------------------------
 # drivers
 # ---------------------------------------------------------------------------
-def _winding_crossing(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
+def _winding_crossing(p: np.ndarray, es: _EdgeSet, with_curves: bool = True) -> np.ndarray:
     order = np.argsort(p[:, 1])
     ps = p[order]
     ys = ps[:, 1]
@@ -640,6 +1018,8 @@ def _winding_crossing(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
         w[sl] += _k_segments(ps[sl, 0:1], ps[sl, 1:2], es, e)
     out = np.empty_like(w)
     out[order] = w
+    if es.curves and with_curves:
+        out += _curves_winding(p, es)[0]
     return out
 
 
@@ -650,7 +1030,10 @@ def _winding_angle(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
         t, k = _k_angle(p[sl, 0:1], p[sl, 1:2], es, e)
         total[sl] += t
         turns[sl] += k
-    return np.rint(total / TWO_PI).astype(np.int64) + turns
+    out = np.rint(total / TWO_PI).astype(np.int64) + turns
+    if es.curves:
+        out += _curves_winding(p, es)[0]
+    return out
 
 
 def _distance(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
@@ -661,6 +1044,8 @@ def _distance(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
     d = np.sqrt(d2)
     for sl, e in _blocks(len(p), len(es.a_ax)):
         d[sl] = np.minimum(d[sl], _k_arc_dist(p[sl, 0:1], p[sl, 1:2], es, e))
+    if es.curves:
+        d = np.minimum(d, _curves_distance(p, es))
     return d
 
 
@@ -909,7 +1294,8 @@ class Region:
         self._edges: _EdgeSet | None = None
 
     @classmethod
-    def from_arrays(cls, points, counts, bulges=None, u_range=None, v_range=None) -> Region:
+    def from_arrays(cls, points, counts, bulges=None, u_range=None, v_range=None,
+                    curves=None) -> Region:
         """Build from the scene contract's flat loop arrays.
 
         Parameters
@@ -921,6 +1307,9 @@ class Region:
         bulges : (N,) array_like, optional
             ``loops:bulges``, one per vertex.
         u_range, v_range : (2,) array_like, optional
+        curves : sequence of (NurbsCurve or None), optional
+            One item per vertex (global index, like ``bulges``): the curve of
+            the edge starting there, or None.
         """
         try:
             p = np.array(points, dtype=float)
@@ -958,11 +1347,22 @@ class Region:
                     "loops:bulges")
         else:
             b = np.zeros(len(p))
+        if curves is not None:
+            try:
+                cv = list(curves)
+            except TypeError:
+                raise GeometryError("curves must be a sequence", "loops:curveEdges") from None
+            if len(cv) != len(p):
+                raise GeometryError(f"needs one item (a curve or None) per point ({len(p)} "
+                                    f"points, {len(cv)} items)", "loops:curveEdges")
+        else:
+            cv = None
         starts = np.cumsum(c) - c
         loops = []
         for i, (s0, k) in enumerate(zip(starts.tolist(), c.tolist(), strict=True)):
             try:
-                loops.append(Loop(p[s0:s0 + k], b[s0:s0 + k]))
+                loops.append(Loop(p[s0:s0 + k], b[s0:s0 + k],
+                                  None if cv is None else cv[s0:s0 + k]))
             except GeometryError as exc:
                 raise GeometryError(f"loop {i}: {exc.message}", exc.parameter) from None
         return cls(u_range, v_range, loops)
@@ -1000,8 +1400,19 @@ class Region:
     @property
     def edges(self) -> Edges:
         """Every loop edge, loop after loop, as one :class:`~entities.edges.Edges`
-        (the loops' own arrays, gathered once and cached)."""
+        (the loops' own arrays, gathered once and cached). Curve edges are
+        flagged chords there (:attr:`Edges.curve`): see :attr:`curves`."""
         return self._edge_set().edges
+
+    @property
+    def curves(self) -> tuple[NurbsCurve | None, ...]:
+        """One item per edge of :attr:`edges`: the NURBS curve of a curve edge, else None."""
+        return tuple(c for lp in self._loops for c in lp.curves)
+
+    @property
+    def has_curves(self) -> bool:
+        """True when some loop has a NURBS curve edge."""
+        return any(lp.has_curves for lp in self._loops)
 
     def bbox(self) -> tuple[float, float, float, float]:
         """Tightest known rectangle ``(u0, u1, v0, v1)`` containing the region.
@@ -1090,6 +1501,11 @@ class Region:
             if len(sel):
                 ps = p[sel]
                 on = _near(ps, es, tol)
-                odd = (_winding_crossing(ps, es) & 1).astype(bool)
+                wn = _winding_crossing(ps, es, with_curves=False)
+                if es.curves:
+                    dw, dn = _curves_winding(ps, es, tol)
+                    wn += dw
+                    on |= dn
+                odd = (wn & 1).astype(bool)
                 ok[sel] = np.where(on, closed, odd)
         return ok.reshape(shape)
