@@ -12,6 +12,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from cadlink.entities import Entity, Solid, Transform, surface_attributes
+from cadlink.entities.regions import curve_arrays
 
 __all__ = ["EXACT_VOLUME", "author_solid", "new_stage"]
 
@@ -32,6 +33,9 @@ _TYPES = {
     "uRange": _T.Double2, "vRange": _T.Double2,
     "loops:points": _T.Double2Array, "loops:counts": _T.IntArray,
     "loops:bulges": _T.DoubleArray,
+    "loops:curveEdges": _T.IntArray, "loops:curveDegrees": _T.IntArray,
+    "loops:curveCounts": _T.IntArray, "loops:curvePoints": _T.Double2Array,
+    "loops:curveKnots": _T.DoubleArray, "loops:curveWeights": _T.DoubleArray,
 }
 _UNIFORM = {"basis"}
 
@@ -112,4 +116,6 @@ def author_solid(stage: Usd.Stage, solid: Solid, path: str | None = None) -> Usd
             bulges = np.concatenate([lp.bulges for lp in reg.loops])
             if bulges.any():
                 _set(ep, "loops:bulges", bulges)
+            for name, value in curve_arrays(reg.loops).items():
+                _set(ep, name, value)
     return prim

@@ -76,12 +76,17 @@ from .surface import TWO_PI
 from .tolerance import TOL
 
 __all__ = [
+    "CURVE_ATTRIBUTES",
     "Loop",
     "Region",
     "boundary_distance",
     "combined_indicator",
+    "curve_arrays",
+    "curves_from_arrays",
     "from_sine",
     "in_sector",
+    "mapped_curve",
+    "reversed_curve",
     "sine_substitution",
     "to_sine",
     "winding_number",
@@ -294,6 +299,11 @@ def _curve_area(c: NurbsCurve) -> float:
     return 0.5 * float(np.sum(f @ _GL_W * h))
 
 
+def _turn(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unsigned angles between the rows of ``u`` and ``v`` ``(n, 2)``."""
+    return np.abs(np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], np.sum(u * v, axis=1)))
+
+
 def _curve_samples(c: NurbsCurve, max_angle: float, max_length: float | None) -> np.ndarray:
     """Parameters ``t_0 = lo < ... < t_m = hi`` of a curve whose pieces turn by at
     most ``max_angle`` (tangent directions at both ends and the middle) and
@@ -310,13 +320,9 @@ def _curve_samples(c: NurbsCurve, max_angle: float, max_length: float | None) ->
         xm, dm = c.derivatives(tm, 1)
         x1, d1 = c.derivatives(t1, 1)
 
-        def turn(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return np.abs(np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-                                     np.sum(u * v, axis=1)))
-
         ch0, ch1 = xm - x0, x1 - xm
-        bad = ((turn(d0, dm) > max_angle) | (turn(dm, d1) > max_angle)
-               | (turn(ch0, ch1) > max_angle))
+        bad = ((_turn(d0, dm) + _turn(dm, d1) > max_angle)
+               | (_turn(ch0, ch1) > max_angle))
         if max_length is not None:
             bad |= np.hypot(*(x1 - x0).T) > max_length
         bad &= (t1 - t0) > 1e-12 * (brk[-1] - brk[0])
@@ -327,6 +333,142 @@ def _curve_samples(c: NurbsCurve, max_angle: float, max_length: float | None) ->
     pieces = np.concatenate(done)
     t = np.unique(np.concatenate([pieces[:, 0], [brk[-1]]]))
     return t
+
+
+#: The contract attributes of curve edges (scene.md, loops), in order.
+CURVE_ATTRIBUTES = ("loops:curveEdges", "loops:curveDegrees", "loops:curveCounts",
+                    "loops:curvePoints", "loops:curveKnots", "loops:curveWeights")
+
+
+def _int_array(value, parameter: str) -> np.ndarray:
+    """A 1-D array of integers (bad input names ``parameter``)."""
+    a = np.asarray(value)
+    if a.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if a.ndim != 1 or a.dtype == bool or not np.issubdtype(a.dtype, np.number):
+        raise GeometryError(f"must be a list of integers (got shape {a.shape})", parameter)
+    af = a.astype(float)
+    if not np.all(np.isfinite(af)) or not np.all(af == np.round(af)):
+        raise GeometryError(f"must be integers (got {a.tolist()})", parameter)
+    return af.astype(np.int64)
+
+
+def _real_array(value, parameter: str, width: int = 0) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GeometryError("must be an array of numbers", parameter) from None
+    if width:
+        if a.size == 0:
+            a = a.reshape(0, width)
+        if a.ndim != 2 or a.shape[1] != width:
+            raise GeometryError(f"must have shape (n, {width}) (got {a.shape})", parameter)
+    elif a.ndim != 1:
+        raise GeometryError(f"must be a list of numbers (got shape {a.shape})", parameter)
+    if not np.all(np.isfinite(a)):
+        raise GeometryError("must be finite (NaN or infinity found)", parameter)
+    return a
+
+
+def curves_from_arrays(n_points: int, edges, degrees, counts, points, knots,
+                       weights=None) -> list[NurbsCurve | None]:
+    """The curve edges of the contract's flat arrays, one item per loop vertex.
+
+    Parameters
+    ----------
+    n_points : int
+        Number of loop vertices (``len(loops:points)``).
+    edges : (E,) array_like of int
+        ``loops:curveEdges``: global vertex index of each curve edge's start.
+    degrees, counts : (E,) array_like of int
+        ``loops:curveDegrees`` and ``loops:curveCounts`` (control points per curve).
+    points : (sum counts, 2) array_like
+        ``loops:curvePoints``, every curve's control points in turn.
+    knots : (sum (counts + degrees + 1),) array_like
+        ``loops:curveKnots``, every curve's flat knots in turn.
+    weights : (sum counts,) array_like, optional
+        ``loops:curveWeights`` (all > 0); absent or empty: non-rational.
+
+    Raises
+    ------
+    GeometryError
+        Naming the malformed attribute.
+    """
+    e = _int_array(edges, "loops:curveEdges")
+    E = len(e)
+    if np.any((e < 0) | (e >= n_points)):
+        bad = int(e[(e < 0) | (e >= n_points)][0])
+        raise GeometryError(f"curve edge index {bad} is out of range (there are {n_points} "
+                            f"loop vertices)", "loops:curveEdges")
+    if len(np.unique(e)) != E:
+        raise GeometryError(f"an edge is listed twice ({e.tolist()})", "loops:curveEdges")
+    deg = _int_array(degrees, "loops:curveDegrees")
+    if len(deg) != E:
+        raise GeometryError(f"needs one degree per curve edge ({E}; got {len(deg)})",
+                            "loops:curveDegrees")
+    if np.any(deg < 1):
+        raise GeometryError(f"degrees must be >= 1 (got {deg.tolist()})", "loops:curveDegrees")
+    cnt = _int_array(counts, "loops:curveCounts")
+    if len(cnt) != E:
+        raise GeometryError(f"needs one count per curve edge ({E}; got {len(cnt)})",
+                            "loops:curveCounts")
+    if np.any(cnt < deg + 1):
+        j = int(np.argmax(cnt < deg + 1))
+        raise GeometryError(f"curve {j}: a degree-{int(deg[j])} curve needs at least "
+                            f"{int(deg[j]) + 1} control points (got {int(cnt[j])})",
+                            "loops:curveCounts")
+    P = _real_array(points, "loops:curvePoints", 2)
+    if int(cnt.sum()) != len(P):
+        raise GeometryError(f"must sum to the number of curve points ({int(cnt.sum())} != "
+                            f"{len(P)})", "loops:curveCounts")
+    K = _real_array(knots, "loops:curveKnots")
+    nk = cnt + deg + 1
+    if int(nk.sum()) != len(K):
+        raise GeometryError(f"needs count + degree + 1 knots per curve ({int(nk.sum())} in "
+                            f"all; got {len(K)})", "loops:curveKnots")
+    W = None
+    if weights is not None and np.size(weights):
+        W = _real_array(weights, "loops:curveWeights")
+        if len(W) != len(P):
+            raise GeometryError(f"needs one weight per curve point ({len(P)}; got {len(W)})",
+                                "loops:curveWeights")
+        if np.any(W <= 0):
+            raise GeometryError("every weight must be > 0", "loops:curveWeights")
+    out: list[NurbsCurve | None] = [None] * n_points
+    p0 = np.cumsum(cnt) - cnt
+    k0 = np.cumsum(nk) - nk
+    names = ("loops:curveDegrees", "loops:curveKnots", "loops:curvePoints",
+             "loops:curveWeights")
+    for j in range(E):
+        sl = slice(int(p0[j]), int(p0[j] + cnt[j]))
+        try:
+            out[int(e[j])] = NurbsCurve(int(deg[j]), K[int(k0[j]):int(k0[j] + nk[j])], P[sl],
+                                        None if W is None else W[sl], names=names)
+        except GeometryError as exc:
+            raise GeometryError(f"curve {j}: {exc.message}", exc.parameter) from None
+    return out
+
+
+def curve_arrays(loops: Sequence[Loop]) -> dict[str, np.ndarray]:
+    """The contract arrays of the loops' curve edges (inverse of
+    :func:`curves_from_arrays`); empty without curve edges, no weights when
+    every curve is non-rational."""
+    curves = [c for lp in loops for c in lp.curves]
+    idx = [i for i, c in enumerate(curves) if c is not None]
+    if not idx:
+        return {}
+    cs = [curves[i] for i in idx]
+    out = {
+        "loops:curveEdges": np.array(idx, dtype=np.int64),
+        "loops:curveDegrees": np.array([c.degree for c in cs], dtype=np.int64),
+        "loops:curveCounts": np.array([len(c.weights) for c in cs], dtype=np.int64),
+        "loops:curvePoints": np.concatenate([c.control_points for c in cs]),
+        "loops:curveKnots": np.concatenate([c.knots for c in cs]),
+    }
+    w = np.concatenate([c.weights for c in cs])
+    if np.any(w != 1.0):
+        out["loops:curveWeights"] = w
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -590,7 +732,7 @@ class Loop:
             c = self._curves[i]
             if c is not None:
                 t = _curve_samples(c, max_angle, max_length)
-                rows = np.concatenate([a[i:i + 1], c.points(t[1:])])
+                rows = np.concatenate([a[i:i + 1], c.points(t[1:-1])])
             parts.append(rows)
         return np.concatenate(parts)
 

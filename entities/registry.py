@@ -18,7 +18,7 @@ from .bicubic import Bicubic
 from .entity import Entity
 from .errors import GeometryError, entity_context
 from .nurbs import Nurbs
-from .regions import Region
+from .regions import CURVE_ATTRIBUTES, Region, curves_from_arrays
 from .splines import Revolution, Ruled
 from .surface import Surface
 from .transform import Transform
@@ -120,6 +120,10 @@ def _map_region(attrs: dict, uv: np.ndarray) -> None:
                                 "(only an equal one within their plane keeps them)",
                                 "loops:bulges")
         attrs["loops:points"] = np.asarray(attrs["loops:points"], dtype=float) @ uv.T
+    if attrs.get("loops:curvePoints") is not None and np.size(attrs["loops:curvePoints"]):
+        # a NURBS curve follows a linear map exactly through its control points
+        attrs["loops:curvePoints"] = (np.asarray(attrs["loops:curvePoints"], dtype=float)
+                                      .reshape(-1, 2) @ uv.T)
 
 
 def mapped_attributes(kind: str, attributes: Mapping[str, Any], frame: Transform,
@@ -192,6 +196,18 @@ def surface_attributes(surface: Surface) -> dict[str, Any]:
     return out
 
 
+def _loop_curves(n_points: int, attributes: Mapping[str, Any]) -> list | None:
+    """The loops' curve edges (``loops:curve*``), one item per vertex, or None."""
+    given = {a: attributes.get(a) for a in CURVE_ATTRIBUTES
+             if attributes.get(a) is not None and np.size(attributes[a])}
+    if not given:
+        return None
+    for a in CURVE_ATTRIBUTES[:-1]:
+        if a not in given:
+            raise GeometryError(f"is required with {sorted(given)[0]} (curve edges)", a)
+    return curves_from_arrays(n_points, *(given.get(a) for a in CURVE_ATTRIBUTES))
+
+
 def make_entity(name: str | None, attributes: Mapping[str, Any], *, host: Entity | None = None,
                 frame: Transform | None = None) -> Entity:
     """Build an entity from the contract's attributes of one entity prim.
@@ -202,7 +218,9 @@ def make_entity(name: str | None, attributes: Mapping[str, Any], *, host: Entity
         Prim path, named in every error.
     attributes : mapping
         ``surface``, ``sign``, ``uRange``, ``vRange``, ``loops:points``,
-        ``loops:counts``, ``loops:bulges`` and the surface's own attributes,
+        ``loops:counts``, ``loops:bulges``, the curve edges' ``loops:curve*``
+        (``curveEdges``, ``curveDegrees``, ``curveCounts``, ``curvePoints``,
+        ``curveKnots``, ``curveWeights``) and the surface's own attributes,
         without the ``cadlink:`` prefix. A negative entity needs no
         ``surface``: it uses its host's.
     host : Entity, optional
@@ -222,7 +240,13 @@ def make_entity(name: str | None, attributes: Mapping[str, Any], *, host: Entity
             if counts is None:
                 counts = [len(points)]
             region = Region.from_arrays(points, counts, attributes.get("loops:bulges"),
-                                        attributes.get("uRange"), attributes.get("vRange"))
+                                        attributes.get("uRange"), attributes.get("vRange"),
+                                        _loop_curves(len(points), attributes))
         else:
+            given = [a for a in CURVE_ATTRIBUTES if attributes.get(a) is not None
+                     and np.size(attributes[a])]
+            if given:
+                raise GeometryError("curve edges need loops (loops:points is missing)",
+                                    given[0])
             region = Region(attributes.get("uRange"), attributes.get("vRange"))
         return Entity(surface, region, sign=sign, host=host, name=name, frame=frame)

@@ -1,0 +1,288 @@
+"""Loops with NURBS curve edges (issue 17): the API, the exact indicator
+against closed forms and brute force, the scene contract (round trip, every
+malformed array an exit 2 naming its attribute) and the detector on them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cadlink.entities import (
+    TOL,
+    Entity,
+    GeometryError,
+    Loop,
+    NurbsCurve,
+    Plane,
+    Region,
+    Solid,
+    circle_loop,
+    make_entity,
+    mapped_attributes,
+    winding_number,
+)
+from cadlink.entities.regions import curve_arrays
+
+Q = np.pi / 4
+KNOTS9 = np.array([0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 4], dtype=float) / 4
+
+
+def nurbs_arc_net(cx: float, cy: float, r: float, start: float, quarters: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Control points, weights and knots of a counter-clockwise rational
+    quadratic arc of ``quarters`` quarter turns (the exact circle construction)."""
+    n = 2 * quarters + 1
+    ang = start + np.arange(n) * Q
+    odd = np.arange(n) % 2 == 1
+    rr = np.where(odd, r / np.cos(Q), r)
+    P = np.stack([cx + rr * np.cos(ang), cy + rr * np.sin(ang)], axis=1)
+    w = np.where(odd, np.cos(Q), 1.0)
+    inner = np.repeat(np.arange(1, quarters), 2)
+    k = np.concatenate([[0, 0, 0], inner, [quarters] * 3]) / quarters
+    return P, w, k
+
+
+def nurbs_circle(cx: float = 0.0, cy: float = 0.0, r: float = 1.0, start: float = 0.0
+                 ) -> NurbsCurve:
+    P, w, k = nurbs_arc_net(cx, cy, r, start, 4)
+    return NurbsCurve(2, k, P, w)
+
+
+def circle_curve_loop(cx: float, cy: float, r: float) -> Loop:
+    """The circle as two NURBS half circles (vertices at angles 0 and pi)."""
+    halves = [NurbsCurve(2, k, P, w) for P, w, k in
+              (nurbs_arc_net(cx, cy, r, a, 2) for a in (0.0, np.pi))]
+    return Loop([[cx + r, cy], [cx - r, cy]], None, halves)
+
+
+def blob() -> Loop:
+    """A cubic periodic-looking B-spline blob (clamped, closed), one curve edge."""
+    ang = np.linspace(0, 2 * np.pi, 9)[:-1]
+    rad = np.array([1.0, 0.55, 1.2, 0.7, 1.1, 0.45, 0.9, 0.8])
+    ring = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+    P = np.vstack([ring, ring[:1]])                       # clamped: ends at ring[0]
+    n, p = len(P), 3
+    k = np.concatenate([[0] * (p + 1), np.arange(1, n - p), [n - p] * (p + 1)]).astype(float)
+    c = NurbsCurve(p, k, P)
+    return Loop(c.points([0.0]), None, [c])
+
+
+def brute_winding(loop: Loop, pts: np.ndarray, n: int = 20000) -> np.ndarray:
+    """Winding by angle sum over a dense sampling of every edge (reference)."""
+    assert all(c is not None for c in loop.curves)       # curve loops only
+    P = np.concatenate([c.points(np.linspace(*c.domain, n, endpoint=False))
+                        for c in loop.curves])
+    d = P[None, :, :] - pts[:, None, :]
+    a, b = d, np.roll(d, -1, axis=1)
+    ang = np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], np.sum(a * b, axis=2))
+    return np.rint(ang.sum(axis=1) / (2 * np.pi)).astype(int)
+
+
+# ---------------------------------------------------------------------------- API
+def test_api_properties_and_round_trips():
+    c = nurbs_circle(0.3, -0.2, 1.0)
+    lp = Loop(c.points([0.0]), None, [c])
+    assert lp.has_curves and lp.curves == (c,) and not lp.has_arcs
+    assert lp.area == pytest.approx(np.pi, abs=1e-13)
+    u0, u1, v0, v1 = lp.bbox
+    assert u0 <= -0.7 and u1 >= 1.3 and v0 <= -1.2 and v1 >= 0.8
+    assert max(-0.7 - u0, u1 - 1.3, -1.2 - v0, v1 - 0.8) < 1e-12
+    rv = lp.reversed()
+    assert rv.area == pytest.approx(-np.pi, abs=1e-13)
+    assert rv.reversed().curves[0].points([0.1]) == pytest.approx(c.points([0.1]), abs=1e-14)
+    two = circle_curve_loop(0.0, 0.0, 2.0)
+    assert two.rolled(1).curves == two.curves[::-1] and two.rolled(2) == two
+    assert two.rolled(1) != two
+    assert two.area == pytest.approx(4 * np.pi, abs=1e-12)
+    assert two.edge_arrays().curve.all() and two.edge_arrays().has_curves
+    poly = two.polyline(np.pi / 32)
+    assert np.allclose(np.hypot(*poly.T), 2.0, atol=1e-12) and len(poly) >= 64
+    assert np.array_equal(poly[0], [2.0, 0.0])
+    # mixed: a straight edge, a curve edge (quarter circle), a straight edge
+    P, w, k = nurbs_arc_net(0.0, 0.0, 1.0, 0.0, 1)
+    q = Loop([[0, 0], [1, 0], [0, 1]], None, [None, NurbsCurve(2, k, P, w), None])
+    assert q.area == pytest.approx(np.pi / 4, abs=1e-14)
+    reg = Region.from_arrays([[0, 0], [1, 0], [0, 1]], [3], None,
+                             curves=[None, NurbsCurve(2, k, P, w), None])
+    assert reg.loops[0] == q and reg.has_curves and reg.curves[1] is not None
+
+
+@pytest.mark.parametrize("build, named", [
+    (lambda c: Loop([[1, 0]], None, [c, None]), "loops:curveEdges"),
+    (lambda c: Loop([[1, 0]], [0.5], [c]), "loops:bulges"),
+    (lambda c: Loop([[1, 1e-6]], None, [c]), "loops:curvePoints"),
+    (lambda c: Loop([[1, 0]], None, ["circle"]), "loops:curvePoints"),
+    (lambda c: Loop([[1, 0]], None, [None]), "loops:points"),
+])
+def test_bad_curve_edges_name_the_attribute(build, named):
+    with pytest.raises(GeometryError) as err:
+        build(nurbs_circle())
+    assert err.value.parameter == named
+
+
+def test_ends_within_1e_9_of_the_size_are_accepted():
+    c = nurbs_circle()
+    Loop([[1.0 + 5e-10, 0.0]], None, [c])
+    with pytest.raises(GeometryError, match="is not vertex"):
+        Loop([[1.0 + 5e-9, 0.0]], None, [c])
+
+
+# ---------------------------------------------------------------------- indicator
+def test_nurbs_circle_matches_the_arc_loop_exactly():
+    rng = np.random.default_rng(1)
+    cx, cy, r = 0.3, -0.2, 1.7
+    arcs = Region(loops=[circle_loop(r, (cx, cy))])
+    one = Region(loops=[Loop([[cx + r, cy]], None, [nurbs_circle(cx, cy, r)])])
+    two = Region(loops=[circle_curve_loop(cx, cy, r)])
+    pts = rng.uniform(-2.2, 2.2, (4000, 2)) + np.array([cx, cy])
+    th = rng.uniform(0, 2 * np.pi, 1500)
+    side = rng.choice([-1.0, 1.0], 1500)
+    for eps in (1e-8, 3e-9):                       # just outside the band (2.2 tol)
+        rho = r + side * eps
+        pts = np.vstack([pts, np.stack([cx + rho * np.cos(th), cy + rho * np.sin(th)], 1)])
+    truth = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) < r
+    for reg in (arcs, one, two):
+        assert np.array_equal(reg.contains(pts), truth)
+        assert np.array_equal(reg.contains(pts, "open"), truth)
+        assert np.array_equal(reg.winding(pts) != 0, truth)
+    assert np.array_equal(one.winding(pts[:800], "angle"), arcs.winding(pts[:800], "angle"))
+    # the band: within tol always on the boundary (closed in, open out)
+    rho = r + side * 0.9 * TOL.param
+    band = np.stack([cx + rho * np.cos(th), cy + rho * np.sin(th)], 1)
+    for reg in (one, two):
+        assert reg.contains(band).all() and not reg.contains(band, "open").any()
+    # distances: within tol of the exact one, never below it
+    d = np.abs(np.hypot(pts[:600, 0] - cx, pts[:600, 1] - cy) - r)
+    for reg in (one, two):
+        got = reg.boundary_distance(pts[:600])
+        assert np.all(got >= d - 1e-13) and np.all(got <= d + TOL.param)
+
+
+def test_cubic_blob_against_dense_sampling_and_near_points():
+    lp = blob()
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-1.4, 1.4, (1500, 2))
+    ref = brute_winding(lp, pts)
+    # keep points clear of the sampling's error (chord sagitta of 2e4 samples)
+    clear = Region(loops=[lp]).boundary_distance(pts) > 1e-6
+    got = lp.winding(pts)
+    assert np.array_equal(got[clear], ref[clear])
+    assert clear.sum() > 1400
+    # points at 1e-8 on either side of the curve, by the normal
+    c = lp.curves[0]
+    t = rng.uniform(*c.domain, 600)
+    x, dx = c.derivatives(t, 1)
+    nrm = np.stack([dx[:, 1], -dx[:, 0]], 1) / np.hypot(*dx.T)[:, None]  # right normal
+    sgn = np.sign(lp.area)                     # right of a CCW loop is outside
+    out = x + 1e-8 * sgn * nrm
+    inn = x - 1e-8 * sgn * nrm
+    reg = Region(loops=[lp])
+    # both sides are 1e-8 from this point of the curve, but another part of
+    # the curve might be nearer: keep the ones whose distance is 1e-8
+    ok_o = np.abs(reg.boundary_distance(out) - 1e-8) < 1e-9
+    ok_i = np.abs(reg.boundary_distance(inn) - 1e-8) < 1e-9
+    assert ok_o.sum() > 500 and ok_i.sum() > 500
+    assert not reg.contains(out[ok_o]).any()
+    assert reg.contains(inn[ok_i]).all()
+    assert np.array_equal(winding_number(inn[ok_i], lp), np.full(ok_i.sum(), int(sgn)))
+
+
+def test_distance_against_dense_sampling():
+    lp = blob()
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-1.5, 1.5, (300, 2))
+    c = lp.curves[0]
+    dense = c.points(np.linspace(*c.domain, 200001))
+    ref = np.array([np.hypot(*(dense - p).T).min() for p in pts[:60]])
+    got = Region(loops=[lp]).boundary_distance(pts[:60])
+    # the sampling only overestimates (by at most its spacing's sagitta)
+    assert np.all(got <= ref + TOL.param) and np.all(got >= ref - 1e-7)
+
+
+def test_holes_and_islands_with_curve_loops():
+    outer = Loop([[-3, -3], [3, -3], [3, 3], [-3, 3]])
+    hole = circle_curve_loop(0.0, 0.0, 2.0)
+    island = Loop([[1.0, 0.0]], None, [nurbs_circle(0, 0, 1.0)]).reversed()
+    reg = Region(loops=[outer, hole, island])
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-3.2, 3.2, (3000, 2))
+    r = np.hypot(*pts.T)
+    box = np.all(np.abs(pts) < 3, axis=1)
+    truth = box & ((r > 2) | (r < 1))
+    assert np.array_equal(reg.contains(pts), truth)
+
+
+# --------------------------------------------------------------- scene contract
+def _disk_attrs(loop: Loop) -> dict:
+    attrs = {"surface": "plane", "loops:points": loop.points.tolist(),
+             "loops:counts": [len(loop)]}
+    attrs.update({k: v.tolist() for k, v in curve_arrays([loop]).items()})
+    return attrs
+
+
+def test_make_entity_and_mapped_attributes():
+    lp = circle_curve_loop(0.5, 0.0, 1.0)
+    e = make_entity("/S/disk", _disk_attrs(lp))
+    assert e.region.loops[0] == lp
+    D = np.diag([2.0, 3.0, 1.0])                    # an unequal scale: an ellipse
+    out, _ = mapped_attributes("plane", _disk_attrs(lp), e.frame, D)
+    em = make_entity("/S/disk", out)
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-3, 4, (2000, 2))
+    ell = ((pts[:, 0] - 1.0) / 2.0) ** 2 + (pts[:, 1] / 3.0) ** 2
+    far = np.abs(ell - 1) > 1e-6
+    assert np.array_equal(em.region.contains(pts)[far], (ell < 1)[far])
+
+
+@pytest.mark.parametrize("edit, named", [
+    (lambda a: a.update({"loops:curveCounts": [5, 4]}), "loops:curveCounts"),
+    (lambda a: a.update({"loops:curveKnots": a["loops:curveKnots"][:-1]}),
+     "loops:curveKnots"),
+    (lambda a: a.update({"loops:curveWeights": [1.0] * 9 + [-1.0]}), "loops:curveWeights"),
+    (lambda a: a.update({"loops:curveEdges": [0, 7]}), "loops:curveEdges"),
+    (lambda a: a.update({"loops:curveDegrees": [2]}), "loops:curveDegrees"),
+    (lambda a: a["loops:curvePoints"].__setitem__(0, [1.0, 0.5]), "loops:curvePoints"),
+    (lambda a: a.pop("loops:curveKnots"), "loops:curveKnots"),
+])
+def test_malformed_curve_arrays_name_their_attribute(edit, named):
+    attrs = _disk_attrs(circle_curve_loop(0.0, 0.0, 1.0))
+    edit(attrs)
+    with pytest.raises(GeometryError) as err:
+        make_entity("/S/disk", attrs)
+    assert err.value.parameter == named
+
+
+def _disk_solid(loop: Loop, name: str = "Disk") -> Solid:
+    return Solid(name, [Entity(Plane(), Region(loops=[loop]), name="disk")], closed=False)
+
+
+def test_usd_round_trip_and_cli_exit_2(tmp_path, capsys):
+    from pxr import Usd, Vt
+
+    from cadlink.cli import main
+    from cadlink.entities import sphere_solid
+    from cadlink.scene import load_scene
+    from cadlink.usd import author_solid, new_stage
+
+    lp = circle_curve_loop(0.0, 0.0, 1.0)
+    path = tmp_path / "disk.usda"
+    stage = new_stage(str(path))
+    author_solid(stage, _disk_solid(lp), "/Disk")
+    ball = sphere_solid("Ball", 0.5)
+    author_solid(stage, ball, "/Ball")
+    stage.GetRootLayer().Save()
+    scene = load_scene(path)
+    disk = next(s for s in scene.solids if s.solid.name.endswith("Disk")).solid
+    assert disk.entities[0].region.loops[0] == lp
+    assert main(["check", str(path), "--no-progress"]) in (0, 1)
+    capsys.readouterr()
+    # a malformed array: exit 2 naming file, prim and attribute
+    stage = Usd.Stage.Open(str(path))
+    prim = next(p for p in stage.Traverse() if p.HasAttribute("cadlink:loops:curveKnots"))
+    attr = prim.GetAttribute("cadlink:loops:curveKnots")
+    attr.Set(Vt.DoubleArray(list(attr.Get())[:-1]))
+    stage.GetRootLayer().Save()
+    status = main(["check", str(path), "--no-progress"])
+    err = capsys.readouterr().err
+    assert status == 2 and "Traceback" not in err
+    assert "loops:curveKnots" in err and str(prim.GetPath()) in err
