@@ -963,27 +963,62 @@ def _seg_cross(px, py, ax, ay, bx, by) -> np.ndarray:
     return step * (k > 0)
 
 
-def _piece_boxes(c: NurbsCurve, t0, t1, x0, x1) -> np.ndarray:
-    """Certified boxes ``(r, 4)`` of curve pieces, grown to hold their chords' ends."""
-    box = c.box(t0, t1)
-    box[:, 0] = np.minimum(box[:, 0], np.minimum(x0[:, 0], x1[:, 0]))
-    box[:, 1] = np.maximum(box[:, 1], np.maximum(x0[:, 0], x1[:, 0]))
-    box[:, 2] = np.minimum(box[:, 2], np.minimum(x0[:, 1], x1[:, 1]))
-    box[:, 3] = np.maximum(box[:, 3], np.maximum(x0[:, 1], x1[:, 1]))
-    return box
+def _piece_deltas(c: NurbsCurve, t0: np.ndarray, t1: np.ndarray, x0: np.ndarray,
+                  x1: np.ndarray) -> np.ndarray:
+    """How far curve pieces ``[t0, t1]`` may be from the segments ``x0 -> x1``.
+
+    ``delta`` is the largest distance of a control point of the piece's
+    rational Bezier net from the segment, plus the net's rounding, plus how
+    far the net's ends are from ``x0`` and ``x1``. The piece lies in the
+    convex hull of its net, so within ``delta`` of the segment; and as the
+    piece runs from (near) ``x0`` to (near) ``x1`` every point of the segment
+    is within ``delta`` of the piece. So for any point ``s``:
+    ``|dist(s, piece) - dist(s, segment)| <= delta``, and the closed path
+    (piece, then the segment back) lies in the convex set of points within
+    ``delta`` of the segment. ``delta`` shrinks like the piece's length
+    squared.
+    """
+    k, net = c.bezier(t0, t1)
+    if len(k) != len(t0):                  # a piece across a span break: by spans
+        lo = np.full(len(t0), 0.0)
+        Qs = net[..., :-1] / net[..., -1:]
+        d = _seg_distance(Qs, x0[k], x1[k]).max(axis=1)
+        np.maximum.at(lo, k, d + _ROUND_REL * (np.abs(Qs).max(axis=(1, 2)) + 1e-300)
+                      * c.degree)
+        return lo
+    Q = net[..., :-1] / net[..., -1:]                           # (r, p+1, 2)
+    slack = _ROUND_REL * (np.abs(Q).max(axis=(1, 2)) + 1e-300) * c.degree
+    ends = np.maximum(np.hypot(*(Q[:, 0] - x0).T), np.hypot(*(Q[:, -1] - x1).T))
+    return _seg_distance(Q, x0, x1).max(axis=1) + slack + ends
+
+
+def _seg_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points ``x`` ``(r, j, 2)`` from the segments ``a -> b`` ``(r, 2)``."""
+    d = b - a
+    dd = np.maximum(np.sum(d * d, axis=1), 1e-300)
+    r = x - a[:, None, :]
+    u = np.clip(np.sum(r * d[:, None, :], axis=2) / dd[:, None], 0.0, 1.0)
+    e = r - u[..., None] * d[:, None, :]
+    return np.hypot(e[..., 0], e[..., 1])
 
 
 def _curve_start(c: NurbsCurve, a: np.ndarray, b: np.ndarray, m: int
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The curve's spans as pieces: ``t`` ``(s+1,)`` and vertices ``x`` ``(s+1, 2)``
-    (the loop's vertices at the two ends), each span cut in ``m``."""
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The curve's spans, each cut in ``m``, as parameters ``t`` ``(s+1,)`` and
+    vertices ``x`` ``(s+1, 2)`` (the loop's vertices at the two ends)."""
     brk = c.basis.breaks
-    t = np.concatenate([brk[:-1, None] + (brk[1:] - brk[:-1])[:, None]
-                        * (np.arange(m) / m)[None, :]]).reshape(-1)
-    t = np.append(t, brk[-1])
+    t = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None] * (np.arange(m) / m)[None, :])
+    t = np.append(t.reshape(-1), brk[-1])
     x = c.points(t)
     x[0], x[-1] = a, b
-    return t, x, brk
+    return t, x
+
+
+def _shared(t0: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Rows of ``arrays`` for the distinct pieces (keyed by ``t0``: the pieces of
+    one level are disjoint) and the map back to every (point, piece) row."""
+    _, first, inv = np.unique(t0, return_index=True, return_inverse=True)
+    return inv.reshape(-1), [x[first] for x in arrays]
 
 
 def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
@@ -991,21 +1026,22 @@ def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
     """Winding of (curve ``a -> b``) minus (chord ``a -> b``) about points ``p``,
     and which points are within the curve's band.
 
-    The closed path (curve piece, chord back) lies in the piece's box, so a
-    point outside it gets 0; a point inside has the piece halved: (piece -
-    chord) = (left half - its chord) + (right half - its chord) + the
-    triangle of the three chord ends, whose crossing count is exact. A point
-    stays only as long as it is within ``tol`` of a piece's box; it is on
-    the curve (band) once that box is at most ``tol / 2`` wide, which is
-    within ``2.2 tol`` of the curve, and every point within ``tol`` of it
-    gets there.
+    With ``ds`` the distance of a point from a piece's chord and ``delta``
+    the piece's :func:`_piece_deltas`: ``ds > delta + tol`` puts the point
+    off the band and outside the closed path (piece, chord back), which then
+    adds 0; ``ds <= delta + tol`` with ``delta <= tol / 4`` puts it on the
+    band (its distance to the curve is at most ``1.5 tol``; every point
+    within ``tol`` of the curve gets there). Otherwise the piece is halved:
+    (piece - chord) = (left half - its chord) + (right half - its chord) +
+    the triangle of the three chord ends, whose crossing count is exact
+    (:func:`_seg_cross`), level by level over all (point, piece) pairs.
     """
     n = len(p)
     w = np.zeros(n, dtype=np.int64)
     near = np.zeros(n, dtype=bool)
     if n == 0:
         return w, near
-    t, x, _ = _curve_start(c, a, b, 1)
+    t, x = _curve_start(c, a, b, 1)
     px, py = p[:, 0:1], p[:, 1:2]
     # the polyline through the span ends, minus the chord
     w += _seg_cross(px, py, x[:-1, 0][None], x[:-1, 1][None],
@@ -1018,28 +1054,22 @@ def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
     for level in range(_MAX_LEVELS + 1):
         if not len(pid):
             break
-        # one box per distinct piece (many points share a piece)
-        key = np.stack([t0, t1], axis=1)
-        uniq, inv = np.unique(key, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        first = np.zeros(len(uniq), dtype=np.int64)
-        first[inv] = np.arange(len(inv))
-        box = _piece_boxes(c, uniq[:, 0], uniq[:, 1], x0[first], x1[first])[inv]
+        inv, (u0, u1, y0, y1) = _shared(t0, t0, t1, x0, x1)
+        delta = _piece_deltas(c, u0, u1, y0, y1)[inv]
         q = p[pid]
-        keep = ((q[:, 0] >= box[:, 0] - tol) & (q[:, 0] <= box[:, 1] + tol)
-                & (q[:, 1] >= box[:, 2] - tol) & (q[:, 1] <= box[:, 3] + tol))
-        small = np.maximum(box[:, 1] - box[:, 0], box[:, 3] - box[:, 2]) <= 0.5 * tol
+        ds = _seg_distance(q[:, None, :], x0, x1)[:, 0]
+        keep = ds <= delta + tol
+        thin = delta <= 0.25 * tol
         if level == _MAX_LEVELS:
-            small[:] = True
-        on = keep & small
-        near[pid[on]] = True
-        go = keep & ~small
+            thin[:] = True
+        near[pid[keep & thin]] = True
+        go = keep & ~thin
         pid, t0, t1, x0, x1, q = pid[go], t0[go], t1[go], x0[go], x1[go], q[go]
         if not len(pid):
             break
         tm = 0.5 * (t0 + t1)
-        ut, ui = np.unique(tm, return_inverse=True)
-        xm = c.points(ut)[ui.reshape(-1)]
+        ui, (um,) = _shared(t0, tm)
+        xm = c.points(um)[ui]
         tri = (_seg_cross(q[:, 0], q[:, 1], x0[:, 0], x0[:, 1], xm[:, 0], xm[:, 1])
                + _seg_cross(q[:, 0], q[:, 1], xm[:, 0], xm[:, 1], x1[:, 0], x1[:, 1])
                - _seg_cross(q[:, 0], q[:, 1], x0[:, 0], x0[:, 1], x1[:, 0], x1[:, 1]))
@@ -1050,71 +1080,40 @@ def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
     return w, near
 
 
-def _piece_bounds(c: NurbsCurve, t0: np.ndarray, t1: np.ndarray, q: np.ndarray
-                  ) -> np.ndarray:
-    """Lower bounds of the distance from ``q`` ``(r, 2)`` to curve pieces ``[t0, t1]``.
-
-    The piece lies in the convex hull of its rational Bezier net, which lies
-    within ``delta`` (the largest distance of a control point from the chord
-    of the net's two ends, plus rounding) of that chord; so ``dist(q, chord)
-    - delta`` bounds it from below. ``delta`` shrinks like the piece length
-    squared (unlike a box's width), so few pieces stay near the nearest point.
-    """
-    k, net = c.bezier(t0, t1)
-    if len(k) != len(t0):                     # a piece across a span break
-        lo = np.zeros(len(t0))
-        box = c.box(t0, t1)
-        gx = np.maximum(np.maximum(box[:, 0] - q[:, 0], q[:, 0] - box[:, 1]), 0.0)
-        gy = np.maximum(np.maximum(box[:, 2] - q[:, 1], q[:, 1] - box[:, 3]), 0.0)
-        lo[:] = np.hypot(gx, gy)
-        return lo
-    Q = net[..., :-1] / net[..., -1:]                           # (r, p+1, 2)
-    slack = _ROUND_REL * (np.abs(Q).max(axis=(1, 2)) + 1e-300) * c.degree
-    A, B = Q[:, 0], Q[:, -1]
-    d = B - A
-    dd = np.maximum(np.sum(d * d, axis=1), 1e-300)
-
-    def seg_dist(x: np.ndarray) -> np.ndarray:             # x (r, j, 2) to segments A B
-        r = x - A[:, None, :]
-        u = np.clip(np.sum(r * d[:, None, :], axis=2) / dd[:, None], 0.0, 1.0)
-        e = r - u[..., None] * d[:, None, :]
-        return np.hypot(e[..., 0], e[..., 1])
-
-    delta = seg_dist(Q).max(axis=1) + slack
-    return np.maximum(seg_dist(q[:, None, :])[:, 0] - delta, 0.0)
-
-
 def _curve_distance(p: np.ndarray, c: NurbsCurve, tol: float) -> np.ndarray:
     """Distance from points ``p`` to the curve, within ``tol`` above the truth.
 
     Branch and bound: the upper bound ``U`` is the distance to the nearest
-    evaluated curve point, the lower bound of a piece is
-    :func:`_piece_bounds`; a piece is dropped once its bound is ``>= U -
-    tol``, so the returned ``U`` is at most ``tol`` above the exact distance.
+    evaluated curve point, the lower bound of a piece ``dist(s, chord) -
+    delta`` (:func:`_piece_deltas`); a piece is dropped once that is ``>= U
+    - tol``, so the returned ``U`` is at most ``tol`` above the exact distance.
     """
     n = len(p)
-    brk = c.basis.breaks
-    m = 4
-    t = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None] * (np.arange(m) / m)[None, :])
-    t = np.append(t.reshape(-1), brk[-1])
-    x = c.points(t)
+    t, _ = _curve_start(c, p[0] if n else np.zeros(2), p[0] if n else np.zeros(2), 4)
+    x = c.points(t)              # curve points (the ends may differ from the vertices)
     U = np.sqrt(((p[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
     k = len(t) - 1
     pid = np.repeat(np.arange(n), k)
     t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
+    x0, x1 = np.tile(x[:-1], (n, 1)), np.tile(x[1:], (n, 1))
     for _ in range(_MAX_LEVELS):
         if not len(pid):
             break
         q = p[pid]
-        go = _piece_bounds(c, t0, t1, q) < U[pid] - tol
-        pid, t0, t1, q = pid[go], t0[go], t1[go], q[go]
+        inv, (u0, u1, y0, y1) = _shared(t0, t0, t1, x0, x1)
+        delta = _piece_deltas(c, u0, u1, y0, y1)[inv]
+        lb = _seg_distance(q[:, None, :], x0, x1)[:, 0] - delta
+        go = lb < U[pid] - tol
+        pid, t0, t1, x0, x1, q = pid[go], t0[go], t1[go], x0[go], x1[go], q[go]
         if not len(pid):
             break
         tm = 0.5 * (t0 + t1)
-        xm = c.points(tm)
+        ui, (um,) = _shared(t0, tm)
+        xm = c.points(um)[ui]
         np.minimum.at(U, pid, np.hypot(*(q - xm).T))
         pid = np.concatenate([pid, pid])
         t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+        x0, x1 = np.concatenate([x0, xm]), np.concatenate([xm, x1])
     return U
 
 

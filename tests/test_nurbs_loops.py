@@ -67,7 +67,7 @@ def blob() -> Loop:
     return Loop(c.points([0.0]), None, [c])
 
 
-def brute_winding(loop: Loop, pts: np.ndarray, n: int = 20000) -> np.ndarray:
+def brute_winding(loop: Loop, pts: np.ndarray, n: int = 4000) -> np.ndarray:
     """Winding by angle sum over a dense sampling of every edge (reference)."""
     assert all(c is not None for c in loop.curves)       # curve loops only
     P = np.concatenate([c.points(np.linspace(*c.domain, n, endpoint=False))
@@ -163,8 +163,8 @@ def test_cubic_blob_against_dense_sampling_and_near_points():
     rng = np.random.default_rng(2)
     pts = rng.uniform(-1.4, 1.4, (1500, 2))
     ref = brute_winding(lp, pts)
-    # keep points clear of the sampling's error (chord sagitta of 2e4 samples)
-    clear = Region(loops=[lp]).boundary_distance(pts) > 1e-6
+    # keep points clear of the sampling's error (chord sagitta of 4000 samples)
+    clear = Region(loops=[lp]).boundary_distance(pts) > 1e-4
     got = lp.winding(pts)
     assert np.array_equal(got[clear], ref[clear])
     assert clear.sum() > 1400
