@@ -6,14 +6,17 @@ the detector needs those curves exactly.
 
 :class:`BoundaryCurve` is one boundary piece of an entity in its own (u, v)
 plane, parametrized by ``τ ∈ [0, 1]``: a straight loop edge, a circular-arc
-loop edge (exact, from its bulge — never a polygon) or a side of the range
-rectangle. :func:`boundary_curves` lists them for an entity and
-:func:`boundary_table` gives them as one :class:`~entities.edges.Edges` for
-the batched planar kernels (:mod:`detector.planar`). A loop edge's arc
-geometry is the loop's own (:meth:`entities.Loop.edge_arrays`, computed once
-per loop); arcs are evaluated without cancellation
-(:func:`entities.edges.arc_point`), so points lie on their circle to about
-1e-15 of the radius and the ends are the loop's vertices exactly.
+loop edge (exact, from its bulge — never a polygon), a NURBS curve edge
+(exact: the loop's :class:`~entities.nurbs.NurbsCurve` over its domain, with
+its certified piece boxes) or a side of the range rectangle.
+:func:`boundary_curves` lists them for an entity and :func:`boundary_table`
+gives them as one :class:`~entities.edges.Edges` for the batched planar
+kernels (:mod:`detector.planar`; NURBS edges are flagged chords there, and
+those kernels decline). A loop edge's arc geometry is the loop's own
+(:meth:`entities.Loop.edge_arrays`, computed once per loop); arcs are
+evaluated without cancellation (:func:`entities.edges.arc_point`), so points
+lie on their circle to about 1e-15 of the radius and the ends are the loop's
+vertices exactly.
 """
 
 from __future__ import annotations
@@ -22,12 +25,16 @@ import weakref
 
 import numpy as np
 
-from cadlink.entities import TOL, Edges, Entity
+from cadlink.entities import TOL, Edges, Entity, NurbsCurve
 from cadlink.entities.edges import arc_point, norm_sweep, perp
+from cadlink.entities.regions import mapped_curve
 
 from .planar import line_crossings
 
 __all__ = ["BoundaryCurve", "boundary_curves", "boundary_table"]
+
+#: Relative rounding of a re-expressed Bezier net (as in entities.nurbs).
+_ROUND = 64.0 * np.finfo(float).eps
 
 
 class BoundaryCurve:
@@ -43,9 +50,11 @@ class BoundaryCurve:
     origin : str
         ``"loop"`` (a loop edge) or ``"range"`` (a side of the range rect).
 
+    Build a NURBS curve edge with :meth:`of_nurbs`.
+
     Attributes
     ----------
-    kind : {"line", "arc"}
+    kind : {"line", "arc", "nurbs"}
     theta : float
         Signed sweep of an arc (counter-clockwise > 0); 0 for lines.
     w : (2,) ndarray
@@ -55,11 +64,14 @@ class BoundaryCurve:
     radius : float
         Arc radius (0 for lines).
     edges : Edges
-        The curve as a one-edge :class:`~entities.edges.Edges`.
+        The curve as a one-edge :class:`~entities.edges.Edges` (for a NURBS
+        curve its chord, flagged by ``Edges.curve``: the planar kernels decline).
+    nurbs : NurbsCurve or None
+        The curve of a ``"nurbs"`` edge, ``τ`` mapped linearly onto its domain.
     """
 
     __slots__ = ("_ext_tau", "_ext_val", "a", "b", "bulge", "center", "edges", "kind",
-                 "origin", "radius", "theta", "w")
+                 "nurbs", "origin", "radius", "theta", "w")
 
     def __init__(self, a, b, bulge: float = 0.0, origin: str = "loop"):
         bulge = float(bulge)
@@ -74,8 +86,17 @@ class BoundaryCurve:
         curve._set(edges.take([i]), origin)
         return curve
 
-    def _set(self, edges: Edges, origin: str) -> None:
+    @classmethod
+    def of_nurbs(cls, nurbs: NurbsCurve, a, b, origin: str = "loop") -> BoundaryCurve:
+        """A NURBS curve edge from vertex ``a`` to vertex ``b`` (the curve's ends
+        to within the loop's tolerance; ``uv(0)``, ``uv(1)`` are the vertices)."""
+        curve = cls.__new__(cls)
+        curve._set(Edges.from_bulges(a, b, [0.0], [True]), origin, nurbs)
+        return curve
+
+    def _set(self, edges: Edges, origin: str, nurbs: NurbsCurve | None = None) -> None:
         self.edges = edges
+        self.nurbs = nurbs
         self.a, self.b = edges.a[0], edges.b[0]
         self.bulge = float(edges.bulge[0])
         self.theta = float(edges.theta[0])
@@ -84,6 +105,9 @@ class BoundaryCurve:
         self.origin = origin
         self._ext_tau = np.full(4, np.nan)
         self._ext_val = np.zeros(4)
+        if nurbs is not None:
+            self.kind = "nurbs"
+            return
         if self.bulge == 0.0:
             self.kind = "line"
             return
@@ -100,6 +124,8 @@ class BoundaryCurve:
 
     def __repr__(self) -> str:
         extra = f", bulge={self.bulge:.6g}" if self.kind == "arc" else ""
+        if self.kind == "nurbs":
+            extra = f", {self.nurbs!r}"
         return (f"BoundaryCurve({self.kind}, {self.a.tolist()} -> {self.b.tolist()}{extra}, "
                 f"{self.origin})")
 
@@ -114,15 +140,27 @@ class BoundaryCurve:
         t = np.atleast_1d(np.asarray(tau, dtype=float))
         if self.kind == "line":
             return (1.0 - t)[:, None] * self.a + t[:, None] * self.b
-        p = arc_point(self.a, self.w, self.center, self.theta * t)
+        if self.kind == "nurbs":
+            p = self.nurbs.points(self._t(t))
+            p[t == 0.0] = self.a
+        else:
+            p = arc_point(self.a, self.w, self.center, self.theta * t)
         p[t == 1.0] = self.b
         return p
+
+    def _t(self, tau: np.ndarray) -> np.ndarray:
+        """The NURBS curve's parameter at ``τ``."""
+        lo, hi = self.nurbs.domain
+        return np.where(tau >= 1.0, hi, lo + tau * (hi - lo))
 
     def duv(self, tau) -> np.ndarray:
         """Derivatives ``d(u, v)/dτ`` ``(n, 2)``."""
         t = np.atleast_1d(np.asarray(tau, dtype=float))
         if self.kind == "line":
             return np.broadcast_to(self.b - self.a, (len(t), 2)).copy()
+        if self.kind == "nurbs":
+            lo, hi = self.nurbs.domain
+            return self.nurbs.derivatives(self._t(t), 1)[1] * (hi - lo)
         phi = self.theta * t
         jw = perp(self.w)
         return self.theta * (np.cos(phi)[:, None] * jw - np.sin(phi)[:, None] * self.w)
@@ -130,12 +168,19 @@ class BoundaryCurve:
     def param_box(self, t0, t1) -> np.ndarray:
         """Exact (u, v) rectangles ``(n, 4)`` ``[u0, u1, v0, v1]`` of the pieces
         ``[t0, t1]`` (arrays ``(n,)``): the piece's ends and, for arcs, the
-        circle's axis-extreme points inside the piece."""
+        circle's axis-extreme points inside the piece; for NURBS curves the
+        certified boxes of the pieces' Bezier nets (never smaller than the
+        piece), grown to hold the ends."""
         t0 = np.atleast_1d(np.asarray(t0, dtype=float))
         t1 = np.atleast_1d(np.asarray(t1, dtype=float))
         p0, p1 = self.uv(t0), self.uv(t1)
         lo, hi = np.minimum(p0, p1), np.maximum(p0, p1)
         out = np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]], axis=1)
+        if self.kind == "nurbs":
+            box = self.nurbs.box(self._t(t0), self._t(t1))
+            out[:, 0::2] = np.minimum(out[:, 0::2], box[:, 0::2])
+            out[:, 1::2] = np.maximum(out[:, 1::2], box[:, 1::2])
+            return out
         if self.kind == "arc":
             for j in range(4):
                 te = self._ext_tau[j]
@@ -178,6 +223,16 @@ class BoundaryCurve:
         lo, hi = np.minimum(f0, f1), np.maximum(f0, f1)
         if self.kind == "line":
             return lo, hi
+        if self.kind == "nurbs":
+            # the convex hull of the pieces' rational Bezier nets (weights > 0)
+            k, net = self.nurbs.bezier(self._t(t0), self._t(t1))
+            Q = net[..., :-1] / net[..., -1:]
+            f = np.einsum("rj,rij->ri", e[k], Q)
+            slack = _ROUND * (np.abs(Q).max(axis=(1, 2)) + 1e-300) * self.nurbs.degree \
+                * np.abs(e[k]).sum(axis=1)
+            np.minimum.at(lo, k, f.min(axis=1) - slack)
+            np.maximum.at(hi, k, f.max(axis=1) + slack)
+            return lo, hi
         dphi = np.abs(self.theta) * (t1 - t0)
         chord = p1 - p0
         clen = np.hypot(chord[:, 0], chord[:, 1])
@@ -204,7 +259,11 @@ class BoundaryCurve:
         """Exact intersections with the 2D line ``q + λ d`` (``d`` unit).
 
         Returns ``tau (k,)`` and ``lam (k,)``; see :func:`line_crossings`.
+        Lines and arcs only: a NURBS edge raises (its chord is not the curve).
         """
+        if self.kind == "nurbs":
+            raise NotImplementedError("line_intersections of a nurbs boundary curve: use "
+                                      "detector.curve_surface (the exact subdivision search)")
         _, tau, lam = line_crossings(self.edges, q, d, tol)
         return tau, lam
 
@@ -216,6 +275,9 @@ class BoundaryCurve:
         """
         M = np.asarray(rotation, dtype=float)
         t = np.asarray(translation, dtype=float)
+        if self.kind == "nurbs":
+            return BoundaryCurve.of_nurbs(mapped_curve(self.nurbs, M, t), M @ self.a + t,
+                                          M @ self.b + t, self.origin)
         sgn = 1.0 if np.linalg.det(M) > 0 else -1.0
         return BoundaryCurve(M @ self.a + t, M @ self.b + t, sgn * self.bulge, self.origin)
 
@@ -251,7 +313,9 @@ def boundary_curves(entity: Entity) -> list[BoundaryCurve]:
     reg = entity.effective_region
     out: list[BoundaryCurve] = []
     ed = reg.edges
-    out += [BoundaryCurve.of_edge(ed, i) for i in range(len(ed))]
+    nurbs = reg.curves
+    out += [BoundaryCurve.of_edge(ed, i) if nurbs[i] is None
+            else BoundaryCurve.of_nurbs(nurbs[i], ed.a[i], ed.b[i]) for i in range(len(ed))]
     u0, u1, v0, v1 = (float(x) for x in entity.rect)
     sides = []
     if reg.u_range is not None:
@@ -275,7 +339,10 @@ def boundary_curves(entity: Entity) -> list[BoundaryCurve]:
 
 def boundary_table(entity: Entity) -> Edges:
     """:func:`boundary_curves` of ``entity`` as one :class:`~entities.edges.Edges`
-    (cached), for the batched planar kernels of :mod:`detector.planar`."""
+    (cached), for the batched planar kernels of :mod:`detector.planar`.
+
+    NURBS curve edges are there as flagged chords (``Edges.curve``): a kernel
+    must decline when ``table.has_curves``."""
     table = _TABLE_CACHE.get(entity)
     if table is None:
         table = Edges.concat(c.edges for c in boundary_curves(entity))

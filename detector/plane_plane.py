@@ -84,9 +84,13 @@ def plane_plane(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResul
         midpoints of the interfering pieces of the common line (the point
         itself for an isolated contact), ``polylines`` the pieces as
         ``(2, 3)`` segments. Coplanar contact: ``touching=True`` and probe
-        points inside both materials. None when a surface is not a plane.
+        points inside both materials. None when a surface is not a plane, or
+        when a boundary is a NURBS curve edge (the planar kernels know lines and
+        arcs only: the general algorithm decides).
     """
     if not (isinstance(a.entity.surface, Plane) and isinstance(b.entity.surface, Plane)):
+        return None
+    if _curves(a).has_curves or _curves(b).has_curves:
         return None
     tol = float(ctx.tol.geometric)
     Wa, Wb = a.world, b.world

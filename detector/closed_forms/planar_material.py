@@ -28,6 +28,7 @@ __all__ = [
     "Pieces",
     "PlaneFrame",
     "circle_curve",
+    "has_curve_edges",
     "pieces_meet_annulus",
     "pieces_meet_strip",
     "planar_verdict",
@@ -73,12 +74,22 @@ class Pieces:
         return np.concatenate([self.sa, self.sb, self.ca, self.cb])
 
 
+def has_curve_edges(pe: PosedEntity) -> bool:
+    """True when the entity or one of its holes has a NURBS curve edge (the
+    pieces here are lines and arcs only: such an entity is declined)."""
+    return any(ent.effective_region.has_curves for ent in (pe.entity, *pe.holes))
+
+
 def plane_pieces(pe: PosedEntity) -> Pieces:
-    """The boundary pieces of a plane entity and of its holes."""
+    """The boundary pieces of a plane entity and of its holes (lines and arcs;
+    NURBS curve edges raise: :func:`plane_ok` declines those entities)."""
     sa, sb, ca, cb, cc, cr, cn = [], [], [], [], [], [], []
     for ent in (pe.entity, *pe.holes):
         reg = ent.effective_region
         e = reg.edges
+        if e.has_curves:
+            raise ValueError(f"{ent.name}: plane pieces of a NURBS curve edge (plane_ok "
+                             "declines such entities)")
         arc = e.is_arc
         sa.append(e.a[~arc])
         sb.append(e.b[~arc])
@@ -409,7 +420,8 @@ class PlaneFrame:
 
 
 def plane_ok(pe: PosedEntity) -> bool:
-    return pe.entity.surface.kind == "plane" and positive(pe)
+    """A positive plane entity whose boundaries are lines and arcs."""
+    return pe.entity.surface.kind == "plane" and positive(pe) and not has_curve_edges(pe)
 
 
 def planar_verdict(method: str, pe: PosedEntity, P: Pieces, frame: PlaneFrame, band: float,
