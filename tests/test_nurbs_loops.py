@@ -286,3 +286,65 @@ def test_usd_round_trip_and_cli_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert status == 2 and "Traceback" not in err
     assert "loops:curveKnots" in err and str(prim.GetPath()) in err
+
+
+# ------------------------------------------------------------------- detector
+def _verdicts(pairs, poses):
+    from cadlink.detector import check_solids
+
+    return [[check_solids(a, o, pose_b=p).colliding for a in pairs] for o, p in poses]
+
+
+def test_planar_face_with_a_nurbs_outline_gives_the_arc_loops_verdicts():
+    from cadlink.entities import Transform, box_solid, cylinder_solid, sphere_solid
+
+    disks = [_disk_solid(circle_loop(1.0), "Arc"),
+             _disk_solid(circle_curve_loop(0.0, 0.0, 1.0), "Two"),
+             _disk_solid(Loop([[1.0, 0.0]], None, [nurbs_circle()]), "One")]
+    ball, block, post = sphere_solid("S", 0.4), box_solid("B", (0.5, 0.6, 0.7)), \
+        cylinder_solid("C", 0.3, 1.0)
+    rng = np.random.default_rng(7)
+    poses, truth = [], []
+    for i in range(3):                                   # random poses near the rim
+        ang, rad, z = rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.5), rng.uniform(-.3, .3)
+        poses.append(((ball, block, post)[i % 3], Transform.from_rotvec(
+            rng.normal(size=3), [rad * np.cos(ang), rad * np.sin(ang), z])))
+        truth.append(None)
+    for eps in (1e-6, -1e-6):                            # grazing: apart / overlapping
+        a = rng.uniform(0, 2 * np.pi)
+        e = np.array([np.cos(a), np.sin(a), 0.0])
+        rz = Transform.from_rotvec([0.0, 0.0, a], (1.4 + eps) * e)
+        poses += [(ball, rz),                            # the ball against the rim
+                  (post, Transform.from_rotvec([0.0, 0.0, a], (1.3 + eps) * e)),
+                  (block, Transform.from_rotvec([0.0, 0.0, a], (1.25 + eps) * e)),
+                  (ball, Transform.from_rotvec([0.0, 0.0, 0.0], [0.2, -0.3, 0.4 + eps]))]
+        truth += [eps < 0] * 4
+    got = _verdicts(disks, poses)
+    for (o, _), row, want in zip(poses, got, truth, strict=True):
+        assert row[1] == row[0] and row[2] == row[0], (o.name, row)
+        if want is not None:
+            assert row[0] == want, (o.name, row)
+
+
+def test_cylinder_window_trimmed_by_a_nurbs_loop():
+    from cadlink.entities import Cylinder, Transform, sphere_solid
+
+    def window(loop: Loop, name: str) -> Solid:
+        return Solid(name, [Entity(Cylinder(1.0), Region(loops=[loop]), name="side")],
+                     closed=False)
+
+    arc = window(circle_loop(0.5, (np.pi, 0.0)), "Arc")
+    nur = window(circle_curve_loop(np.pi, 0.0, 0.5), "Nurbs")
+    ball = sphere_solid("S", 0.2)
+    rng = np.random.default_rng(8)
+    poses = []
+    for _ in range(5):
+        # a ball poking 0.05 through the side, its footprint near the window's rim
+        phi = rng.uniform(0, 2 * np.pi)
+        rho = 0.5 + rng.uniform(-0.25, 0.25)
+        u, v = np.pi + rho * np.cos(phi), rho * np.sin(phi)
+        r = 1.0 + 0.2 - 0.05
+        poses.append((ball, Transform(None, [r * np.cos(u), r * np.sin(u), v])))
+    got = _verdicts([arc, nur], poses)
+    assert all(row[0] == row[1] for row in got), got
+    assert any(row[0] for row in got) and not all(row[0] for row in got)
