@@ -24,6 +24,7 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from .entity import Entity
 from .errors import GeometryError
+from .nurbs import NurbsCurve
 from .transform import Transform
 
 __all__ = ["EntityMesh", "constrained_delaunay", "tessellate_entity", "tessellate_solid"]
@@ -121,7 +122,15 @@ def _boundary_pslg(entity: Entity, holes, scale, jac, tolerance):
                 max_angle = 2.0 * np.arccos(np.clip(c, -1.0, 1.0)) if c > -1 else np.pi / 2
             else:
                 max_angle = np.pi / 2
-            yield loop.polyline(min(max_angle, np.pi / 8))
+            max_length = None
+            if loop.has_curves:
+                # curve edges: pieces short enough that their sagitta
+                # L^2 kappa / 8 (kappa the largest sampled curvature) stays
+                # below tolerance / 2 in 3D
+                kappa = max(_max_curvature(c) for c in loop.curves if c is not None)
+                if kappa > 0:
+                    max_length = float(np.sqrt(4.0 * tolerance / (j * kappa)))
+            yield loop.polyline(min(max_angle, np.pi / 8), max_length)
 
     for poly in loop_polylines(entity):
         add_polyline(poly, True)
@@ -171,6 +180,19 @@ def _deviation(entity: Entity, uv: np.ndarray, xyz: np.ndarray, faces: np.ndarra
     flat = np.einsum("bk,fkd->fbd", bary, txyz)
     exact = entity.surface.points(puv[..., 0], puv[..., 1])
     return np.linalg.norm(exact - flat, axis=-1).max(axis=1)
+
+
+def _max_curvature(curve: NurbsCurve, per_span: int = 32) -> float:
+    """The largest curvature of a planar NURBS curve at ``per_span`` samples a span."""
+    brk = curve.basis.breaks
+    g = np.arange(per_span + 1) / per_span
+    t = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None] * g[None, :]).reshape(-1)
+    _, d1, d2 = curve.derivatives(t, 2)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    cross = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(speed > 0, cross / speed**3, 0.0)
+    return float(np.max(k, initial=0.0))
 
 
 def tessellate_entity(entity: Entity, tolerance: float, holes=(),

@@ -15,6 +15,7 @@ from cadlink.entities import (
     NurbsCurve,
     Plane,
     Region,
+    SceneError,
     Solid,
     circle_loop,
     make_entity,
@@ -276,16 +277,30 @@ def test_usd_round_trip_and_cli_exit_2(tmp_path, capsys):
     assert disk.entities[0].region.loops[0] == lp
     assert main(["check", str(path), "--no-progress"]) in (0, 1)
     capsys.readouterr()
-    # a malformed array: exit 2 naming file, prim and attribute
-    stage = Usd.Stage.Open(str(path))
-    prim = next(p for p in stage.Traverse() if p.HasAttribute("cadlink:loops:curveKnots"))
-    attr = prim.GetAttribute("cadlink:loops:curveKnots")
-    attr.Set(Vt.DoubleArray(list(attr.Get())[:-1]))
-    stage.GetRootLayer().Save()
-    status = main(["check", str(path), "--no-progress"])
-    err = capsys.readouterr().err
-    assert status == 2 and "Traceback" not in err
-    assert "loops:curveKnots" in err and str(prim.GetPath()) in err
+    good = path.read_text()
+    # each malformed array: exit 2 naming file, prim and attribute
+    for i, (name, edit) in enumerate((
+                       ("loops:curveKnots", lambda v: Vt.DoubleArray(list(v)[:-1])),
+                       ("loops:curveWeights", lambda v: Vt.DoubleArray([0.0, *list(v)[1:]])),
+                       ("loops:curveEdges", lambda v: Vt.IntArray([0, 5])),
+                       ("loops:curveCounts", lambda v: Vt.IntArray([5, 6])))):
+        path = tmp_path / f"bad{i}.usda"          # a new layer (USD caches opened ones)
+        path.write_text(good)
+        stage = Usd.Stage.Open(str(path))
+        prim = next(p for p in stage.Traverse() if p.HasAttribute(f"cadlink:{name}"))
+        attr = prim.GetAttribute(f"cadlink:{name}")
+        attr.Set(edit(attr.Get()))
+        stage.GetRootLayer().Save()
+        status = main(["check", str(path), "--no-progress"])
+        err = capsys.readouterr().err
+        assert status == 2 and "Traceback" not in err, (name, err)
+        assert name in err and str(prim.GetPath()) in err and str(path) in err, (name, err)
+    # a curve array of the wrong USD type is named with the type expected
+    path = tmp_path / "typed.usda"
+    path.write_text(good.replace("int[] cadlink:loops:curveDegrees", "double[] "
+                                 "cadlink:loops:curveDegrees"))
+    with pytest.raises(SceneError, match=r"must be of type int\[\]"):
+        load_scene(path)
 
 
 # ------------------------------------------------------------------- detector
@@ -348,3 +363,18 @@ def test_cylinder_window_trimmed_by_a_nurbs_loop():
     got = _verdicts([arc, nur], poses)
     assert all(row[0] == row[1] for row in got), got
     assert any(row[0] for row in got) and not all(row[0] for row in got)
+
+
+def test_tessellation_follows_curve_edges():
+    from cadlink.entities import tessellate_solid
+
+    for lp in (circle_curve_loop(0.0, 0.0, 1.0), blob()):
+        mesh = tessellate_solid(_disk_solid(lp), 1e-3)
+        reg = Region(loops=[lp])
+        # every mesh vertex is in the region, the boundary ones on the curves
+        # (to rounding), and the area is the loop's to the tolerance's band
+        uv = np.asarray(mesh.vertices)[:, :2]
+        assert reg.contains(uv, tol=1e-12).all()
+        perimeter = float(np.sum(np.hypot(*np.diff(lp.polyline(np.pi / 256), axis=0).T)))
+        assert abs(mesh.area - abs(lp.area)) <= perimeter * 1e-3
+        assert abs(mesh.area - abs(lp.area)) > 0             # a polygon, not the curve
