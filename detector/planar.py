@@ -23,10 +23,15 @@ __all__ = ["as_edges", "curve_crossings_2d", "line_crossings"]
 
 def as_edges(curves: Edges | Iterable) -> Edges:
     """``curves`` as one :class:`~entities.edges.Edges`: itself, or the
-    ``edges`` of each curve of a sequence (e.g. :class:`detector.boundary_curves.BoundaryCurve`)."""
-    if isinstance(curves, Edges):
-        return curves
-    return Edges.concat(c.edges for c in curves)
+    ``edges`` of each curve of a sequence (e.g. :class:`detector.boundary_curves.BoundaryCurve`).
+
+    Lines and arcs only: NURBS curve edges (``Edges.curve``) raise, as their
+    arrays hold only the chord — callers decline such regions first."""
+    out = curves if isinstance(curves, Edges) else Edges.concat(c.edges for c in curves)
+    if out.has_curves:
+        raise ValueError("the planar kernels take lines and arcs only (a NURBS curve edge's "
+                         "chord is not the curve): decline the region first")
+    return out
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -968,9 +968,9 @@ def _piece_deltas(c: NurbsCurve, t0: np.ndarray, t1: np.ndarray, x0: np.ndarray,
     """How far curve pieces ``[t0, t1]`` may be from the segments ``x0 -> x1``.
 
     ``delta`` is the largest distance of a control point of the piece's
-    rational Bezier net from the segment, plus the net's rounding, plus how
-    far the net's ends are from ``x0`` and ``x1``. The piece lies in the
-    convex hull of its net, so within ``delta`` of the segment; and as the
+    rational Bezier net from the segment, plus the net's rounding, plus
+    twice how far the net's ends are from ``x0`` and ``x1``. The piece lies in
+    the convex hull of its net, so within ``delta`` of the segment; and as the
     piece runs from (near) ``x0`` to (near) ``x1`` every point of the segment
     is within ``delta`` of the piece. So for any point ``s``:
     ``|dist(s, piece) - dist(s, segment)| <= delta``, and the closed path
@@ -989,7 +989,7 @@ def _piece_deltas(c: NurbsCurve, t0: np.ndarray, t1: np.ndarray, x0: np.ndarray,
     Q = net[..., :-1] / net[..., -1:]                           # (r, p+1, 2)
     slack = _ROUND_REL * (np.abs(Q).max(axis=(1, 2)) + 1e-300) * c.degree
     ends = np.maximum(np.hypot(*(Q[:, 0] - x0).T), np.hypot(*(Q[:, -1] - x1).T))
-    return _seg_distance(Q, x0, x1).max(axis=1) + slack + ends
+    return _seg_distance(Q, x0, x1).max(axis=1) + slack + 2.0 * ends
 
 
 def _seg_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
