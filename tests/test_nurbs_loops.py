@@ -378,3 +378,35 @@ def test_tessellation_follows_curve_edges():
         perimeter = float(np.sum(np.hypot(*np.diff(lp.polyline(np.pi / 256), axis=0).T)))
         assert abs(mesh.area - abs(lp.area)) <= perimeter * 1e-3
         assert abs(mesh.area - abs(lp.area)) > 0             # a polygon, not the curve
+
+
+def _polygon_winding(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    d = poly[None, :, :] - pts[:, None, :]
+    a, b = d, np.roll(d, -1, axis=1)
+    ang = np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], np.sum(a * b, axis=2))
+    return np.rint(ang.sum(axis=1) / (2 * np.pi)).astype(int)
+
+
+def test_periodic_and_mixed_loops_against_a_fine_polygon():
+    ang = np.linspace(0, 2 * np.pi, 8)[:-1]
+    rad = np.array([1.0, 0.5, 1.2, 0.7, 1.1, 0.45, 0.9])
+    ring = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+    P = np.vstack([ring, ring[:3]])                      # periodic cubic: wrap 3 points
+    per = NurbsCurve(3, np.arange(len(P) + 4, dtype=float), P, periodic=True)
+    periodic = Loop(per.points([per.domain[0]]), None, [per])
+    # a square whose bottom side is a rational cubic bump, right side an arc
+    bump = NurbsCurve(3, [0, 0, 0, 0, 1, 1, 1, 1], [[-1, -1], [-0.3, -2.0], [0.4, 0.2], [1, -1]],
+                      [1.0, 2.0, 0.5, 1.0])
+    mixed = Loop([[-1, -1], [1, -1], [1, 1], [-1, 1]], [0, 0.4, 0, 0], [bump, None, None, None])
+    rng = np.random.default_rng(9)
+    pts = rng.uniform(-1.6, 1.6, (700, 2))
+    for lp in (periodic, mixed):
+        poly = lp.polyline(np.pi / 720, 2e-3)
+        ref = _polygon_winding(poly, pts)
+        reg = Region(loops=[lp])
+        clear = reg.boundary_distance(pts) > 1e-4
+        assert clear.sum() > 650
+        assert np.array_equal(lp.winding(pts)[clear], ref[clear])
+        assert np.array_equal(reg.contains(pts)[clear], (ref != 0)[clear])
+        # the polyline's vertices lie on the loop's boundary
+        assert np.all(reg.boundary_distance(poly[::9]) <= TOL.param)
