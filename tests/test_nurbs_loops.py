@@ -410,3 +410,56 @@ def test_periodic_and_mixed_loops_against_a_fine_polygon():
         assert np.array_equal(reg.contains(pts)[clear], (ref != 0)[clear])
         # the polyline's vertices lie on the loop's boundary
         assert np.all(reg.boundary_distance(poly[::9]) <= TOL.param)
+
+
+def _occt_face(curve: NurbsCurve):
+    """An OCCT planar face bounded by one closed 2-D B-spline edge (its pcurve)."""
+    from OCP.BRepBuilderAPI import (
+        BRepBuilderAPI_MakeEdge,
+        BRepBuilderAPI_MakeFace,
+        BRepBuilderAPI_MakeWire,
+    )
+    from OCP.BRepLib import BRepLib
+    from OCP.collections import Array1_double, Array1_gp_Pnt2d, Array1_int
+    from OCP.Geom import Geom_Plane
+    from OCP.Geom2d import Geom2d_BSplineCurve
+    from OCP.gp import gp_Dir, gp_Pln, gp_Pnt, gp_Pnt2d
+
+    P, w = curve.control_points, curve.weights
+    knots, mult = np.unique(curve.knots, return_counts=True)
+    poles, W = Array1_gp_Pnt2d(1, len(P)), Array1_double(1, len(P))
+    for i, (p, x) in enumerate(zip(P, w, strict=True)):
+        poles.SetValue(i + 1, gp_Pnt2d(float(p[0]), float(p[1])))
+        W.SetValue(i + 1, float(x))
+    K, M = Array1_double(1, len(knots)), Array1_int(1, len(knots))
+    for i, (k, m) in enumerate(zip(knots, mult, strict=True)):
+        K.SetValue(i + 1, float(k))
+        M.SetValue(i + 1, int(m))
+    plane = Geom_Plane(gp_Pln(gp_Pnt(0, 0, 0), gp_Dir(0, 0, 1)))
+    edge = BRepBuilderAPI_MakeEdge(Geom2d_BSplineCurve(poles, W, K, M, curve.degree),
+                                   plane).Edge()
+    BRepLib.BuildCurves3d_s(edge)
+    return BRepBuilderAPI_MakeFace(plane, BRepBuilderAPI_MakeWire(edge).Wire(), True).Face()
+
+
+def test_indicator_agrees_with_occt_face_classifier():
+    pytest.importorskip("OCP")
+    from OCP.BRepClass import BRepClass_FaceClassifier
+    from OCP.gp import gp_Pnt2d
+    from OCP.TopAbs import TopAbs_IN, TopAbs_OUT
+
+    rng = np.random.default_rng(10)
+    for lp in (blob(), Loop([[0.7, 0.1]], None, [nurbs_circle(0.2, 0.1, 0.5)])):
+        c = lp.curves[0]
+        face = _occt_face(c)
+        t = rng.uniform(*c.domain, 300)
+        x, dx = c.derivatives(t, 1)
+        nrm = np.stack([dx[:, 1], -dx[:, 0]], 1) / np.hypot(*dx.T)[:, None]
+        near = x + rng.choice([-1e-6, 1e-6], 300)[:, None] * nrm
+        pts = np.vstack([rng.uniform(-1.4, 1.4, (400, 2)), near])
+        states = np.array([int(BRepClass_FaceClassifier(face, gp_Pnt2d(*map(float, p)),
+                                                        1e-9).State()) for p in pts])
+        inside, outside = states == int(TopAbs_IN), states == int(TopAbs_OUT)
+        assert inside.sum() > 100 and outside.sum() > 200
+        mine = Region(loops=[lp]).contains(pts)
+        assert mine[inside].all() and not mine[outside].any()
