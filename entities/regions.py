@@ -28,6 +28,25 @@ so a positive bulge bows the arc to the right of ``A -> B`` (e.g.
 through ``(0, 1)``). Bulges of magnitude ``<= TOL.zero`` are straight edges
 (their sagitta ``|b| c / 2`` is far below any boundary band).
 
+Curve edges (nurbs form)
+------------------------
+An edge may instead be a 2-D :class:`~entities.nurbs.NurbsCurve`
+(``Loop(points, bulges, curves)``, ``curves[i]`` the edge ``p_i -> p_{i+1}``,
+traversed over its whole domain; its ends must be those vertices to
+``CURVE_END_TOL`` of the loop's size and its bulge 0; one vertex with one
+closed curve edge is a loop). Such an edge is exact everywhere: its
+winding-number share is the share of its chord plus that of the closed path
+(curve, chord back), found by subdividing the curve level by level against
+its pieces' rational Bezier nets — a point farther from a piece's chord than
+the net's deviation ``delta`` is outside that closed path, and halving a
+piece adds the exact crossing count of one triangle — vectorized over all
+(point, piece) pairs; never a fixed polyline. The band (a point *on* the
+boundary) holds every point within ``tol`` of the curve and none farther
+than ``1.5 tol`` (near a vertex that its curve's end misses by ``g``,
+allowed up to ``CURVE_END_TOL`` of the size, none farther than about
+``tol + 4 g``); :func:`boundary_distance` is within ``TOL.param / 2``
+above the exact distance (branch and bound on the same bounds).
+
 Point-in-boundary indicator (paper Sec. 3.1.1)
 ----------------------------------------------
 :func:`winding_number` computes the winding number ζ of Eq. 9–10 exactly for
@@ -60,7 +79,10 @@ open region is the set of points inside every constraint by more than
 even-odd rule makes interior (two loops sharing an edge).
 
 Loop validation errors name the scene-contract parameters ``"loops:points"``,
-``"loops:counts"``, ``"loops:bulges"``, ``"uRange"`` and ``"vRange"``.
+``"loops:counts"``, ``"loops:bulges"``, ``"uRange"`` and ``"vRange"``, and for
+curve edges ``"loops:curveEdges"`` (the item count), ``"loops:curvePoints"``
+(not a 2-D curve, ends away from the vertices) and the other
+``loops:curve*`` arrays (:func:`curves_from_arrays`).
 """
 
 from __future__ import annotations
@@ -475,7 +497,7 @@ def curve_arrays(loops: Sequence[Loop]) -> dict[str, np.ndarray]:
 # Loop
 # ---------------------------------------------------------------------------
 class Loop:
-    """A closed loop of straight and circular-arc edges (bulge form).
+    """A closed loop of straight, circular-arc (bulge form) and NURBS curve edges.
 
     Parameters
     ----------
@@ -487,6 +509,10 @@ class Loop:
         ``theta`` its included angle, positive counter-clockwise; 0 (or
         omitted) is a straight edge. See the module docstring for the arc
         geometry.
+    curves : sequence of (NurbsCurve or None), optional
+        One item per vertex: a 2-D :class:`~entities.nurbs.NurbsCurve` for a
+        curve edge ``p_i -> p_{i+1}`` (its ends those vertices, its bulge 0),
+        None for a line or arc edge.
 
     Raises
     ------
