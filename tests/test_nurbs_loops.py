@@ -463,3 +463,38 @@ def test_indicator_agrees_with_occt_face_classifier():
         assert inside.sum() > 100 and outside.sum() > 200
         mine = Region(loops=[lp]).contains(pts)
         assert mine[inside].all() and not mine[outside].any()
+
+
+def test_boundary_curve_of_a_nurbs_edge():
+    from cadlink.detector.boundary_curves import boundary_curves
+
+    lp = blob()
+    ent = Entity(Plane(), Region(loops=[lp]), name="blob")
+    (bc,) = boundary_curves(ent)
+    c = lp.curves[0]
+    assert bc.kind == "nurbs" and bc.nurbs is c
+    assert np.array_equal(bc.uv([0.0, 1.0]), np.vstack([lp.points, lp.points]))
+    tau = np.linspace(0, 1, 2001)
+    uv = bc.uv(tau)
+    assert np.allclose(uv[1:-1], c.points(np.linspace(*c.domain, 2001))[1:-1], atol=1e-15)
+    h = 1e-6
+    fd = (bc.uv(tau[1:-1] + h) - bc.uv(tau[1:-1] - h)) / (2 * h)
+    assert np.allclose(bc.duv(tau[1:-1]), fd, atol=1e-6)
+    # boxes and supports of pieces hold every sample of the piece
+    rng = np.random.default_rng(11)
+    t0 = np.sort(rng.uniform(0, 1, (50, 2)), axis=1)
+    box = bc.param_box(t0[:, 0], t0[:, 1])
+    e = rng.normal(size=(50, 2))
+    lo, hi = bc.support2d(e, t0[:, 0], t0[:, 1])
+    for i in range(50):
+        s = bc.uv(np.linspace(t0[i, 0], t0[i, 1], 200))
+        assert np.all(s[:, 0] >= box[i, 0]) and np.all(s[:, 0] <= box[i, 1])
+        assert np.all(s[:, 1] >= box[i, 2]) and np.all(s[:, 1] <= box[i, 3])
+        f = s @ e[i]
+        assert f.min() >= lo[i] and f.max() <= hi[i]
+        assert hi[i] - lo[i] <= (f.max() - f.min()) * 1.5 + 1e-3   # and tight-ish
+    moved = bc.transformed(np.array([[0.0, -1.0], [1.0, 0.0]]), np.array([2.0, 0.0]))
+    assert np.allclose(moved.uv(tau[::50]), uv[::50] @ np.array([[0.0, 1.0], [-1.0, 0.0]])
+                       + [2.0, 0.0], atol=1e-14)
+    with pytest.raises(NotImplementedError):
+        bc.line_intersections(np.zeros(2), np.array([1.0, 0.0]))
