@@ -111,6 +111,7 @@ __all__ = [
     "reversed_curve",
     "sine_substitution",
     "to_sine",
+    "trimmed_curve",
     "winding_number",
 ]
 
@@ -296,6 +297,38 @@ def reversed_curve(c: NurbsCurve) -> NurbsCurve:
     w = c.weights
     return NurbsCurve(c.degree, (lo + hi) - c.knots[::-1], c.control_points[::-1],
                       None if np.all(w == 1.0) else w[::-1], c.basis.periodic)
+
+
+def trimmed_curve(c: NurbsCurve, t0: float, t1: float) -> NurbsCurve:
+    """The piece ``[t0, t1]`` of ``c`` (``t0 < t1``) as a NURBS curve of its own,
+    exactly: the rational Bezier nets of the spans it covers, joined at knots
+    of multiplicity ``degree``, over the same parameters ``[t0, t1]``.
+
+    For a STEP edge's pcurve or a USD trim curve used over a sub-range
+    (``trimCurve:ranges``). A periodic curve may be trimmed across its seam
+    (``t1`` up to one period past ``t0``); the result's parameters then run
+    on from ``t0`` by the pieces' lengths.
+    """
+    t0, t1 = float(t0), float(t1)
+    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
+        raise GeometryError(f"needs a finite range t0 < t1 (got [{t0!r}, {t1!r}])",
+                            "loops:curveKnots")
+    b = c.basis
+    _, span, s0, s1 = b.pieces(np.array([t0]), np.array([t1]))
+    h = (b.breaks[span + 1] - b.breaks[span]) * (s1 - s0)
+    keep = h > 0
+    if not keep.any():
+        raise GeometryError(f"the range [{t0!r}, {t1!r}] misses the curve's domain "
+                            f"{c.domain}", "loops:curveKnots")
+    _, net = c.bezier(np.array([t0]), np.array([t1]))
+    net, h = net[keep], h[keep]
+    p = c.degree
+    ends = t0 + np.concatenate([[0.0], np.cumsum(h)])
+    H = np.concatenate([net[0]] + [piece[1:] for piece in net[1:]])
+    knots = np.concatenate([[ends[0]] * (p + 1), np.repeat(ends[1:-1], p), [ends[-1]] * (p + 1)])
+    w = H[:, -1]
+    return NurbsCurve(p, knots, H[:, :-1] / w[:, None], None if np.allclose(w, 1.0, rtol=0,
+                      atol=1e-15) else w)
 
 
 def mapped_curve(c: NurbsCurve, matrix, offset) -> NurbsCurve:

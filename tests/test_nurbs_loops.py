@@ -498,3 +498,32 @@ def test_boundary_curve_of_a_nurbs_edge():
                        + [2.0, 0.0], atol=1e-14)
     with pytest.raises(NotImplementedError):
         bc.line_intersections(np.zeros(2), np.array([1.0, 0.0]))
+
+
+def test_trimmed_curves_are_exact_pieces():
+    from cadlink.entities.regions import trimmed_curve
+
+    c = nurbs_circle()
+    for a, b in ((0.1, 0.9), (0.0, 1.0), (0.25, 0.5), (0.3, 0.31)):
+        tc = trimmed_curve(c, a, b)
+        t = np.linspace(a, b, 101)
+        assert tc.domain == pytest.approx((a, b), abs=1e-15)
+        assert np.abs(tc.points(t) - c.points(t)).max() < 1e-15
+    # three thirds of one NURBS circle make the circle's loop
+    thirds = [trimmed_curve(c, x, x + 1 / 3) for x in (0.0, 1 / 3, 2 / 3)]
+    lp = Loop(np.vstack([p.points([p.domain[0]]) for p in thirds]), None, thirds)
+    assert lp.area == pytest.approx(np.pi, abs=1e-14)
+    rng = np.random.default_rng(12)
+    pts = rng.uniform(-1.2, 1.2, (2000, 2))
+    r = np.hypot(*pts.T)
+    far = np.abs(r - 1) > 1e-9
+    assert np.array_equal(Region(loops=[lp]).contains(pts)[far], (r < 1)[far])
+    # a periodic curve trimmed across its seam
+    ang = np.linspace(0, 2 * np.pi, 8)[:-1]
+    ring = np.stack([np.cos(ang), 0.6 * np.sin(ang)], axis=1)
+    per = NurbsCurve(3, np.arange(len(ring) + 7, dtype=float), np.vstack([ring, ring[:3]]),
+                     periodic=True)
+    hi = per.domain[1]
+    tc = trimmed_curve(per, hi - 1.5, hi + 0.5)
+    t = np.linspace(hi - 1.5, hi + 0.5, 41)
+    assert np.abs(tc.points(t) - per.points(t)).max() < 1e-14
