@@ -1110,6 +1110,8 @@ def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
     pid = np.repeat(np.arange(n), m)
     t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
     x0, x1 = np.tile(x[:-1], (n, 1)), np.tile(x[1:], (n, 1))
+    # a zero band still stops at the rounding of the nets (tol = 0 callers)
+    thin_at = max(0.25 * tol, 1e-13 * (1.0 + float(np.abs(c.control_points).max())))
     for level in range(_MAX_LEVELS + 1):
         if not len(pid):
             break
@@ -1118,7 +1120,7 @@ def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
         q = p[pid]
         ds = _seg_distance(q[:, None, :], x0, x1)[:, 0]
         keep = ds <= delta + tol
-        thin = delta <= 0.25 * tol
+        thin = delta <= thin_at
         if level == _MAX_LEVELS:
             thin[:] = True
         near[pid[keep & thin]] = True
