@@ -527,3 +527,17 @@ def test_trimmed_curves_are_exact_pieces():
     tc = trimmed_curve(per, hi - 1.5, hi + 0.5)
     t = np.linspace(hi - 1.5, hi + 0.5, 41)
     assert np.abs(tc.points(t) - per.points(t)).max() < 1e-14
+
+
+def test_distances_to_a_nurbs_outlined_face():
+    from cadlink.detector import distance
+    from cadlink.entities import Transform, sphere_solid
+
+    arc = _disk_solid(circle_loop(1.0), "Arc")
+    nur = _disk_solid(circle_curve_loop(0.0, 0.0, 1.0), "Nurbs")
+    ball = sphere_solid("S", 0.3)
+    for pos in ([1.5, 0.2, 0.1], [0.2, 0.1, 0.5], [0.9, 0.6, 0.35]):
+        exact = np.hypot(max(np.hypot(pos[0], pos[1]) - 1.0, 0.0), pos[2]) - 0.3
+        got = distance(nur, ball, pose_b=Transform(None, pos)).distance
+        ref = distance(arc, ball, pose_b=Transform(None, pos)).distance
+        assert got == pytest.approx(exact, abs=1e-12) and got == pytest.approx(ref, abs=1e-12)
