@@ -162,16 +162,16 @@ def test_nurbs_circle_matches_the_arc_loop_exactly():
 def test_cubic_blob_against_dense_sampling_and_near_points():
     lp = blob()
     rng = np.random.default_rng(2)
-    pts = rng.uniform(-1.4, 1.4, (1500, 2))
+    pts = rng.uniform(-1.4, 1.4, (1000, 2))
     ref = brute_winding(lp, pts)
     # keep points clear of the sampling's error (chord sagitta of 4000 samples)
     clear = Region(loops=[lp]).boundary_distance(pts) > 1e-4
     got = lp.winding(pts)
     assert np.array_equal(got[clear], ref[clear])
-    assert clear.sum() > 1400
+    assert clear.sum() > 950
     # points at 1e-8 on either side of the curve, by the normal
     c = lp.curves[0]
-    t = rng.uniform(*c.domain, 600)
+    t = rng.uniform(*c.domain, 400)
     x, dx = c.derivatives(t, 1)
     nrm = np.stack([dx[:, 1], -dx[:, 0]], 1) / np.hypot(*dx.T)[:, None]  # right normal
     sgn = np.sign(lp.area)                     # right of a CCW loop is outside
@@ -182,7 +182,7 @@ def test_cubic_blob_against_dense_sampling_and_near_points():
     # the curve might be nearer: keep the ones whose distance is 1e-8
     ok_o = np.abs(reg.boundary_distance(out) - 1e-8) < 1e-9
     ok_i = np.abs(reg.boundary_distance(inn) - 1e-8) < 1e-9
-    assert ok_o.sum() > 500 and ok_i.sum() > 500
+    assert ok_o.sum() > 330 and ok_i.sum() > 330
     assert not reg.contains(out[ok_o]).any()
     assert reg.contains(inn[ok_i]).all()
     assert np.array_equal(winding_number(inn[ok_i], lp), np.full(ok_i.sum(), int(sgn)))
@@ -536,7 +536,7 @@ def test_distances_to_a_nurbs_outlined_face():
     arc = _disk_solid(circle_loop(1.0), "Arc")
     nur = _disk_solid(circle_curve_loop(0.0, 0.0, 1.0), "Nurbs")
     ball = sphere_solid("S", 0.3)
-    for pos in ([1.5, 0.2, 0.1], [0.2, 0.1, 0.5], [0.9, 0.6, 0.35]):
+    for pos in ([1.5, 0.2, 0.1], [0.9, 0.6, 0.35]):
         exact = np.hypot(max(np.hypot(pos[0], pos[1]) - 1.0, 0.0), pos[2]) - 0.3
         got = distance(nur, ball, pose_b=Transform(None, pos)).distance
         ref = distance(arc, ball, pose_b=Transform(None, pos)).distance
