@@ -6,6 +6,7 @@ points out. See the README for the model and its conventions.
 
 from .analytic import Catenoid, Cone, Cylinder, Plane, Sphere, Torus
 from .bicubic import Bicubic
+from .derived import CurveRevolution, Offset
 from .edges import Edges
 from .entity import Entity, Sign
 from .errors import CadlinkError, GeometryError, SceneError, UnsupportedError, entity_context
@@ -50,6 +51,7 @@ __all__ = [
     "CadlinkError",
     "Catenoid",
     "Cone",
+    "CurveRevolution",
     "Cylinder",
     "Edges",
     "Entity",
@@ -57,6 +59,7 @@ __all__ = [
     "GeometryError",
     "Loop",
     "Nurbs",
+    "Offset",
     "NurbsCurve",
     "Plane",
     "Region",

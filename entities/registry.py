@@ -15,6 +15,7 @@ import numpy as np
 
 from .analytic import Catenoid, Cone, Cylinder, Plane, Sphere, Torus
 from .bicubic import Bicubic
+from .derived import CurveRevolution, Offset
 from .entity import Entity
 from .errors import GeometryError, entity_context
 from .nurbs import Nurbs
@@ -23,8 +24,8 @@ from .splines import Revolution, Ruled
 from .surface import Surface
 from .transform import Transform
 
-__all__ = ["SURFACES", "make_entity", "make_surface", "mapped_attributes",
-           "surface_attributes"]
+__all__ = ["BASIS_PREFIX", "OFFSET_BASES", "SURFACES", "make_entity", "make_surface",
+           "mapped_attributes", "surface_attributes"]
 
 #: kind -> (class, [(contract attribute, constructor keyword / object attribute,
 #: default or None when required)])
@@ -46,7 +47,19 @@ SURFACES: dict[str, tuple[type[Surface], list[tuple[str, str, Any]]]] = {
                       ("uKnots", "u_knots", None), ("vKnots", "v_knots", None),
                       ("points", "control_points", None), ("weights", "weights", ()),
                       ("uPeriodic", "u_periodic", False), ("vPeriodic", "v_periodic", False)]),
+    "curveRevolution": (CurveRevolution, [
+        ("curveDegree", "curve_degree", None), ("curveKnots", "curve_knots", None),
+        ("curvePoints", "curve_points", None), ("curveWeights", "curve_weights", ()),
+        ("curvePeriodic", "curve_periodic", False)]),
+    # the basis surface's own attributes follow, prefixed "basis:" (BASIS_PREFIX)
+    "offset": (Offset, [("offsetDistance", "distance", None),
+                        ("basis:surface", "basis", None)]),
 }
+
+#: The prefix of an offset's basis attributes (``cadlink:basis:uDegree``, ...).
+BASIS_PREFIX = "basis:"
+#: The kinds an offset may have as its basis (the others map to analytic kinds).
+OFFSET_BASES = ("nurbs", "curveRevolution")
 
 
 _LINEAR_TOL = 1e-9
@@ -93,7 +106,11 @@ def _map_surface(kind: str, attrs: dict, frame: Transform, linear: np.ndarray
     c = _similar(G)
     if c is None:
         raise GeometryError(f"a {kind} keeps its shape only under a uniform scale", "surface")
-    for name in _ROUND_LENGTHS[kind]:
+    if kind == "offset":     # scale the distance and the basis's control data
+        names = [BASIS_PREFIX + n for n in ("points", "curvePoints")] + ["offsetDistance"]
+    else:
+        names = _ROUND_LENGTHS[kind]
+    for name in names:
         if attrs.get(name) is not None:
             attrs[name] = np.asarray(attrs[name], dtype=float) * c
     return Transform(DR / c, t), np.eye(2)
@@ -101,7 +118,8 @@ def _map_surface(kind: str, attrs: dict, frame: Transform, linear: np.ndarray
 
 #: What a uniform scale multiplies in the kinds that take one only.
 _ROUND_LENGTHS = {"sphere": ("radius",), "torus": ("majorRadius", "minorRadius"),
-                  "catenoid": ("a",), "revolution": ("profile",)}
+                  "catenoid": ("a",), "revolution": ("profile",),
+                  "curveRevolution": ("curvePoints",)}
 
 
 def _map_region(attrs: dict, uv: np.ndarray) -> None:
@@ -171,6 +189,8 @@ def make_surface(kind: str, attributes: Mapping[str, Any]) -> Surface:
         raise GeometryError(f"unknown surface {kind!r}; expected one of {sorted(SURFACES)}",
                             "surface")
     cls, spec = SURFACES[kind]
+    if kind == "offset":
+        return _make_offset(attributes)
     kwargs = {}
     for attr, kw, default in spec:
         if attr in attributes and attributes[attr] is not None:
@@ -182,8 +202,36 @@ def make_surface(kind: str, attributes: Mapping[str, Any]) -> Surface:
     return cls(**kwargs)
 
 
+def _make_offset(attributes: Mapping[str, Any]) -> Offset:
+    """An offset from ``offsetDistance``, ``basis:surface`` and the basis's
+    attributes prefixed ``basis:`` (errors name the prefixed attribute)."""
+    kind = attributes.get(BASIS_PREFIX + "surface")
+    if kind is None:
+        raise GeometryError("is required for an offset surface (nurbs or curveRevolution)",
+                            BASIS_PREFIX + "surface")
+    if kind not in OFFSET_BASES:
+        raise GeometryError(f"an offset's basis must be one of {list(OFFSET_BASES)} (got "
+                            f"{kind!r}; offsets of analytic surfaces are analytic kinds)",
+                            BASIS_PREFIX + "surface")
+    if attributes.get("offsetDistance") is None:
+        raise GeometryError("is required for an offset surface", "offsetDistance")
+    own = {k[len(BASIS_PREFIX):]: v for k, v in attributes.items()
+           if k.startswith(BASIS_PREFIX)}
+    try:
+        basis = make_surface(kind, own)
+    except GeometryError as exc:
+        name = None if exc.parameter is None else BASIS_PREFIX + exc.parameter
+        raise GeometryError(exc.message, name) from None
+    return Offset(basis, attributes["offsetDistance"])
+
+
 def surface_attributes(surface: Surface) -> dict[str, Any]:
     """The contract attributes of a surface (inverse of :func:`make_surface`)."""
+    if isinstance(surface, Offset):
+        out = {"offsetDistance": surface.distance,
+               BASIS_PREFIX + "surface": surface.basis.kind}
+        out.update({BASIS_PREFIX + k: v for k, v in surface_attributes(surface.basis).items()})
+        return out
     _, spec = SURFACES[surface.kind]
     out = {}
     for attr, kw, _ in spec:

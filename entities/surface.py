@@ -35,7 +35,8 @@ DOMAIN_SLACK = 1e-9
 class SurfaceEval:
     """Points and partial derivatives of a surface, each ``(..., 3)``.
 
-    Derivatives above the requested order are ``None``.
+    Derivatives above the requested order are ``None`` (the third partials
+    ``duuu`` .. ``dvvv`` are filled only at order 3).
     """
 
     p: np.ndarray
@@ -44,6 +45,10 @@ class SurfaceEval:
     duu: np.ndarray | None = None
     duv: np.ndarray | None = None
     dvv: np.ndarray | None = None
+    duuu: np.ndarray | None = None
+    duuv: np.ndarray | None = None
+    duvv: np.ndarray | None = None
+    dvvv: np.ndarray | None = None
 
     def map(self, transform) -> SurfaceEval:
         """The same evaluation seen through a rigid ``transform``."""
@@ -51,7 +56,8 @@ class SurfaceEval:
         return SurfaceEval(
             transform.apply(self.p),
             *(None if d is None else vec(d)
-              for d in (self.du, self.dv, self.duu, self.duv, self.dvv)),
+              for d in (self.du, self.dv, self.duu, self.duv, self.dvv,
+                        self.duuu, self.duuv, self.duvv, self.dvvv)),
         )
 
 
@@ -108,7 +114,9 @@ class Surface(ABC):
 
     # evaluation -------------------------------------------------------------
     def evaluate(self, u, v, order: int = 1) -> SurfaceEval:
-        """Points and partial derivatives up to ``order`` (0, 1 or 2).
+        """Points and partial derivatives up to ``order`` (0, 1 or 2; 3 where
+        the surface has ``derivatives(u, v, order)`` of any order — NURBS,
+        curve revolutions, offsets — whose second partials need them).
 
         Parameters
         ----------
@@ -122,11 +130,17 @@ class Surface(ABC):
         SurfaceEval
             Arrays of shape ``S + (3,)``; derivatives above ``order`` are None.
         """
-        if order not in (0, 1, 2):
-            raise ValueError("order must be 0, 1 or 2")
+        general = callable(getattr(self, "derivatives", None))
+        if order not in ((0, 1, 2, 3) if general else (0, 1, 2)):
+            raise ValueError("order must be 0, 1 or 2" + (" or 3" if general else
+                                                          f" for a {self.kind} surface"))
         u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
         shape = u.shape
-        out = self._evaluate(u.ravel(), v.ravel(), order)
+        if order == 3:
+            X = self.derivatives(u.ravel(), v.ravel(), 3)
+            out = [X[(a, t - a)] for t in range(4) for a in range(t, -1, -1)]
+        else:
+            out = self._evaluate(u.ravel(), v.ravel(), order)
         out = [o.reshape((*shape, 3)) for o in out]
         return SurfaceEval(*out)
 

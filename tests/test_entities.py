@@ -105,6 +105,13 @@ def test_registry_round_trip_and_errors():
                   "director": [[0, 0, 1], [0, 0, 1], [0, 0.5, 1]]},
         "bicubic": {"controlPoints": np.arange(48.0).reshape(16, 3).tolist(),
                     "basis": "bezier"},
+        "nurbs": {"uDegree": 1, "vDegree": 1, "uKnots": [0, 0, 1, 1], "vKnots": [0, 0, 1, 1],
+                  "points": [[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 1]]},
+        "curveRevolution": {"curveDegree": 1, "curveKnots": [0, 0, 1, 1],
+                            "curvePoints": [[1, 0, 0], [2, 0, 1]]},
+        "offset": {"offsetDistance": 0.1, "basis:surface": "curveRevolution",
+                   "basis:curveDegree": 1, "basis:curveKnots": [0, 0, 1, 1],
+                   "basis:curvePoints": [[1, 0, 0], [2, 0, 1]]},
     }
     assert set(params) == set(SURFACES)
     for kind, attrs in params.items():
@@ -112,7 +119,7 @@ def test_registry_round_trip_and_errors():
         assert s.kind == kind
         assert make_surface(kind, surface_attributes(s)) == s
     with pytest.raises(GeometryError) as err:
-        make_surface("nurbs", {})
+        make_surface("spline", {})
     assert err.value.parameter == "surface"
     with pytest.raises(GeometryError) as err:
         make_surface("torus", {"majorRadius": 1.0})
