@@ -165,7 +165,9 @@ class Basis:
         lo, hi = self.domain
         t = np.asarray(t, dtype=float)
         if self.periodic:
-            t = lo + np.mod(t - lo, hi - lo)
+            # wrap only outside the domain: t = hi is the end of the last span
+            # (the closure checks compare it with t = lo)
+            t = np.where((t < lo) | (t > hi), lo + np.mod(t - lo, hi - lo), t)
         j = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, self.spans - 1)
         h = self.breaks[j + 1] - self.breaks[j]
         return j, (t - self.breaks[j]) / h, h
