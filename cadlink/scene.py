@@ -34,13 +34,18 @@ from cadlink.detector.kinematics import Kinematics
 from cadlink.detector.meshes import self_intersections
 from cadlink.entities import (
     SURFACES,
+    Entity,
     GeometryError,
+    Nurbs,
+    NurbsCurve,
+    Region,
     SceneError,
     Solid,
     Transform,
     box_solid,
     capsule_solid,
     cone_solid,
+    curve_piece,
     cylinder_solid,
     make_entity,
     mapped_attributes,
@@ -382,7 +387,12 @@ _CONTRACT_TYPES = {
     **dict.fromkeys(("directrix", "director", "controlPoints", "points"),
                     _types("double3[]", "float3[]", "half3[]")),
     **dict.fromkeys(("uDegree", "vDegree"), _types("int", "uint", "int64", "uint64")),
-    **dict.fromkeys(("uPeriodic", "vPeriodic"), _types("bool")),
+    **dict.fromkeys(("uPeriodic", "vPeriodic", "curvePeriodic"), _types("bool")),
+    **dict.fromkeys(("curveKnots", "curveWeights"), _types("double[]", "float[]", "half[]")),
+    "curvePoints": _types("double3[]", "float3[]", "half3[]"),
+    "curveDegree": _types("int", "uint", "int64", "uint64"),
+    "offsetDistance": _REAL,
+    "basis:surface": _TOKEN,
     "omitted": _types("string[]", "token[]"),
     "loops:counts": _types("int[]", "uint[]", "int64[]", "uint64[]"),
     "closed": _types("bool"),
@@ -395,7 +405,10 @@ def _typed(file: str, attr: Usd.Attribute) -> None:
     """A cadlink attribute of the wrong USD type is bad input naming the
     type the contract expects (a ``string`` radius is not a number)."""
     name = attr.GetName()
-    spec = _CONTRACT_TYPES.get(name[len("cadlink:"):])
+    own = name[len("cadlink:"):]
+    if own not in _CONTRACT_TYPES and own.startswith("basis:"):
+        own = own[len("basis:"):]          # an offset's basis attributes
+    spec = _CONTRACT_TYPES.get(own)
     if spec is not None and attr.GetTypeName().type not in spec[1]:
         raise SceneError(f"must be of type {spec[0]} (authored as {attr.GetTypeName()})",
                          file, str(attr.GetPrim().GetPath()), name)
@@ -458,12 +471,15 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
         _typed(file, closed_attr)
         closed = bool(closed_attr.Get())
 
-    entity_prims, meshes = [], []
+    entity_prims, meshes, patches = [], [], []
     gprims = [path] if prim.IsA(UsdGeom.Gprim) else []
     for p in _subtree(prim, file):
         role = _role(file, p)
         if _is_entity(p):
             entity_prims.append(p)
+        elif (p.IsA(UsdGeom.NurbsPatch) and role is None
+              and UsdGeom.Imageable(p).ComputePurpose() not in _DISPLAY_PURPOSES):
+            patches.append(p)        # exact geometry: an entity of the solid
         if p.IsA(UsdGeom.Gprim):
             gprims.append(str(p.GetPath()))
         if role == "mesh":
@@ -471,9 +487,9 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
                 raise SceneError("cadlink:role = \"mesh\" needs a UsdGeom.Mesh prim", file,
                                  str(p.GetPath()), "cadlink:role")
             meshes.append(p)
-    if not entity_prims:
-        raise SceneError("a solid needs entity prims (descendants with cadlink:surface)",
-                         file, path, "cadlink:surface")
+    if not entity_prims and not patches:
+        raise SceneError("a solid needs entity prims (descendants with cadlink:surface, or "
+                         "NurbsPatch prims)", file, path, "cadlink:surface")
 
     attrs, signs = {}, {}
     for p in entity_prims:
@@ -521,6 +537,11 @@ def _cadlink_shape(file: str, prim: Usd.Prim, cache: UsdGeom.XformCache,
         built[ep] = _entity(file, ep, a, host, None)
 
     entities = [built[str(p.GetPath())] for p in entity_prims]
+    for p in patches:       # the prim's transform in the solid and the scale, baked in
+        A = _matrix(cache.ComputeRelativeTransform(p, prim)[0])
+        if D is not None:
+            A = np.diag([*np.diag(D), 1.0]) @ A
+        entities.append(_patch_entity(file, p, A))
     try:
         solid = Solid(path, entities, closed=closed)
     except GeometryError as exc:
@@ -786,6 +807,205 @@ def _native_shape(file: str, prim: Usd.Prim, B: np.ndarray) -> tuple[Solid, np.n
 
 
 # ---------------------------------------------------------------------------
+# NurbsPatch prims
+# ---------------------------------------------------------------------------
+#: Nurbs / Region parameters -> the NurbsPatch attribute they come from.
+_PATCH_NAMES = {"uDegree": "uOrder", "vDegree": "vOrder", "uKnots": "uKnots",
+                "vKnots": "vKnots", "points": "points", "weights": "pointWeights",
+                "uPeriodic": "uForm", "vPeriodic": "vForm", "uRange": "uRange",
+                "vRange": "vRange"}
+_FORMS = ("open", "closed", "periodic")
+#: Trim-curve ends closer than this (relative to the loop's size) meet.
+_TRIM_CLOSE = 1e-9
+
+
+def _patch_value(file: str, prim: Usd.Prim, name: str, kind: str, required: bool = True):
+    """A NurbsPatch attribute as ``kind``: ``int``, ``ints`` (1-D int array),
+    ``reals`` (1-D), ``rows2``/``rows3`` ((n, 2)/(n, 3)), ``pair`` (2,);
+    None when not authored and not ``required``."""
+    path = str(prim.GetPath())
+    attr = prim.GetAttribute(name)
+    value = _py(_get(attr)) if attr and attr.HasAuthoredValue() else None
+    if value is None:
+        if required:
+            raise SceneError("is required for a NurbsPatch collision prim", file, path, name)
+        return None
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            raise SceneError(f"must be an int (got {value!r})", file, path, name)
+        return int(value)
+    want = {"ints": (1,), "reals": (1,), "rows2": (2, 2), "rows3": (2, 3), "pair": (1, 2)}[kind]
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise SceneError("must be an array of numbers", file, path, name) from None
+    if kind != "pair" and a.size == 0:
+        return a.reshape((0, *want[1:]))
+    if a.ndim != want[0] or (a.ndim == 2 and a.shape[1] != want[1]) or (
+            kind == "pair" and a.shape != (2,)):
+        raise SceneError(f"has the wrong shape {a.shape}", file, path, name)
+    if not np.all(np.isfinite(a)):
+        raise SceneError("must be finite (NaN or infinity found)", file, path, name)
+    if kind == "ints":
+        if not np.all(a == np.round(a)):
+            raise SceneError("must be integers", file, path, name)
+        return a.astype(int)
+    return a
+
+
+def _form(file: str, prim: Usd.Prim, name: str) -> bool:
+    """``uForm``/``vForm``: ``closed`` and ``periodic`` both wrap (the net
+    closes on itself; the surface checks that it does), ``open`` does not."""
+    value = prim.GetAttribute(name).Get()
+    if value is None:
+        return False
+    if str(value) not in _FORMS:
+        raise SceneError(f"must be one of {list(_FORMS)} (got {value!r})", file,
+                         str(prim.GetPath()), name)
+    return str(value) != "open"
+
+
+def _trim_loops(file: str, prim: Usd.Prim) -> tuple[np.ndarray, list[int], list] | None:
+    """The trim curves of a NurbsPatch as loop arrays: vertices ``(N, 2)``
+    (each curve's start), counts per loop and one NurbsCurve per edge
+    (from its vertex to the next one), or None without trim curves.
+
+    The USD encoding (RenderMan's RiTrimCurve): ``trimCurve:counts`` curves
+    per loop, then per curve its order, vertex count, ``count + order``
+    knots and parameter range; ``trimCurve:points`` homogeneous ``(u w, v w,
+    w)``. A loop's curves run end to start; a loop of fewer than three
+    curves is split at mid-parameters into three or more edges."""
+    path = str(prim.GetPath())
+    counts = _patch_value(file, prim, "trimCurve:counts", "ints", False)
+    if counts is None or counts.size == 0:
+        return None
+
+    def bad(message, name):
+        return SceneError(message, file, path, name)
+
+    if np.any(counts < 1):
+        raise bad("every loop needs at least one curve", "trimCurve:counts")
+    n = int(counts.sum())
+    orders = _patch_value(file, prim, "trimCurve:orders", "ints")
+    nverts = _patch_value(file, prim, "trimCurve:vertexCounts", "ints")
+    knots = _patch_value(file, prim, "trimCurve:knots", "reals")
+    points = _patch_value(file, prim, "trimCurve:points", "rows3")
+    ranges = _patch_value(file, prim, "trimCurve:ranges", "rows2", False)
+    for name, arr in (("trimCurve:orders", orders), ("trimCurve:vertexCounts", nverts)):
+        if len(arr) != n:
+            raise bad(f"needs one value per curve ({n}, the sum of trimCurve:counts; got "
+                      f"{len(arr)})", name)
+    if np.any(orders < 2):
+        raise bad("every order must be >= 2", "trimCurve:orders")
+    if np.any(nverts < orders):
+        raise bad("every curve needs at least order vertices", "trimCurve:vertexCounts")
+    if len(knots) != int((nverts + orders).sum()):
+        raise bad(f"needs {int((nverts + orders).sum())} knots (vertexCount + order per "
+                  f"curve; got {len(knots)})", "trimCurve:knots")
+    if len(points) != int(nverts.sum()):
+        raise bad(f"needs {int(nverts.sum())} points (the sum of trimCurve:vertexCounts; "
+                  f"got {len(points)})", "trimCurve:points")
+    if ranges is not None and len(ranges) not in (0, n):
+        raise bad(f"needs one range per curve ({n}; got {len(ranges)})", "trimCurve:ranges")
+    if np.any(points[:, 2] <= 0):
+        raise bad("every weight w (the third coordinate) must be > 0", "trimCurve:points")
+    names = ("trimCurve:orders", "trimCurve:knots", "trimCurve:points", "trimCurve:points")
+    curves = []
+    ko = po = 0
+    for i in range(n):
+        k, m = int(orders[i]), int(nverts[i])
+        h = points[po:po + m]
+        try:
+            c = NurbsCurve(k - 1, knots[ko:ko + m + k], h[:, :2] / h[:, 2:], h[:, 2],
+                           names=names)
+        except GeometryError as exc:
+            raise bad(f"curve {i}: {exc.message}", exc.parameter) from None
+        if ranges is not None and len(ranges):
+            lo, hi = (float(x) for x in ranges[i])
+            d0, d1 = c.domain
+            slack = 1e-12 * max(1.0, d1 - d0)
+            if not (d0 - slack <= lo < hi <= d1 + slack):
+                raise bad(f"curve {i}: [{lo!r}, {hi!r}] must be increasing within the "
+                          f"curve's knot domain [{d0!r}, {d1!r}]", "trimCurve:ranges")
+            c = curve_piece(c, max(lo, d0), min(hi, d1))
+        curves.append(c)
+        ko += m + k
+        po += m
+    verts, edges, out_counts = [], [], []
+    start = 0
+    for li, cnt in enumerate(counts):
+        loop = curves[start:start + cnt]
+        start += cnt
+        while len(loop) < 3:       # split the longest-spanned curve at its middle
+            j = int(np.argmax([c.domain[1] - c.domain[0] for c in loop]))
+            c = loop[j]
+            mid = 0.5 * (c.domain[0] + c.domain[1])
+            loop[j:j + 1] = [curve_piece(c, c.domain[0], mid), curve_piece(c, mid, c.domain[1])]
+        ends = np.array([[c.points(c.domain[0])[0], c.points(c.domain[1])[0]] for c in loop])
+        size = max(float(np.ptp(ends.reshape(-1, 2), axis=0).max()), 1e-300)
+        gap = np.linalg.norm(ends[:, 1] - np.roll(ends[:, 0], -1, axis=0), axis=1)
+        if gap.max() > _TRIM_CLOSE * size:
+            j = int(np.argmax(gap))
+            raise bad(f"loop {li} does not close: its curve {j} ends at "
+                      f"{ends[j, 1].tolist()}, the next starts at "
+                      f"{ends[(j + 1) % len(loop), 0].tolist()}", "trimCurve:points")
+        verts.append(ends[:, 0])
+        edges.extend(loop)
+        out_counts.append(len(loop))
+    return np.vstack(verts), out_counts, edges
+
+
+def _patch_entity(file: str, prim: Usd.Prim, A: np.ndarray) -> Entity:
+    """A NurbsPatch prim as a positive ``nurbs`` entity whose control points
+    are mapped by the affine ``A`` (4, 4) (prim frame -> solid frame: a
+    B-spline takes any affine map exactly, weights unchanged); its region
+    the ``uRange``/``vRange`` and the trim loops. USD orders ``points`` with
+    u varying fastest (v the row): the net is their transpose."""
+    path = str(prim.GetPath())
+    nu = _patch_value(file, prim, "uVertexCount", "int")
+    nv = _patch_value(file, prim, "vVertexCount", "int")
+    for name, count in (("uVertexCount", nu), ("vVertexCount", nv)):
+        if count < 2:
+            raise SceneError(f"must be >= 2 (got {count})", file, path, name)
+    order = {}
+    for name in ("uOrder", "vOrder"):
+        order[name] = _patch_value(file, prim, name, "int")
+        if order[name] < 2:
+            raise SceneError(f"must be >= 2 (got {order[name]})", file, path, name)
+    uk = _patch_value(file, prim, "uKnots", "reals")
+    vk = _patch_value(file, prim, "vKnots", "reals")
+    P = _patch_value(file, prim, "points", "rows3")
+    if len(P) != nu * nv:
+        raise SceneError(f"needs uVertexCount x vVertexCount = {nu * nv} points (got "
+                         f"{len(P)})", file, path, "points")
+    w = _patch_value(file, prim, "pointWeights", "reals", False)
+    if w is not None and w.size:
+        if len(w) != nu * nv:
+            raise SceneError(f"needs one weight per point ({nu * nv}; got {len(w)})", file,
+                             path, "pointWeights")
+        w = w.reshape(nv, nu).T
+    P = P @ A[:3, :3].T + A[:3, 3]
+    net = P.reshape(nv, nu, 3).transpose(1, 0, 2)
+    u_range = _patch_value(file, prim, "uRange", "pair", False)
+    v_range = _patch_value(file, prim, "vRange", "pair", False)
+    trims = _trim_loops(file, prim)
+    try:
+        surface = Nurbs(order["uOrder"] - 1, order["vOrder"] - 1, uk, vk, net,
+                        None if w is None or not w.size else w,
+                        _form(file, prim, "uForm"), _form(file, prim, "vForm"))
+        if trims is None:
+            region = Region(u_range, v_range)
+        else:
+            region = Region.from_arrays(trims[0], trims[1], None, u_range, v_range,
+                                        curves=trims[2])
+        return Entity(surface, region, name=path)
+    except GeometryError as exc:
+        name = exc.parameter or ""
+        name = _PATCH_NAMES.get(name, "trimCurve:points" if name.startswith("loops") else name)
+        raise SceneError(exc.message, file, path, name or None) from None
+
+
+# ---------------------------------------------------------------------------
 # collision semantics (UsdPhysics) and bodies
 # ---------------------------------------------------------------------------
 def _display_only(prim: Usd.Prim, collision_api: bool) -> str | None:
@@ -842,7 +1062,8 @@ def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) 
         if role is not None:
             continue
         mesh = prim.IsA(UsdGeom.Mesh)
-        if not (mesh or any(prim.IsA(t) for t in _NATIVE)) or _under_role(prim):
+        patch = prim.IsA(UsdGeom.NurbsPatch)
+        if not (mesh or patch or any(prim.IsA(t) for t in _NATIVE)) or _under_role(prim):
             continue
         if mesh and prim.GetAttribute("cadlink:display").Get() is True:
             continue              # an annotated layer's display mesh: a picture only
@@ -857,7 +1078,8 @@ def _shapes(file: str, stage: Usd.Stage, bodies: set[str], collision_api: bool) 
                 "the Mesh has no points or no faces: nothing to check (author its geometry, "
                 "or mark display meshes purpose = \"render\")"))
             continue
-        out.owners.setdefault(body or path, []).append(("mesh" if mesh else "native", prim))
+        out.owners.setdefault(body or path, []).append(
+            ("mesh" if mesh else "patch" if patch else "native", prim))
     return out
 
 
@@ -915,6 +1137,12 @@ def _scene_solid(file: str, stage: Usd.Stage, owner: str, items, cache,
             parts.append((solid, Transform.identity()))
             meshes.append(mesh)
             gprims.extend(g for g in own if g not in gprims)
+            continue
+        if kind == "patch":     # an open surface solid: the affine L baked into its net
+            parts.append((Solid(sp, [_patch_entity(file, shape, L)], closed=False),
+                          Transform.identity()))
+            meshes.append(None)
+            gprims.extend(g for g in [sp] if g not in gprims)
             continue
         if kind == "solid":
             split = _scales(L[:3, :3])

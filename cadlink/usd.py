@@ -37,8 +37,14 @@ _TYPES = {
     "uDegree": _T.Int, "vDegree": _T.Int, "uKnots": _T.DoubleArray, "vKnots": _T.DoubleArray,
     "points": _T.Double3Array, "weights": _T.DoubleArray, "uPeriodic": _T.Bool,
     "vPeriodic": _T.Bool, "omitted": _T.StringArray,
+    "curveDegree": _T.Int, "curveKnots": _T.DoubleArray, "curvePoints": _T.Double3Array,
+    "curveWeights": _T.DoubleArray, "curvePeriodic": _T.Bool,
+    "offsetDistance": _T.Double, "basis:surface": _T.Token,
 }
-_UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted"}
+_UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted", "curveDegree",
+            "curvePeriodic"}
+#: An offset's basis attributes: the basis kind's own, prefixed.
+_BASIS = "basis:"
 
 
 def new_stage(path: str | None = None, meters_per_unit: float = 1.0,
@@ -56,8 +62,9 @@ def _matrix(tf: Transform) -> Gf.Matrix4d:
 
 
 def _set(prim: Usd.Prim, name: str, value, type_name=None) -> None:
-    type_name = type_name or _TYPES[name]
-    uniform = name in _UNIFORM or type_name == _T.Token
+    own = name[len(_BASIS):] if name.startswith(_BASIS) and name not in _TYPES else name
+    type_name = type_name or _TYPES[own]
+    uniform = own in _UNIFORM or type_name == _T.Token
     attr = prim.CreateAttribute(f"cadlink:{name}", type_name, custom=False,
                                 variability=Sdf.VariabilityUniform if uniform
                                 else Sdf.VariabilityVarying)

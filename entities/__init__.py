@@ -6,7 +6,7 @@ points out. See the README for the model and its conventions.
 
 from .analytic import Catenoid, Cone, Cylinder, Plane, Sphere, Torus
 from .bicubic import Bicubic
-from .derived import CurveRevolution, Offset
+from .derived import CurveRevolution, Offset, curve_piece
 from .edges import Edges
 from .entity import Entity, Sign
 from .errors import CadlinkError, GeometryError, SceneError, UnsupportedError, entity_context
@@ -82,6 +82,7 @@ __all__ = [
     "circle_loop",
     "combined_indicator",
     "cone_solid",
+    "curve_piece",
     "cylinder_solid",
     "entity_context",
     "from_sine",
