@@ -23,14 +23,17 @@ from math import comb
 import numpy as np
 
 from .errors import GeometryError
-from .nurbs import NurbsCurve
+from .nurbs import Nurbs, NurbsCurve
 from .surface import TWO_PI, Surface, as_rects, trig_range
 
-__all__ = ["CurveRevolution", "Offset", "curve_piece", "partial_keys"]
+__all__ = ["CurveRevolution", "Offset", "curve_piece", "normal_cone", "partial_keys"]
 
 _ROUND = 64.0 * np.finfo(float).eps
 #: |b_u x b_v| at most this times max(|b_u|, |b_v|)^2: the basis normal is undefined.
 _SINGULAR = 1e-12
+#: Added to every normal-cone angle (radians): far above the rounding of the
+#: angles themselves, far below any tightness the subdivision needs.
+_ANGLE_SLACK = 1e-12
 
 
 def partial_keys(order: int) -> list[tuple[int, int]]:
@@ -192,6 +195,148 @@ class CurveRevolution(Surface):
                 self.curve_periodic)
 
 
+# --------------------------------------------------------------------------
+# normal cones: certified bounds of the unit normal over parameter rectangles
+# --------------------------------------------------------------------------
+def _poly_mul(a: np.ndarray, b: np.ndarray, axes: int) -> np.ndarray:
+    """Product of power-basis polynomials ``(m, I[, J])`` (``axes`` 1 or 2)."""
+    if axes == 1:
+        out = np.zeros((len(a), a.shape[1] + b.shape[1] - 1))
+        for i in range(a.shape[1]):
+            out[:, i:i + b.shape[1]] += a[:, i:i + 1] * b
+        return out
+    out = np.zeros((len(a), a.shape[1] + b.shape[1] - 1, a.shape[2] + b.shape[2] - 1))
+    for i in range(a.shape[1]):
+        for j in range(a.shape[2]):
+            out[:, i:i + b.shape[1], j:j + b.shape[2]] += a[:, i:i + 1, j:j + 1] * b
+    return out
+
+
+def _poly_cross(a: np.ndarray, b: np.ndarray, axes: int) -> np.ndarray:
+    """Cross product of polynomial 3-vectors ``(m, ..., 3)``."""
+    def c(i, j):
+        return _poly_mul(a[..., i], b[..., j], axes) - _poly_mul(a[..., j], b[..., i], axes)
+    return np.stack([c(1, 2), c(2, 0), c(0, 1)], axis=-1)
+
+
+def _deriv(a: np.ndarray, axis: int) -> np.ndarray:
+    """d/ds of power coefficients along ``axis`` (same length: top term 0)."""
+    k = np.arange(a.shape[axis], dtype=float)
+    shape = [1] * a.ndim
+    shape[axis] = -1
+    d = np.roll(a * k.reshape(shape), -1, axis=axis)
+    idx = [slice(None)] * a.ndim
+    idx[axis] = -1
+    d[tuple(idx)] = 0.0
+    return d
+
+
+def _restrict_map(lo: np.ndarray, hi: np.ndarray, p: int) -> np.ndarray:
+    """``(m, p+1, p+1)``: power coefficients on [0, 1] -> Bezier control
+    values of the restriction to ``[lo, hi]``."""
+    i = np.arange(p + 1)
+    binom = np.array([[float(comb(k, a)) for k in range(p + 1)] for a in range(p + 1)])
+    upper = i[:, None] <= i[None, :]
+    exp = np.where(upper, i[None, :] - i[:, None], 0)
+    h = (hi - lo)[:, None, None]
+    t = binom * lo[:, None, None] ** exp * h ** i[None, :, None] * upper
+    inv = np.array([[comb(k, a) / comb(p, a) if a <= k else 0.0 for a in range(p + 1)]
+                    for k in range(p + 1)])
+    return inv @ t
+
+
+def _normal_polynomials(surface: Surface):
+    """Per span, power coefficients (local parameters) of a polynomial vector
+    with the direction of the basis normal: for ``b = A / w``,
+    ``w (A_s x A_t) + w_t (A x A_s) + w_s (A_t x A)`` (a positive multiple
+    of ``b_u x b_v``); for a revolution ``Rz(u) m(v)``, ``m`` of the
+    curve ``A / w``: ``(-A_y, A_x, 0) x (A' w - A w')``."""
+    if isinstance(surface, Nurbs):
+        K = surface.coefficients
+        su, sv, p1, q1, _ = K.shape
+        K = K.reshape(su * sv, p1, q1, 4)
+        A, w = K[..., :3], K[..., 3]
+        As, At = _deriv(A, 1), _deriv(A, 2)
+        ws, wt = _deriv(w, 1), _deriv(w, 2)
+
+        N = (_poly_mul_vec(w, _poly_cross(As, At, 2)) + _poly_mul_vec(wt, _poly_cross(A, As, 2))
+             + _poly_mul_vec(ws, _poly_cross(At, A, 2)))
+        return N.reshape(su, sv, *N.shape[1:])
+    K = surface.curve.coefficients                  # (m, p+1, 4)
+    A, w = K[..., :3], K[..., 3]
+    Ad, wd = _deriv(A, 1), _deriv(w, 1)
+    T = (np.stack([_poly_mul(Ad[..., c], w, 1) for c in range(3)], axis=-1)
+         - np.stack([_poly_mul(A[..., c], wd, 1) for c in range(3)], axis=-1))
+    R = np.stack([-A[..., 1], A[..., 0], np.zeros_like(A[..., 0])], axis=-1)
+    return _poly_cross(R, T, 1)
+
+
+def _poly_mul_vec(f: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """A scalar polynomial times a vector polynomial (two variables)."""
+    return np.stack([_poly_mul(f, v[..., c], 2) for c in range(3)], axis=-1)
+
+
+def _cone_of(owner: np.ndarray, C: np.ndarray, E: np.ndarray, n: int
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The cone (unit axis ``(n, 3)``, half-angle ``(n,)``) holding every
+    control vector ``C (r, k, 3)`` of each owner's pieces, widened by the
+    rounding magnitudes ``E``; half-angle pi where no cone below pi / 2 does."""
+    norm = np.linalg.norm(C, axis=-1)
+    unit = C / np.maximum(norm, 1e-300)[..., None]
+    axis = np.zeros((n, 3))
+    np.add.at(axis, owner, unit.sum(axis=1))
+    length = np.linalg.norm(axis, axis=1)
+    axis = axis / np.maximum(length, 1e-300)[:, None]
+    cos = np.einsum("rkc,rc->rk", unit, axis[owner])
+    sin = np.linalg.norm(np.cross(unit, axis[owner][:, None, :]), axis=-1)
+    err = _ROUND * np.linalg.norm(E, axis=-1) / np.maximum(norm, 1e-300)
+    ang = np.arctan2(sin, cos) + err + _ANGLE_SLACK
+    ang = np.where((norm > 0) & (cos > 0), ang, np.pi)
+    half = np.zeros(n)
+    np.maximum.at(half, owner, ang.max(axis=1))
+    half = np.where((length > 0) & (half < np.pi / 2), half, np.pi)
+    return axis, half
+
+
+def normal_cone(surface: Surface, rects, polynomials=None) -> tuple[np.ndarray, np.ndarray]:
+    """A cone holding the unit normal ``b_u x b_v / |.|`` of a ``nurbs`` or
+    ``curveRevolution`` surface over each rectangle: unit axes ``(n, 3)`` and
+    half-angles ``(n,)`` (pi when the normal may turn by a right angle or
+    vanish there). Certified: from the Bezier control vectors of a
+    polynomial multiple of the normal (convex hull inside the cone); it
+    shrinks to the normal as the rectangle does."""
+    r = as_rects(rects)
+    P = _normal_polynomials(surface) if polynomials is None else polynomials
+    if isinstance(surface, Nurbs):
+        ku, su, u0, u1 = surface.u.pieces(r[:, 0], r[:, 1])
+        kv, sv, v0, v1 = surface.v.pieces(r[:, 2], r[:, 3])
+        n = len(r)
+        cu = np.bincount(ku, minlength=n)
+        cv = np.bincount(kv, minlength=n)
+        ou, ov = np.cumsum(cu) - cu, np.cumsum(cv) - cv
+        owner = np.repeat(np.arange(n), cu * cv)
+        local = np.arange(len(owner)) - np.repeat(np.cumsum(cu * cv) - cu * cv, cu * cv)
+        iu = ou[owner] + local // cv[owner]
+        iv = ov[owner] + local % cv[owner]
+        Mu = _restrict_map(u0[iu], u1[iu], P.shape[2] - 1)
+        Mv = _restrict_map(v0[iv], v1[iv], P.shape[3] - 1)
+        K = P[su[iu], sv[iv]]
+        C = np.einsum("rai,rijc,rbj->rabc", Mu, K, Mv).reshape(len(owner), -1, 3)
+        E = np.einsum("rai,rijc,rbj->rabc", np.abs(Mu), np.abs(K), np.abs(Mv))
+        return _cone_of(owner, C, E.reshape(len(owner), -1, 3), n)
+    k, span, s0, s1 = surface.curve.basis.pieces(r[:, 2], r[:, 3])
+    M = _restrict_map(s0, s1, P.shape[1] - 1)
+    C = np.einsum("rai,ric->rac", M, P[span])
+    E = np.einsum("rai,ric->rac", np.abs(M), np.abs(P[span]))
+    axis, half = _cone_of(k, C, E, len(r))
+    um = 0.5 * (r[:, 0] + r[:, 1])                     # rotate by the u range
+    c, s = np.cos(um), np.sin(um)
+    axis = np.column_stack([c * axis[:, 0] - s * axis[:, 1], s * axis[:, 0] + c * axis[:, 1],
+                            axis[:, 2]])
+    half = half + 0.5 * (r[:, 1] - r[:, 0]) * (1 + 1e-15) + _ANGLE_SLACK
+    return axis, np.where(half < np.pi / 2, half, np.pi)
+
+
 def _product(F: dict, G: dict, a: int, b: int, op) -> np.ndarray:
     """The ``(a, b)`` partial of ``op(f, g)`` for a bilinear ``op`` (Leibniz)."""
     acc = 0.0
@@ -207,7 +352,8 @@ def _dot(x, y):
 
 class Offset(Surface):
     """The offset ``x = b + d n`` of a basis surface, ``n`` its unit normal
-    ``b_u x b_v / |b_u x b_v|``.
+    ``b_u x b_v / |b_u x b_v|``; extents from the basis's and a certified
+    cone of its normal over each rectangle.
 
     Parameters
     ----------
@@ -239,6 +385,7 @@ class Offset(Surface):
             raise GeometryError(f"must be finite (got {dist!r})", "offsetDistance")
         self.basis = basis
         self.distance = dist
+        self._normal = _normal_polynomials(basis)
         self.periods = basis.periods
         self.default_u_range = basis.default_u_range
         self.default_v_range = basis.default_v_range
@@ -285,22 +432,39 @@ class Offset(Surface):
         return [X[k] for k in partial_keys(order)]
 
     # bounds ------------------------------------------------------------------------
-    def _inflation(self, d: np.ndarray) -> np.ndarray:
-        return abs(self.distance) * np.linalg.norm(d, axis=-1) * (1 + 8 * _ROUND)
+    def _shift(self, d: np.ndarray, axis: np.ndarray, half: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of ``distance * d . n`` for n in the cones ``(axis, half)``,
+        ``d (..., 3)`` broadcasting with ``axis (..., 3)``: the angle from d
+        to the axis, less or more the half-angle."""
+        dn = np.linalg.norm(d, axis=-1)
+        dot = np.einsum("...c,...c->...", axis, d)
+        crs = np.linalg.norm(np.cross(axis, d), axis=-1)
+        phi = np.arctan2(crs, dot)
+        top = dn * np.cos(np.maximum(phi - half, 0.0))
+        bot = dn * np.cos(np.minimum(phi + half, np.pi))
+        lo, hi = (bot, top) if self.distance >= 0 else (top, bot)
+        slack = abs(self.distance) * dn * 1e-14
+        return self.distance * lo - slack, self.distance * hi + slack
 
     def extent(self, directions, rects):
-        """The basis's extents inflated by ``|d| |direction|`` (``d n`` moves
-        ``direction . x`` by at most that)."""
+        """The basis's extents plus the bounds of ``distance * d . n``, n in a
+        certified cone of the basis normal over each rectangle
+        (:func:`normal_cone`): both tighten as the rectangle shrinks."""
         d = _directions(directions)
-        lo, hi = self.basis.extent(d, rects)
-        pad = self._inflation(d)[None, :]
-        return lo - pad, hi + pad
+        r = as_rects(rects)
+        lo, hi = self.basis.extent(d, r)
+        axis, half = normal_cone(self.basis, r, self._normal)
+        slo, shi = self._shift(d[None, :, :], axis[:, None, :], half[:, None])
+        return lo + slo, hi + shi
 
     def paired_extent(self, directions, rects, chunk: int = 48):
         d = np.asarray(directions, dtype=float).reshape(-1, 3)
-        lo, hi = self.basis.paired_extent(d, rects)
-        pad = self._inflation(d)
-        return lo - pad, hi + pad
+        r = as_rects(rects)
+        lo, hi = self.basis.paired_extent(d, r)
+        axis, half = normal_cone(self.basis, r, self._normal)
+        slo, shi = self._shift(d, axis, half)
+        return lo + slo, hi + shi
 
     def domain(self):
         return self.basis.domain()

@@ -6,19 +6,24 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cadlink.detector import check_solids
 from cadlink.entities import (
     Cone,
     Cylinder,
+    Entity,
     GeometryError,
     Nurbs,
+    Region,
+    Solid,
     Sphere,
     Torus,
     Transform,
     make_surface,
     mapped_attributes,
+    sphere_solid,
     surface_attributes,
 )
-from cadlink.entities.derived import CurveRevolution, Offset, partial_keys
+from cadlink.entities.derived import CurveRevolution, Offset, normal_cone, partial_keys
 
 W45 = np.sqrt(0.5)
 RNG = np.random.default_rng(17)
@@ -365,3 +370,63 @@ def test_uniform_scale_maps_the_new_kinds_and_others_refuse():
                                    atol=1e-12)
         with pytest.raises(GeometryError):
             mapped_attributes(s.kind, a, frame, np.diag([1.0, 1.0, 2.0]))
+
+
+@pytest.mark.parametrize("basis", ["patch", "revolution", "cylinder"])
+def test_normal_cones_hold_every_normal_and_shrink(basis):
+    b = {"patch": _wavy_patch, "revolution": _skew_curve,
+         "cylinder": lambda: _cylinder_nurbs(1.0)}[basis]()
+    u0, v0 = RNG.uniform(0, 0.9, 40), RNG.uniform(0, 0.9, 40)
+    for size in (0.1, 0.01):
+        rects = np.column_stack([u0, u0 + size, v0, v0 + size])
+        axis, half = normal_cone(b, rects)
+        g = np.linspace(0, 1, 12)
+        for i, (a0, a1, c0, c1) in enumerate(rects):
+            U, V = np.meshgrid(a0 + (a1 - a0) * g, c0 + (c1 - c0) * g)
+            n = b.normals(U.ravel(), V.ravel())
+            ang = np.arctan2(np.linalg.norm(np.cross(n, axis[i]), axis=1), n @ axis[i])
+            assert np.all(ang <= half[i])
+        assert np.median(half) < 40 * size          # tightens with the rectangle
+
+
+def test_offset_extents_tighten_under_subdivision():
+    o = Offset(_wavy_patch(), 0.3)
+    rect = np.array([[0.4, 0.41, 0.5, 0.51]])
+    n = o.basis.normals(0.405, 0.505)
+    lo, hi = o.extent(n[None], rect)
+    assert hi[0, 0] - lo[0, 0] < 0.05 * 0.3         # not the 2 |d| of a plain inflation
+
+
+def _torus_pair():
+    knots, pts, wts = _arcs([3.0, 0, 0], 0.8, 0.0, 4)
+    nurbs = Solid("N", [Entity(CurveRevolution(2, knots, pts, wts, curve_periodic=True),
+                               Region())])
+    return nurbs, Solid("A", [Entity(Torus(3.0, 0.8), Region())])
+
+
+def test_revolved_circle_gives_the_torus_verdicts():
+    nurbs, exact = _torus_pair()
+    rng = np.random.default_rng(8)
+    ball = sphere_solid("B", 0.5)
+    for gap in (-0.02, 0.02, -0.002, 0.002):
+        th, ph = rng.uniform(0, 2 * np.pi, 2)
+        rad = 1.3 + gap
+        c = [(3 + rad * np.cos(ph)) * np.cos(th), (3 + rad * np.cos(ph)) * np.sin(th),
+             rad * np.sin(ph)]
+        pose = Transform.from_translation(c)
+        a = check_solids(nurbs, ball, None, Transform(), pose).colliding
+        b = check_solids(exact, ball, None, Transform(), pose).colliding
+        assert a == b == (gap < 0)
+
+
+def test_offset_cylinder_gives_the_cylinder_verdicts():
+    off = Solid("O", [Entity(Offset(_cylinder_nurbs(1.2), 0.3), Region(v_range=(0, 1)))],
+                closed=False)
+    exact = Solid("C", [Entity(Cylinder(1.5), Region(v_range=(-1, 2)))], closed=False)
+    ball = sphere_solid("B", 0.4)
+    for th, gap in ((0.3, -0.01), (2.0, 0.01)):
+        pose = Transform.from_translation([(1.9 + gap) * np.cos(th), (1.9 + gap) * np.sin(th),
+                                           0.5])
+        a = check_solids(off, ball, None, Transform(), pose).colliding
+        b = check_solids(exact, ball, None, Transform(), pose).colliding
+        assert a == b == (gap < 0)

@@ -11,9 +11,19 @@ import pytest
 from pxr import Gf, Sdf, UsdGeom, UsdPhysics, Vt
 
 from cadlink.cli import main
-from cadlink.entities import CurveRevolution, Nurbs, NurbsCurve, SceneError, curve_piece
+from cadlink.entities import (
+    CurveRevolution,
+    Entity,
+    Nurbs,
+    NurbsCurve,
+    Offset,
+    Region,
+    SceneError,
+    Solid,
+    curve_piece,
+)
 from cadlink.scene import load_scene
-from cadlink.usd import new_stage
+from cadlink.usd import author_solid, new_stage
 
 W45 = np.sqrt(0.5)
 
@@ -289,3 +299,18 @@ def test_malformed_trim_curves_exit_2_naming_them(tmp_path, capsys, name, value,
     status = main(["check", str(tmp_path / "bad.usda"), "--no-progress"])
     out = capsys.readouterr().err
     assert status == 2 and named in out and "/World/Washer" in out and "Traceback" not in out, out
+
+
+def test_curve_revolution_and_offset_entities_round_trip_through_usd(tmp_path):
+    c = _circle([3.0, 0.0], 0.8)           # a torus: the circle in the xz plane, revolved
+    ring = np.column_stack([c.control_points[:, 0], np.zeros(9), c.control_points[:, 1]])
+    torus = CurveRevolution(2, c.knots, ring, c.weights, curve_periodic=True)
+    sheet = Offset(Nurbs(2, 2, UK, VK, _net()), -0.25)
+    solid = Solid("/World/Ring", [Entity(torus, Region(), name="/World/Ring/skin"),
+                                  Entity(sheet, Region(), name="/World/Ring/sheet")],
+                  closed=False)
+    stage = new_stage(str(tmp_path / "ring.usda"))
+    author_solid(stage, solid)
+    stage.Save()
+    (s,) = load_scene(tmp_path / "ring.usda").solids
+    assert [e.surface for e in s.solid.entities] == [torus, sheet]
