@@ -1254,8 +1254,9 @@ def load_scene(path: str | os.PathLike, allow_incomplete: bool = False) -> Scene
     outside bodies each collision shape on its own. Collision shapes are the
     ``cadlink:role = "solid"`` Xformables (entities: their descendant prims
     with ``cadlink:surface``, not entering nested solids; or the triangles
-    of their ``cadlink:meshFile``), the native Cube, Sphere, Cylinder, Cone
-    and Capsule gprims and the Mesh prims (mesh solids: polygons
+    of their ``cadlink:meshFile``; and their NurbsPatch prims), the native
+    Cube, Sphere, Cylinder, Cone and Capsule gprims, the NurbsPatch prims
+    (open surface solids of one exact ``nurbs`` entity) and the Mesh prims (mesh solids: polygons
     triangulated, transforms baked into the vertices) with no
     ``cadlink:role`` on them or above them that are collision geometry: on a stage using
     ``PhysicsCollisionAPI`` those with it (and ``physics:collisionEnabled``
