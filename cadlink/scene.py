@@ -903,6 +903,10 @@ def _trim_loops(file: str, prim: Usd.Prim) -> tuple[np.ndarray, list[int], list]
         raise bad("every order must be >= 2", "trimCurve:orders")
     if np.any(nverts < orders):
         raise bad("every curve needs at least order vertices", "trimCurve:vertexCounts")
+    if len(knots) != int((nverts + orders).sum()) and len(points) != int(nverts.sum()):
+        raise bad(f"the vertex counts (sum {int(nverts.sum())}) match neither the "
+                  f"{len(points)} trimCurve:points nor the {len(knots)} trimCurve:knots",
+                  "trimCurve:vertexCounts")
     if len(knots) != int((nverts + orders).sum()):
         raise bad(f"needs {int((nverts + orders).sum())} knots (vertexCount + order per "
                   f"curve; got {len(knots)})", "trimCurve:knots")
