@@ -314,3 +314,21 @@ def test_curve_revolution_and_offset_entities_round_trip_through_usd(tmp_path):
     stage.Save()
     (s,) = load_scene(tmp_path / "ring.usda").solids
     assert [e.surface for e in s.solid.entities] == [torus, sheet]
+
+
+def _segment(a, b):
+    return NurbsCurve(1, [0, 0, 1, 1], [a, b])
+
+
+@pytest.mark.parametrize("centre, status", [((0.5, 0.5), 0), ((0.12, 0.12), 1)])
+def test_a_ball_in_a_washers_hole_is_free(tmp_path, capsys, centre, status):
+    corners = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+    outer = [_segment(corners[i], corners[(i + 1) % 4]) for i in range(4)]
+    stage = new_stage(str(tmp_path / "washer.usda"))
+    _trimmed(stage, "/World/Washer", [outer, [_circle([0.5, 0.5], 0.3)]])
+    ball = UsdGeom.Sphere.Define(stage, "/World/Ball")
+    ball.CreateRadiusAttr(0.1)
+    ball.AddTranslateOp().Set(Gf.Vec3d(*centre, 0.0))
+    stage.Save()
+    assert main(["check", str(tmp_path / "washer.usda"), "--no-progress"]) == status
+    assert "Traceback" not in capsys.readouterr().err
