@@ -320,10 +320,14 @@ def normal_cone(surface: Surface, rects, polynomials=None) -> tuple[np.ndarray, 
         iv = ov[owner] + local % cv[owner]
         Mu = _restrict_map(u0[iu], u1[iu], P.shape[2] - 1)
         Mv = _restrict_map(v0[iv], v1[iv], P.shape[3] - 1)
-        K = P[su[iu], sv[iv]]
-        C = np.einsum("rai,rijc,rbj->rabc", Mu, K, Mv).reshape(len(owner), -1, 3)
-        E = np.einsum("rai,rijc,rbj->rabc", np.abs(Mu), np.abs(K), np.abs(Mv))
-        return _cone_of(owner, C, E.reshape(len(owner), -1, 3), n)
+        K = P[su[iu], sv[iv]].transpose(0, 3, 1, 2)          # (r, 3, I, J)
+
+        def net(mu, k, mv):       # mu k mv^T per component, as batched matmuls
+            out = mu[:, None] @ k @ mv[:, None].transpose(0, 1, 3, 2)
+            return out.transpose(0, 2, 3, 1).reshape(len(owner), -1, 3)
+        C = net(Mu, K, Mv)
+        E = net(np.abs(Mu), np.abs(K), np.abs(Mv))
+        return _cone_of(owner, C, E, n)
     k, span, s0, s1 = surface.curve.basis.pieces(r[:, 2], r[:, 3])
     M = _restrict_map(s0, s1, P.shape[1] - 1)
     C = np.einsum("rai,ric->rac", M, P[span])
