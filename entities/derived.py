@@ -190,6 +190,56 @@ class CurveRevolution(Surface):
     def domain(self):
         return (None, None if self.curve_periodic else self.curve.domain)
 
+    def _meridian(self) -> np.ndarray | None:
+        """The horizontal unit vector e of the meridian half-plane's radius
+        when the curve lies in a plane through the axis, else None."""
+        P = self.curve.control_points
+        size = max(float(np.abs(P).max()), 1e-300)
+        xy = P[:, :2]
+        far = xy[np.argmax(np.linalg.norm(xy, axis=1))]
+        if np.linalg.norm(far) <= 1e-12 * size:
+            return None                    # on the axis: a degenerate revolution
+        e = far / np.linalg.norm(far)
+        off = np.abs(xy @ np.array([-e[1], e[0]]))
+        return e if off.max() <= 1e-12 * size else None
+
+    def check_rect(self, rect) -> None:
+        """Periods and the v domain, and: a curve in a plane through the axis
+        must not cross the axis inside the v range (the revolved halves would
+        cover each other twice); touching it (a pole) is allowed."""
+        super().check_rect(rect)
+        e = self._meridian()
+        if e is None:
+            return
+        c = self.curve
+        v0, v1 = float(rect[2]), float(rect[3])
+        if c.basis.periodic:
+            v0, v1 = c.domain                # a wrapping range: the whole curve
+        v0, v1 = max(v0, c.domain[0]), min(v1, c.domain[1])
+        # rho(v) = e . A(v) / w(v) has the sign of the polynomial e . A of each
+        # span: between its real roots the sign is constant, so its values
+        # midway between them show every sign rho takes
+        brk = c.basis.breaks
+        j0, j1 = np.clip(np.searchsorted(brk, [v0, v1], side="right") - 1, 0, len(brk) - 2)
+        t = []
+        for j in range(int(j0), int(j1) + 1):
+            poly = c.coefficients[j][:, :2] @ e
+            h = brk[j + 1] - brk[j]
+            s0, s1 = max(0.0, (v0 - brk[j]) / h), min(1.0, (v1 - brk[j]) / h)
+            roots = np.roots(poly[::-1]) if np.any(poly[1:]) else np.array([])
+            real = np.sort(roots[np.abs(roots.imag) <= 1e-9].real)
+            cuts = np.concatenate([[s0], real[(real > s0) & (real < s1)], [s1]])
+            t.append(brk[j] + h * 0.5 * (cuts[:-1] + cuts[1:]))
+        t = np.concatenate(t)
+        rho = c.points(t) @ np.append(e, 0.0)
+        size = float(np.abs(c.control_points).max())
+        if rho.max() > 1e-9 * size and rho.min() < -1e-9 * size:
+            at = float(t[np.argmin(rho)])
+            raise GeometryError(
+                f"the curve crosses the axis inside v in [{v0:.6g}, {v1:.6g}] (its radius "
+                f"changes sign; near v = {at:.6g}): the revolved surface would cover "
+                "itself twice", "vRange")
+
     def _key(self):
         return (self.curve.degree, self.curve.knots, self.curve.homogeneous,
                 self.curve_periodic)

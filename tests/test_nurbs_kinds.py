@@ -201,6 +201,17 @@ def test_revolution_validation_names_the_attribute():
         CurveRevolution(0, [0, 1, 1], [[1, 0, 0], [1, 1, 0]])
     assert e.value.parameter == "curveDegree"
     s = CurveRevolution(1, [0, 0, 1, 1], [[1, 0, 0], [1, 0, 1]])
+    both = CurveRevolution(1, [0, 0, 1, 1], [[1, 1, -1], [-1, -1, 1]])   # through the axis
+    both.check_rect([0, 2 * np.pi, 0, 0.5])                  # up to the apex: allowed
+    with pytest.raises(GeometryError) as e:
+        both.check_rect([0, 2 * np.pi, 0.2, 0.7])
+    assert e.value.parameter == "vRange"
+    knots, pts, wts = _arcs([0, 0, 0], 1.0, -np.pi / 2, 2)
+    CurveRevolution(2, knots, pts, wts).check_rect([0, 2 * np.pi, 0, 2])   # poles touch
+    knots, pts, wts = _arcs([0.5, 0, 0], 1.0, 0.0, 4)          # a circle across the axis
+    with pytest.raises(GeometryError):
+        CurveRevolution(2, knots, pts, wts).check_rect([0, 1, 0, 4])
+    _skew_curve().check_rect([0, 1, 0, 1])                    # not in a meridian plane
     with pytest.raises(GeometryError) as e:
         s.check_rect([0, 1, 0, 1.5])
     assert e.value.parameter == "vRange"
