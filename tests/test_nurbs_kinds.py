@@ -441,3 +441,72 @@ def test_offset_cylinder_gives_the_cylinder_verdicts():
         a = check_solids(off, ball, None, Transform(), pose).colliding
         b = check_solids(exact, ball, None, Transform(), pose).colliding
         assert a == b == (gap < 0)
+
+
+# --------------------------------------------------------------------------
+# OpenCASCADE: the same parametrizations (what the STEP importer maps to)
+# --------------------------------------------------------------------------
+def _occ_knots(knots):
+    from OCP.collections import Array1_double, Array1_int
+    k, m = np.unique(np.asarray(knots, dtype=float), return_counts=True)
+    K, M = Array1_double(1, len(k)), Array1_int(1, len(k))
+    for i, (a, b) in enumerate(zip(k, m, strict=True)):
+        K.SetValue(i + 1, float(a))
+        M.SetValue(i + 1, int(b))
+    return K, M
+
+
+def _occ_d2(surface, u, v) -> list[np.ndarray]:
+    from OCP.gp import gp_Pnt, gp_Vec
+    out = []
+    for a, b in zip(u, v, strict=True):
+        p, vs = gp_Pnt(), [gp_Vec() for _ in range(5)]
+        surface.D2(float(a), float(b), p, *vs)       # p, du, dv, duu, dvv, duv
+        out.append([p.Coord(), vs[0].Coord(), vs[1].Coord(), vs[2].Coord(), vs[4].Coord(),
+                    vs[3].Coord()])
+    return list(np.array(out).transpose(1, 0, 2))
+
+
+def _ours_d2(surface, u, v) -> list[np.ndarray]:
+    X = surface.derivatives(u, v, 2)
+    return [X[k] for k in partial_keys(2)]
+
+
+def test_curve_revolution_is_occts_surface_of_revolution():
+    pytest.importorskip("OCP")
+    from OCP.collections import Array1_double, Array1_gp_Pnt
+    from OCP.Geom import Geom_BSplineCurve, Geom_SurfaceOfRevolution
+    from OCP.gp import gp_Ax1, gp_Dir, gp_Pnt
+    s = _skew_curve()
+    c = s.curve
+    P, W = Array1_gp_Pnt(1, len(c.weights)), Array1_double(1, len(c.weights))
+    for i, (p, w) in enumerate(zip(c.control_points, c.weights, strict=True)):
+        P.SetValue(i + 1, gp_Pnt(*map(float, p)))
+        W.SetValue(i + 1, float(w))
+    occ = Geom_SurfaceOfRevolution(Geom_BSplineCurve(P, W, *_occ_knots(c.knots), c.degree),
+                                   gp_Ax1(gp_Pnt(0, 0, 0), gp_Dir(0, 0, 1)))
+    u, v = RNG.uniform(0, 2 * np.pi, 40), RNG.uniform(0, 1, 40)
+    for a, b in zip(_ours_d2(s, u, v), _occ_d2(occ, u, v), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+@pytest.mark.parametrize("d", [0.15, -0.2])
+def test_offset_is_occts_offset_surface(d):
+    pytest.importorskip("OCP")
+    from OCP.collections import Array2_double, Array2_gp_Pnt
+    from OCP.Geom import Geom_BSplineSurface, Geom_OffsetSurface
+    from OCP.gp import gp_Pnt
+    b = _wavy_patch()
+    net, w = b.net, b.homogeneous[..., 3]
+    nu, nv = net.shape[:2]
+    P, W = Array2_gp_Pnt(1, nu, 1, nv), Array2_double(1, nu, 1, nv)
+    for i in range(nu):
+        for j in range(nv):
+            P.SetValue(i + 1, j + 1, gp_Pnt(*map(float, net[i, j])))
+            W.SetValue(i + 1, j + 1, float(w[i, j]))
+    UK, UM = _occ_knots(b.u_knots)
+    VK, VM = _occ_knots(b.v_knots)
+    occ = Geom_OffsetSurface(Geom_BSplineSurface(P, W, UK, VK, UM, VM, 3, 3), d)
+    u, v = RNG.uniform(0.02, 0.98, 40), RNG.uniform(0.02, 0.98, 40)
+    for a, c in zip(_ours_d2(Offset(b, d), u, v), _occ_d2(occ, u, v), strict=True):
+        np.testing.assert_allclose(a, c, atol=1e-12)
