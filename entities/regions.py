@@ -1141,8 +1141,11 @@ def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
     return w, near
 
 
-def _curve_distance(p: np.ndarray, c: NurbsCurve, tol: float) -> np.ndarray:
-    """Distance from points ``p`` to the curve, within ``tol`` above the truth.
+def _curve_distance(p: np.ndarray, c: NurbsCurve, tol: float,
+                    bound: np.ndarray | None = None) -> np.ndarray:
+    """Distance from points ``p`` to the curve, within ``tol`` above the truth,
+    or ``bound`` where that is smaller (a distance already known to another
+    edge: pieces that cannot beat it are dropped at once).
 
     Branch and bound: the upper bound ``U`` is the distance to the nearest
     evaluated curve point, the lower bound of a piece ``dist(s, chord) -
@@ -1153,6 +1156,8 @@ def _curve_distance(p: np.ndarray, c: NurbsCurve, tol: float) -> np.ndarray:
     t, _ = _curve_start(c, p[0] if n else np.zeros(2), p[0] if n else np.zeros(2), 4)
     x = c.points(t)              # curve points (the ends may differ from the vertices)
     U = np.sqrt(((p[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+    if bound is not None:
+        U = np.minimum(U, bound)
     k = len(t) - 1
     pid = np.repeat(np.arange(n), k)
     t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
@@ -1196,12 +1201,13 @@ def _curves_winding(p: np.ndarray, es: _EdgeSet, tol: float = TOL.param
     return w, near
 
 
-def _curves_distance(p: np.ndarray, es: _EdgeSet, tol: float = 0.5 * TOL.param
-                     ) -> np.ndarray:
-    d = np.full(len(p), np.inf)
+def _curves_distance(p: np.ndarray, es: _EdgeSet, tol: float = 0.5 * TOL.param,
+                     bound: np.ndarray | None = None) -> np.ndarray:
+    """The nearer of ``bound`` and every curve edge, per point (within ``tol``)."""
+    d = np.full(len(p), np.inf) if bound is None else bound.copy()
     for c, _, _ in es.curves:
-        for i in range(0, len(p), 1024):
-            d[i:i + 1024] = np.minimum(d[i:i + 1024], _curve_distance(p[i:i + 1024], c, tol))
+        for i in range(0, len(p), 4096):
+            d[i:i + 4096] = _curve_distance(p[i:i + 4096], c, tol, d[i:i + 4096])
     return d
 
 
@@ -1247,7 +1253,7 @@ def _distance(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
     for sl, e in _blocks(len(p), len(es.a_ax)):
         d[sl] = np.minimum(d[sl], _k_arc_dist(p[sl, 0:1], p[sl, 1:2], es, e))
     if es.curves:
-        d = np.minimum(d, _curves_distance(p, es))
+        d = _curves_distance(p, es, bound=d)
     return d
 
 
