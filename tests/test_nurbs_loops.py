@@ -541,3 +541,21 @@ def test_distances_to_a_nurbs_outlined_face():
         got = distance(nur, ball, pose_b=Transform(None, pos)).distance
         ref = distance(arc, ball, pose_b=Transform(None, pos)).distance
         assert got == pytest.approx(exact, abs=1e-12) and got == pytest.approx(ref, abs=1e-12)
+
+
+def test_a_hole_cut_by_a_nurbs_loop_gives_the_arc_holes_verdicts():
+    from cadlink.entities import Sign, Transform, cylinder_solid, plate_with_holes, sphere_solid
+
+    arcs = plate_with_holes("P", (2.0, 1.0), 0.2, ((0.1, 0.0, 0.2),))
+    ents = [e if not e.is_negative else
+            Entity(region=Region(loops=[circle_curve_loop(*e.region.loops[0].points.mean(0),
+                                                          0.2)]),
+                   sign=Sign.NEGATIVE, host=e.host, name=e.name) for e in arcs.entities]
+    nurbs = Solid("PN", ents)
+    assert sum(e.region.has_curves for e in nurbs.entities) == 2
+    ball = sphere_solid("b", 0.25)       # rests on the rim circle at z = 0.1 when at 0.25
+    cases = [(cylinder_solid("pin", 0.2 - 1e-6, 0.6), Transform(None, [0.1, 0, 0]), False),
+             (ball, Transform(None, [0.1, 0.0, 0.25]), True),
+             (ball, Transform(None, [0.1, 0.0, 0.25 + 1e-7]), False)]
+    got = _verdicts([arcs, nurbs], [(o, p) for o, p, _ in cases])
+    assert [row[1] for row in got] == [row[0] for row in got] == [w for _, _, w in cases]
