@@ -45,12 +45,12 @@ from cadlink.entities import (
     box_solid,
     capsule_solid,
     cone_solid,
-    curve_piece,
     cylinder_solid,
     make_entity,
     mapped_attributes,
     mesh_solid,
     sphere_solid,
+    trimmed_curve,
 )
 
 from .incomplete import Incomplete, refuse
@@ -935,7 +935,7 @@ def _trim_loops(file: str, prim: Usd.Prim) -> tuple[np.ndarray, list[int], list]
             if not (d0 - slack <= lo < hi <= d1 + slack):
                 raise bad(f"curve {i}: [{lo!r}, {hi!r}] must be increasing within the "
                           f"curve's knot domain [{d0!r}, {d1!r}]", "trimCurve:ranges")
-            c = curve_piece(c, max(lo, d0), min(hi, d1))
+            c = trimmed_curve(c, max(lo, d0), min(hi, d1))
         curves.append(c)
         ko += m + k
         po += m
@@ -948,7 +948,7 @@ def _trim_loops(file: str, prim: Usd.Prim) -> tuple[np.ndarray, list[int], list]
             j = int(np.argmax([c.domain[1] - c.domain[0] for c in loop]))
             c = loop[j]
             mid = 0.5 * (c.domain[0] + c.domain[1])
-            loop[j:j + 1] = [curve_piece(c, c.domain[0], mid), curve_piece(c, mid, c.domain[1])]
+            loop[j:j + 1] = [trimmed_curve(c, c.domain[0], mid), trimmed_curve(c, mid, c.domain[1])]
         ends = np.array([[c.points(c.domain[0])[0], c.points(c.domain[1])[0]] for c in loop])
         size = max(float(np.ptp(ends.reshape(-1, 2), axis=0).max()), 1e-300)
         gap = np.linalg.norm(ends[:, 1] - np.roll(ends[:, 0], -1, axis=0), axis=1)

@@ -6,7 +6,7 @@ points out. See the README for the model and its conventions.
 
 from .analytic import Catenoid, Cone, Cylinder, Plane, Sphere, Torus
 from .bicubic import Bicubic
-from .derived import CurveRevolution, Offset, curve_piece
+from .derived import CurveRevolution, Offset
 from .edges import Edges
 from .entity import Entity, Sign
 from .errors import CadlinkError, GeometryError, SceneError, UnsupportedError, entity_context
@@ -33,6 +33,7 @@ from .regions import (
     in_sector,
     sine_substitution,
     to_sine,
+    trimmed_curve,
     winding_number,
 )
 from .registry import SURFACES, make_entity, make_surface, mapped_attributes, surface_attributes
@@ -82,7 +83,6 @@ __all__ = [
     "circle_loop",
     "combined_indicator",
     "cone_solid",
-    "curve_piece",
     "cylinder_solid",
     "entity_context",
     "from_sine",
@@ -101,5 +101,6 @@ __all__ = [
     "tessellate_solid",
     "to_sine",
     "torus_solid",
+    "trimmed_curve",
     "winding_number",
 ]

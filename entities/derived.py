@@ -26,7 +26,7 @@ from .errors import GeometryError
 from .nurbs import Nurbs, NurbsCurve
 from .surface import TWO_PI, Surface, as_rects, trig_range
 
-__all__ = ["CurveRevolution", "Offset", "curve_piece", "normal_cone", "partial_keys"]
+__all__ = ["CurveRevolution", "Offset", "normal_cone", "partial_keys"]
 
 _ROUND = 64.0 * np.finfo(float).eps
 #: |b_u x b_v| at most this times max(|b_u|, |b_v|)^2: the basis normal is undefined.
@@ -48,23 +48,6 @@ def _directions(directions) -> np.ndarray:
     if d.ndim != 2 or d.shape[1] != 3:
         raise GeometryError("directions must have shape (k, 3)", "directions")
     return d
-
-
-def curve_piece(curve: NurbsCurve, t0: float, t1: float) -> NurbsCurve:
-    """The piece ``[t0, t1]`` of a curve, exactly (to rounding), as a
-    piecewise rational Bezier NURBS curve on the same parameters: each span
-    covered becomes a Bezier segment (``NurbsCurve.bezier``), joined with
-    knots of multiplicity p. The whole domain is the curve itself."""
-    d0, d1 = curve.domain
-    if t0 == d0 and t1 == d1:
-        return curve
-    p = curve.degree
-    _, span, _, _ = curve.basis.pieces([t0], [t1])
-    _, net = curve.bezier([t0], [t1])
-    inner = curve.basis.breaks[span[:-1] + 1]       # interior pieces end at span ends
-    knots = np.concatenate([[t0] * (p + 1), np.repeat(inner, p), [t1] * (p + 1)])
-    H = np.concatenate([net[0], *(n[1:] for n in net[1:])])
-    return NurbsCurve(p, knots, H[:, :-1] / H[:, -1:], H[:, -1])
 
 
 class CurveRevolution(Surface):

@@ -20,6 +20,7 @@ from cadlink.entities import (
     circle_loop,
     make_entity,
     mapped_attributes,
+    trimmed_curve,
     winding_number,
 )
 from cadlink.entities.regions import curve_arrays
@@ -501,8 +502,6 @@ def test_boundary_curve_of_a_nurbs_edge():
 
 
 def test_trimmed_curves_are_exact_pieces():
-    from cadlink.entities.regions import trimmed_curve
-
     c = nurbs_circle()
     for a, b in ((0.1, 0.9), (0.0, 1.0), (0.25, 0.5), (0.3, 0.31)):
         tc = trimmed_curve(c, a, b)

@@ -20,7 +20,6 @@ from cadlink.entities import (
     Region,
     SceneError,
     Solid,
-    curve_piece,
 )
 from cadlink.scene import load_scene
 from cadlink.usd import author_solid, new_stage
@@ -170,17 +169,6 @@ def _circle(center, r):
     pts = np.asarray(center) + r * np.column_stack([f * np.cos(ang), f * np.sin(ang)])
     return NurbsCurve(2, [0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 4], pts,
                       np.where(np.arange(9) % 2, W45, 1.0))
-
-
-def test_curve_piece_is_exact():
-    c = _circle([0.5, 0.5], 0.3)
-    piece = curve_piece(c, 0.7, 2.9)
-    t = np.linspace(0.7, 2.9, 41)
-    np.testing.assert_allclose(piece.points(t), c.points(t), atol=1e-15)
-    assert piece.domain == (0.7, 2.9)
-    ring = np.column_stack([c.control_points + np.array([2.0, 0]), np.zeros(9)])
-    s = CurveRevolution(2, c.knots, ring, c.weights)
-    assert s.curve_degree == 2
 
 
 def test_trim_curves_become_nurbs_loops(tmp_path):
