@@ -48,17 +48,16 @@ from pxr import Sdf, Tf, UsdGeom, Vt
 from scipy.interpolate import CubicSpline
 
 from cadlink.entities import (
-    Bicubic,
     CadlinkError,
     Cone,
     Cylinder,
     Entity,
     GeometryError,
     Loop,
+    Nurbs,
     Plane,
     Region,
     Revolution,
-    Ruled,
     SceneError,
     Solid,
     Sphere,
@@ -349,42 +348,192 @@ def _pnt(p) -> np.ndarray:
 def _surface(face, tol: float):
     """``(surface, frame, to_uv, similar, deviation)`` of a face: ``similar``
     when ``to_uv`` keeps circles circles (arcs stay exact edges)."""
-    from OCP.BRepAdaptor import BRepAdaptor_Surface
-    from OCP.GeomAbs import GeomAbs_SurfaceType as T
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepTools import BRepTools
 
-    ad = BRepAdaptor_Surface(face, True)
-    t = ad.GetType()
-    if t == T.GeomAbs_Plane:
-        frame, _ = _frame(ad.Plane().Position())
+    # the face's geometry in its own frame (BRep_Tool gives a located copy)
+    return _geometry(BRep_Tool.Surface_s(face), BRepTools.UVBounds_s(face), 0.0)
+
+
+def _unwrap(g):
+    """A trimmed surface or curve's basis (the same parametrization)."""
+    while type(g).__name__ in ("Geom_RectangularTrimmedSurface", "Geom_TrimmedCurve"):
+        g = g.BasisSurface() if hasattr(g, "BasisSurface") else g.BasisCurve()
+    return g
+
+
+def _geometry(g, bounds, offset: float):
+    """The mapping of a ``Geom_Surface`` offset by ``offset`` along its
+    ``S_u x S_v`` normal (OCCT's offset surface); ``bounds`` are the face's
+    parameter box ``(u0, u1, v0, v1)``."""
+    g = _unwrap(g)
+    name = type(g).__name__
+    if name == "Geom_OffsetSurface":
+        return _geometry(g.BasisSurface(), bounds, offset + g.Offset())
+    elementary = {"Geom_Plane": "Pln", "Geom_CylindricalSurface": "Cylinder",
+                  "Geom_ConicalSurface": "Cone", "Geom_SphericalSurface": "Sphere",
+                  "Geom_ToroidalSurface": "Torus"}
+    if name in elementary:
+        return _elementary(getattr(g, elementary[name])(), offset)
+    if offset != 0.0:
+        raise _Unmapped(f"offset of a {name.removeprefix('Geom_')} (cadlink maps offsets of "
+                        "planes, cylinders, cones, spheres and tori)")
+    if name == "Geom_BSplineSurface":
+        return _identity(_bspline_surface(g))
+    if name == "Geom_BezierSurface":
+        return _identity(_bezier_surface(g))
+    if name == "Geom_SurfaceOfLinearExtrusion":
+        return _extrusion(g, bounds)
+    if name == "Geom_SurfaceOfRevolution":
+        return _revolution(g, bounds)
+    raise _Unmapped(f"no cadlink surface for a {name.removeprefix('Geom_')}")
+
+
+def _identity(surface):
+    """A surface whose parameters are OCCT's (no frame: its points are in the
+    solid's)."""
+    return surface, Transform(), lambda u, v: np.column_stack([u, v]), True, 0.0
+
+
+def _elementary(gp, offset: float = 0.0):
+    """Planes, cylinders, cones, spheres and tori (``gp_Pln``, ...) offset by
+    ``offset`` along ``S_u x S_v``: the offset of each is the same kind, with
+    the same parameters (a plane shifted, a radius changed, a cone's apex
+    moved along its axis)."""
+    from OCP.gp import gp_Cone, gp_Cylinder, gp_Pln, gp_Sphere, gp_Torus, gp_Vec
+
+    pos = gp.Position()
+    frame, s = _frame(pos)
+    # the unit normal S_u x S_v points along +z of the right-handed frame for
+    # planes, and outward (away from the axis or centre) times s for the rest
+    if isinstance(gp, gp_Pln):
+        frame = Transform(frame.matrix3, frame.translation + offset * frame.matrix3[:, 2])
         return Plane(), frame, lambda u, v: np.column_stack([u, v]), True, 0.0
-    if t == T.GeomAbs_Cylinder:
-        c = ad.Cylinder()
-        frame, s = _frame(c.Position())
-        return (Cylinder(c.Radius()), frame, lambda u, v: np.column_stack([u, s * v]), True,
-                0.0)
-    if t == T.GeomAbs_Cone:
-        c = ad.Cone()
-        frame, s = _frame(c.Position())
-        a = c.SemiAngle()
+    e = s * offset
+
+    def positive(r: float, what: str) -> float:
+        if not r > 0:
+            raise _Unmapped(f"the offset ({offset:g}) leaves a {what} of radius {r:g}")
+        return r
+
+    if isinstance(gp, gp_Cylinder):
+        r = positive(gp.Radius() + e, "cylinder")
+        return Cylinder(r), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
+    if isinstance(gp, gp_Cone):
+        a = gp.SemiAngle()
+        ref = gp.RefRadius() + e * float(np.cos(a))
+        if offset != 0.0:
+            if ref < 0:
+                raise _Unmapped(f"the offset ({offset:g}) moves the cone past its apex")
+            # the outward normal is cos(a) radial - sin(a) axis: the apex moves
+            d = pos.Direction()
+            pos = pos.Translated(gp_Vec(d.X(), d.Y(), d.Z()).Multiplied(-e * float(np.sin(a))))
+            frame, s = _frame(pos)
         ca = float(np.cos(a))
-        return (Cone(c.RefRadius(), s * a), frame,
+        return (Cone(ref, s * a), frame,
                 lambda u, v: np.column_stack([u, s * ca * np.asarray(v)]), False, 0.0)
-    if t == T.GeomAbs_Sphere:
-        c = ad.Sphere()
-        frame, s = _frame(c.Position())
-        return Sphere(c.Radius()), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
-    if t == T.GeomAbs_Torus:
-        c = ad.Torus()
-        frame, s = _frame(c.Position())
-        return (Torus(c.MajorRadius(), c.MinorRadius()), frame,
+    if isinstance(gp, gp_Sphere):
+        r = positive(gp.Radius() + e, "sphere")
+        return Sphere(r), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
+    if isinstance(gp, gp_Torus):
+        r = positive(gp.MinorRadius() + e, "torus tube")
+        return (Torus(gp.MajorRadius(), r), frame,
                 lambda u, v: np.column_stack([s * np.asarray(v), u]), True, 0.0)
-    if t == T.GeomAbs_SurfaceOfRevolution:
-        return _revolution(ad, face, tol)
-    if t == T.GeomAbs_SurfaceOfExtrusion:
-        return _extrusion(ad, face, tol)
-    if t in (T.GeomAbs_BezierSurface, T.GeomAbs_BSplineSurface):
-        return _bezier(ad, t == T.GeomAbs_BSplineSurface)
-    raise _Unmapped("no cadlink surface for this kind")
+    raise _Unmapped(f"no cadlink surface for {type(gp).__name__}")
+
+
+def _array(arr) -> np.ndarray:
+    return np.array([arr.Value(i) for i in range(arr.Lower(), arr.Upper() + 1)], dtype=float)
+
+
+def _bspline_surface(bs):
+    """A ``Geom_BSplineSurface`` as a :class:`Nurbs`, exactly: its flat knot
+    sequences, poles and weights; a periodic direction is first made
+    non-periodic (OCCT inserts knots: the same surface, same parameters) and
+    flagged periodic on the closed net."""
+    uper, vper = bool(bs.IsUPeriodic()), bool(bs.IsVPeriodic())
+    if uper or vper:
+        bs = bs.Copy()
+        if uper:
+            bs.SetUNotPeriodic()
+        if vper:
+            bs.SetVNotPeriodic()
+    nu, nv = bs.NbUPoles(), bs.NbVPoles()
+    P = np.array([[_pnt(bs.Pole(i, j)) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    W = None
+    if bs.IsURational() or bs.IsVRational():
+        W = np.array([[bs.Weight(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    return Nurbs(bs.UDegree(), bs.VDegree(), _array(bs.UKnotSequence()),
+                 _array(bs.VKnotSequence()), P, W, u_periodic=uper, v_periodic=vper)
+
+
+def _bezier_surface(bz):
+    """A ``Geom_BezierSurface`` (parameters in [0, 1]^2) as a :class:`Nurbs`."""
+    p, q = bz.UDegree(), bz.VDegree()
+    nu, nv = bz.NbUPoles(), bz.NbVPoles()
+    P = np.array([[_pnt(bz.Pole(i, j)) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    W = None
+    if bz.IsURational() or bz.IsVRational():
+        W = np.array([[bz.Weight(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    return Nurbs(p, q, [0.0] * (p + 1) + [1.0] * (p + 1), [0.0] * (q + 1) + [1.0] * (q + 1),
+                 P, W)
+
+
+def _bspline_curve(c, t0: float, t1: float):
+    """``(degree, flat knots, poles (n, 3), weights or None, periodic)`` of a
+    Geom curve that is exactly a B-spline *in its own parameter*: B-spline and
+    Bezier curves, and lines (over ``[t0, t1]``). Conics are not: their
+    rational B-splines are not parametrized by the angle."""
+    c = _unwrap(c)
+    name = type(c).__name__
+    if name == "Geom_Line":
+        a, b = _pnt(c.Value(t0)), _pnt(c.Value(t1))
+        return 1, np.array([t0, t0, t1, t1]), np.array([a, b]), None, False
+    if name == "Geom_BezierCurve":
+        p, n = c.Degree(), c.NbPoles()
+        P = np.array([_pnt(c.Pole(i)) for i in range(1, n + 1)])
+        W = np.array([c.Weight(i) for i in range(1, n + 1)]) if c.IsRational() else None
+        return p, np.array([0.0] * (p + 1) + [1.0] * (p + 1)), P, W, False
+    if name == "Geom_BSplineCurve":
+        periodic = bool(c.IsPeriodic())
+        if periodic:
+            c = c.Copy()
+            c.SetNotPeriodic()
+        n = c.NbPoles()
+        P = np.array([_pnt(c.Pole(i)) for i in range(1, n + 1)])
+        W = np.array([c.Weight(i) for i in range(1, n + 1)]) if c.IsRational() else None
+        return c.Degree(), _array(c.KnotSequence()), P, W, periodic
+    raise _Unmapped(f"the basis curve ({name.removeprefix('Geom_')}) is not exactly a B-spline "
+                    "in its own parameter")
+
+
+def _extrusion(g, bounds):
+    """``S(u, v) = C(u) + v W``: the curve's B-spline net in rows ``P_i + v0 W``
+    and ``P_i + v1 W`` (degree 1 in v), exactly, OCCT's parameters; an
+    extruded circle along its axis is a cylinder."""
+    u0, u1, v0, v1 = bounds
+    dd = g.Direction()
+    w = np.array([dd.X(), dd.Y(), dd.Z()])
+    curve = _unwrap(g.BasisCurve())
+    if type(curve).__name__ == "Geom_Circle":
+        from OCP.gp import gp_Ax3, gp_Cylinder
+
+        circ = curve.Circ()
+        ax2 = circ.Position()
+        n = _pnt(ax2.Direction())
+        if np.linalg.norm(np.cross(n, w)) <= 1e-12:
+            # C(u) = O + r (cos u X + sin u Y): the cylinder on the same X and
+            # Y, its axis along W (a left-handed placement when W = -N)
+            ax3 = gp_Ax3(ax2)
+            if n @ w < 0:
+                ax3.ZReverse()
+            return _elementary(gp_Cylinder(ax3, circ.Radius()))
+    p, knots, P, W, periodic = _bspline_curve(curve, u0, u1)
+    if v1 <= v0:
+        raise _Unmapped("the face has an empty extrusion range")
+    net = np.stack([P + v0 * w, P + v1 * w], axis=1)             # (n, 2, 3)
+    weights = None if W is None else np.column_stack([W, W])
+    return _identity(Nurbs(p, 1, knots, [v0, v0, v1, v1], net, weights, u_periodic=periodic))
 
 
 def _samples(curve, t0: float, t1: float, tol: float, fit):
@@ -405,13 +554,11 @@ def _samples(curve, t0: float, t1: float, tol: float, fit):
         n *= 2
 
 
-def _revolution(ad, face, tol):
-    from OCP.BRepTools import BRepTools
-
-    ax = ad.AxeOfRevolution()
+def _revolution(g, bounds, tol=1e-4):
+    ax = g.Axis()
     o, d = _pnt(ax.Location()), _pnt(ax.Direction())
-    curve = ad.BasisCurve()
-    _, _, v0, v1 = BRepTools.UVBounds_s(face)
+    curve = g.BasisCurve()
+    _, _, v0, v1 = bounds
     # the profile's plane: the axis and the curve's farthest sample
     probe = np.array([_pnt(curve.Value(float(x))) for x in np.linspace(v0, v1, 17)]) - o
     radial = probe - np.outer(probe @ d, d)
@@ -441,57 +588,6 @@ def _revolution(ad, face, tol):
             max(dev, float(np.max(np.abs(off)))))
 
 
-def _extrusion(ad, face, tol):
-    from OCP.BRepTools import BRepTools
-
-    dd = ad.Direction()
-    w = np.array([dd.X(), dd.Y(), dd.Z()])
-    curve = ad.BasisCurve()
-    u0, u1, _, _ = BRepTools.UVBounds_s(face)
-
-    def fit(ts, P, mids):
-        return CubicSpline(ts, P, bc_type="not-a-knot")(mids)
-
-    ts, P, dev = _samples(curve, u0, u1, tol, fit)
-    return (Ruled(ts, P, np.tile(w, (len(ts), 1))), Transform(),
-            lambda u, v: np.column_stack([u, v]), True, dev)
-
-
-def _bezier(ad, bspline: bool):
-    from OCP.Geom import Geom_BezierSurface
-
-    if bspline:
-        bs = ad.BSpline()
-        if bs.NbUKnots() != 2 or bs.NbVKnots() != 2:
-            raise _Unmapped(f"B-spline surface with {bs.NbUKnots() - 1} x "
-                            f"{bs.NbVKnots() - 1} spans (cadlink maps single Bezier patches)")
-        if bs.IsURational() or bs.IsVRational():
-            raise _Unmapped("rational B-spline surface")
-        nu, nv = bs.NbUPoles(), bs.NbVPoles()
-        poles = [[bs.Pole(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)]
-        from OCP.collections import Array2_gp_Pnt
-
-        arr = Array2_gp_Pnt(1, nu, 1, nv)
-        for i in range(nu):
-            for j in range(nv):
-                arr.SetValue(i + 1, j + 1, poles[i][j])
-        bz = Geom_BezierSurface(arr)
-        ku0, ku1 = bs.UKnot(1), bs.UKnot(2)
-        kv0, kv1 = bs.VKnot(1), bs.VKnot(2)
-    else:
-        bz = ad.Bezier()
-        if bz.IsURational() or bz.IsVRational():
-            raise _Unmapped("rational Bezier surface")
-        ku0, ku1, kv0, kv1 = 0.0, 1.0, 0.0, 1.0
-    if bz.UDegree() > 3 or bz.VDegree() > 3:
-        raise _Unmapped(f"Bezier surface of degree {bz.UDegree()} x {bz.VDegree()} (> 3)")
-    bz.Increase(3, 3)                      # degree elevation (a copy for B-splines)
-    P = np.array([[_pnt(bz.Pole(i, j)) for j in range(1, 5)] for i in range(1, 5)])
-    return (Bicubic(P.reshape(16, 3), "bezier"), Transform(),
-            lambda u, v: np.column_stack([(np.asarray(u) - ku0) / (ku1 - ku0),
-                                          (np.asarray(v) - kv0) / (kv1 - kv0)]), False, 0.0)
-
-
 # ---------------------------------------------------------------------------
 # trimming
 # ---------------------------------------------------------------------------
@@ -508,9 +604,9 @@ def _map_face(face, name: str, tol: float) -> FaceMap:
         (a0, b0), (a1, b1) = corners
         ur, vr = (min(a0, a1), max(a0, a1)), (min(b0, b1), max(b0, b1))
         pu, pv = surface.periods
-        region = Region(u_range=None if pu and ur[1] - ur[0] >= TWO_PI - 1e-9 else ur,
-                        v_range=None if pv and vr[1] - vr[0] >= TWO_PI - 1e-9 else vr)
-        if region.u_range is None and region.v_range is None and surface.kind != "torus":
+        region = Region(u_range=None if pu and ur[1] - ur[0] >= pu * (1 - 1e-12) - 1e-9 else ur,
+                        v_range=None if pv and vr[1] - vr[0] >= pv * (1 - 1e-12) - 1e-9 else vr)
+        if region.u_range is None and region.v_range is None and not (pu and pv):
             region = Region(v_range=vr)
     else:
         loop, d = _loop(face, outer, to_uv, similar, tol)

@@ -44,10 +44,19 @@ from OCP.BRepPrimAPI import (  # noqa: E402
 )
 from OCP.BRepTools import BRepTools  # noqa: E402
 from OCP.collections import Array1_gp_Pnt, HArray1_gp_Pnt  # noqa: E402
-from OCP.GC import GC_MakeArcOfCircle  # noqa: E402
+from OCP.GC import GC_MakeArcOfCircle, GC_MakeArcOfEllipse  # noqa: E402
 from OCP.Geom import Geom_BezierCurve  # noqa: E402
 from OCP.GeomAPI import GeomAPI_Interpolate  # noqa: E402
-from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt, gp_Pnt2d, gp_Trsf, gp_Vec  # noqa: E402
+from OCP.gp import (  # noqa: E402
+    gp_Ax1,
+    gp_Ax2,
+    gp_Dir,
+    gp_Elips,
+    gp_Pnt,
+    gp_Pnt2d,
+    gp_Trsf,
+    gp_Vec,
+)
 from OCP.GProp import GProp_GProps  # noqa: E402
 from OCP.IFSelect import IFSelect_RetDone  # noqa: E402
 from OCP.STEPCAFControl import STEPCAFControl_Writer  # noqa: E402
@@ -296,16 +305,26 @@ def make_prism():
 
 def make_nurbs_box():
     """A box converted to NURBS: six single-span, non-rational B-spline
-    faces (cadlink's bicubic Bezier patches after degree elevation)."""
+    faces (cadlink's nurbs surfaces)."""
     box = BRepPrimAPI_MakeBox(30.0, 20.0, 10.0).Shape()
     return _solid(BRepBuilderAPI_NurbsConvert(box, True).Shape())
 
 
 def make_nurbs_cylinder():
-    """A cylinder converted to NURBS: its side becomes a rational B-spline of
-    several spans, which cadlink does not map (it must be reported)."""
+    """A cylinder converted to NURBS: its side becomes a periodic B-spline of
+    several spans (a nurbs surface, periodic in u)."""
     cyl = BRepPrimAPI_MakeCylinder(5.0, 10.0).Shape()
     return _solid(BRepBuilderAPI_NurbsConvert(cyl, True).Shape())
+
+
+def make_elliptic_prism():
+    """Half an elliptic cylinder (an extrusion of an ellipse's arc) closed by
+    planes: the ellipse is not exactly a B-spline in its own (angle)
+    parameter, so cadlink does not map that face (it must be reported)."""
+    ellipse = gp_Elips(gp_Ax2(gp_Pnt(0, 0, 0), gp_Dir(0, 0, 1)), 10.0, 5.0)
+    arc = GC_MakeArcOfEllipse(ellipse, -math.pi / 2, math.pi / 2, True).Value()
+    face = _profile_face([gp_Pnt(0, -5, 0), gp_Pnt(0, 5, 0)], arc, at=0)
+    return _solid(BRepPrimAPI_MakePrism(face, gp_Vec(0, 0, 15.0)).Shape())
 
 
 # Assembly: two named parts placed by components (mm; rotations about the
@@ -344,7 +363,8 @@ def shapes():
     """The OCCT shapes of the fixtures, in millimetres, as written."""
     return {"plate": make_plate(), "block": make_block(), "peg": make_peg(),
             "revolved": make_revolved(), "vase": make_vase(), "prism": make_prism(),
-            "nurbs_box": make_nurbs_box(), "nurbs_cylinder": make_nurbs_cylinder()}
+            "nurbs_box": make_nurbs_box(), "nurbs_cylinder": make_nurbs_cylinder(),
+            "elliptic": make_elliptic_prism()}
 
 
 @pytest.fixture(scope="module")
@@ -372,8 +392,8 @@ def imported(step, step_files):
 
 
 # Single-solid files every face of which cadlink maps.
-SINGLE = ("plate", "block", "peg", "revolved", "vase", "prism", "nurbs_box")
-FIXTURES = (*SINGLE, "nurbs_cylinder", "assembly", "pair_hit", "pair_free")
+SINGLE = ("plate", "block", "peg", "revolved", "vase", "prism", "nurbs_box", "nurbs_cylinder")
+FIXTURES = (*SINGLE, "elliptic", "assembly", "pair_hit", "pair_free")
 
 
 # ---------------------------------------------------------------------------
@@ -391,16 +411,17 @@ def test_fixture_surface_types(shapes):
     assert _types(shapes["prism"]) == {"Plane": 5, "SurfaceOfExtrusion": 1}
     assert _types(shapes["nurbs_box"]) == {"BSplineSurface": 6}
     assert _types(shapes["nurbs_cylinder"]) == {"BSplineSurface": 3}
+    assert _types(shapes["elliptic"]) == {"Plane": 3, "SurfaceOfExtrusion": 1}
 
 
 # ---------------------------------------------------------------------------
 # helpers on imported solids
 # ---------------------------------------------------------------------------
-# Surface kinds the importer represents exactly (no fitting; bicubic patches
-# are degree-elevated Bezier patches): their points must equal OCCT's to
-# rounding. Fitted ones (revolution, ruled) must stay within their reported
+# Surface kinds the importer represents exactly (no fitting; nurbs are OCCT's
+# B-splines, Bezier surfaces and extrusions of B-spline curves): their points
+# must equal OCCT's to rounding. Fitted ones (revolution, ruled) must stay within their reported
 # deviation (measured at sample midpoints: allow twice that).
-EXACT_KINDS = {"plane", "cylinder", "cone", "sphere", "torus", "bicubic"}
+EXACT_KINDS = {"plane", "cylinder", "cone", "sphere", "torus", "nurbs"}
 POINT_TOL = 1e-9  # m
 # OUT samples (and IN ones on approximated trims) closer than this to the
 # face's boundary are not judged.
@@ -408,7 +429,7 @@ BAND = 1e-4  # m
 # Fixtures with trimmed faces and the fewest OUT samples their faces must
 # give (so that the OUT check is not vacuous).
 TRIMMED = {"plate": 50, "peg": 100, "revolved": 100, "vase": 100, "prism": 100,
-           "nurbs_cylinder": 100, "assembly": 100, "pair_hit": 150, "pair_free": 150}
+           "elliptic": 100, "assembly": 100, "pair_hit": 150, "pair_free": 150}
 # Metres per unit of StepSolid.shape (the importer places it in metres).
 SHAPE_M = 1.0
 
@@ -485,14 +506,14 @@ def test_all_faces_accounted_for(imported):
 @pytest.mark.parametrize("name", SINGLE)
 def test_fixture_faces_mapped(imported, name):
     """The importer maps every face of these fixtures (planes, cylinders,
-    cones, spheres, tori, surfaces of revolution and extrusion, single-span
-    B-splines), each with the cadlink kind of its OCCT type."""
+    cones, spheres, tori, surfaces of revolution and extrusion, B-splines),
+    each with the cadlink kind of its OCCT type."""
     imp = imported[name]
     assert imp.unmapped == []
     sm = _only(imp)
     kinds = {"Plane": "plane", "Cylinder": "cylinder", "Cone": "cone", "Sphere": "sphere",
              "Torus": "torus", "SurfaceOfRevolution": "revolution",
-             "SurfaceOfExtrusion": "ruled", "BSplineSurface": "bicubic"}
+             "SurfaceOfExtrusion": "nurbs", "BSplineSurface": "nurbs"}
     for fm in sm.faces:
         assert fm.kind == kinds[_surface_type(fm.face)], (name, fm.index, fm.kind)
 
@@ -724,7 +745,7 @@ def _same_scene(scene, imp):
 
 
 @pytest.mark.parametrize("name", ["plate", "assembly", "pair_hit", "pair_free",
-                                  "nurbs_cylinder"])
+                                  "elliptic"])
 def test_usd_round_trip(step, imported, step_files, tmp_path, name):
     imp = imported[name]
     out = tmp_path / f"{name}.usda"
@@ -795,32 +816,31 @@ def test_cli_check_step(step_files, capsys):
 # 7. faces that cannot be mapped are reported
 # ---------------------------------------------------------------------------
 def test_unmapped_faces_are_named(imported, shapes):
-    """The NURBS cylinder's rational side has no cadlink surface: it is
-    reported, naming the solid and the face, and the solid keeps its other
+    """The elliptic prism's extruded ellipse has no exact cadlink surface: it
+    is reported, naming the solid and the face, and the solid keeps its other
     faces (and is no longer closed)."""
-    imp = imported["nurbs_cylinder"]
+    imp = imported["elliptic"]
     sm = _only(imp)
-    n = len(_faces(shapes["nurbs_cylinder"]))
-    assert len(sm.faces) + len(imp.unmapped) == n == 3
+    n = len(_faces(shapes["elliptic"]))
+    assert len(sm.faces) + len(imp.unmapped) == n == 4
     assert len(imp.unmapped) == 1
     missing = sorted(set(range(n)) - {f.index for f in sm.faces})
     assert len(missing) == 1
     rec = imp.unmapped[0]
-    assert rec.path == sm.path and rec.what == f"face {missing[0]} (BSplineSurface)", rec
-    assert str(rec).startswith(f"{sm.path}: face {missing[0]} (BSplineSurface): ")
-    assert _surface_type(_faces(sm.shape)[missing[0]]) == "BSplineSurface"
+    assert rec.path == sm.path and rec.what == f"face {missing[0]} (SurfaceOfExtrusion)", rec
+    assert str(rec).startswith(f"{sm.path}: face {missing[0]} (SurfaceOfExtrusion): ")
+    assert "Ellipse" in rec.why, rec
+    assert _surface_type(_faces(sm.shape)[missing[0]]) == "SurfaceOfExtrusion"
     assert not sm.solid.closed
-    assert [f.kind for f in sm.faces] == ["bicubic", "bicubic"]
+    assert [f.kind for f in sm.faces] == ["plane"] * 3
 
 
 @pytest.fixture(scope="module")
 def partial_pair(step_files, shapes, tmp_path_factory):
-    """Two overlapping NURBS cylinders (each with an unmapped face) beside a
-    plate far away: a STEP file that cannot be read completely. Their mapped
-    end caps are parallel but not coplanar (coplanar Bezier caps would cost
-    the general patch search minutes)."""
+    """Two overlapping elliptic prisms (each with an unmapped face) beside a
+    plate far away: a STEP file that cannot be read completely."""
     d = tmp_path_factory.mktemp("partial")
-    cyl = shapes["nurbs_cylinder"]
+    cyl = shapes["elliptic"]
     return _write_step(_compound(cyl, _moved(cyl, _trsf(translation=(3.0, 0.0, 4.0))),
                                  _moved(shapes["plate"], _trsf(translation=(500.0, 0.0, 0.0)))),
                        str(d / "partial.step"))
@@ -829,13 +849,13 @@ def partial_pair(step_files, shapes, tmp_path_factory):
 def test_unmapped_face_is_bad_input_by_default(partial_pair, capsys):
     """check, plan and crossval refuse a STEP file with an unmapped face
     (exit 2, naming the face and its type) instead of deciding on the rest."""
-    with pytest.raises(CadlinkError, match=r"face \d+ \(BSplineSurface\)"):
+    with pytest.raises(CadlinkError, match=r"face \d+ \(SurfaceOfExtrusion\)"):
         load_scene(partial_pair)
     for cmd in (["check"], ["crossval", "--chord", "0.01"], ["plan", "--trajectory", "x.csv"]):
         assert main([*cmd, partial_pair, "--no-progress"]) == 2, cmd
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1, err
-        assert "BSplineSurface" in err and "--allow-incomplete" in err, err
+        assert "SurfaceOfExtrusion" in err and "--allow-incomplete" in err, err
 
 
 def test_allow_incomplete_lists_the_omissions(partial_pair, tmp_path, capsys):
@@ -853,7 +873,7 @@ def test_allow_incomplete_lists_the_omissions(partial_pair, tmp_path, capsys):
     d = json.loads(rep.read_text())
     assert d["summary"]["incomplete"] == 2
     assert sorted(r["path"] for r in d["incomplete"]) == sorted(partial)
-    assert all(set(r) == {"path", "what", "why"} and "BSplineSurface" in r["what"]
+    assert all(set(r) == {"path", "what", "why"} and "SurfaceOfExtrusion" in r["what"]
                for r in d["incomplete"])
     pairs = [p for f in d["frames"] for p in f["pairs"]]
     assert pairs and all(p["complete"] is False for p in pairs)   # the two cylinders
