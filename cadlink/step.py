@@ -45,19 +45,19 @@ from pathlib import Path
 
 import numpy as np
 from pxr import Sdf, Tf, UsdGeom, Vt
-from scipy.interpolate import CubicSpline
 
 from cadlink.entities import (
     CadlinkError,
     Cone,
+    CurveRevolution,
     Cylinder,
     Entity,
     GeometryError,
     Loop,
     Nurbs,
+    Offset,
     Plane,
     Region,
-    Revolution,
     SceneError,
     Solid,
     Sphere,
@@ -345,7 +345,7 @@ def _pnt(p) -> np.ndarray:
     return np.array([p.X(), p.Y(), p.Z()])
 
 
-def _surface(face, tol: float):
+def _surface(face):
     """``(surface, frame, to_uv, similar, deviation)`` of a face: ``similar``
     when ``to_uv`` keeps circles circles (arcs stay exact edges)."""
     from OCP.BRep import BRep_Tool
@@ -375,18 +375,26 @@ def _geometry(g, bounds, offset: float):
                   "Geom_ToroidalSurface": "Torus"}
     if name in elementary:
         return _elementary(getattr(g, elementary[name])(), offset)
-    if offset != 0.0:
-        raise _Unmapped(f"offset of a {name.removeprefix('Geom_')} (cadlink maps offsets of "
-                        "planes, cylinders, cones, spheres and tori)")
-    if name == "Geom_BSplineSurface":
-        return _identity(_bspline_surface(g))
-    if name == "Geom_BezierSurface":
-        return _identity(_bezier_surface(g))
     if name == "Geom_SurfaceOfLinearExtrusion":
-        return _extrusion(g, bounds)
-    if name == "Geom_SurfaceOfRevolution":
-        return _revolution(g, bounds)
-    raise _Unmapped(f"no cadlink surface for a {name.removeprefix('Geom_')}")
+        return _extrusion(g, bounds, offset)
+    if name == "Geom_BSplineSurface":
+        out = _identity(_bspline_surface(g))
+    elif name == "Geom_BezierSurface":
+        out = _identity(_bezier_surface(g))
+    elif name == "Geom_SurfaceOfRevolution":
+        out = _revolution(g, bounds)
+    else:
+        raise _Unmapped(f"no cadlink surface for a {name.removeprefix('Geom_')}")
+    return _offset(out, offset)
+
+
+def _offset(mapped, offset: float):
+    """A mapping's surface offset along ``b_u x b_v`` (which the rotation of
+    its frame keeps): the ``offset`` kind."""
+    if offset == 0.0:
+        return mapped
+    surface, frame, to_uv, similar, dev = mapped
+    return Offset(surface, offset), frame, to_uv, similar, dev
 
 
 def _identity(surface):
@@ -507,13 +515,12 @@ def _bspline_curve(c, t0: float, t1: float):
                     "in its own parameter")
 
 
-def _extrusion(g, bounds):
+def _extrusion(g, bounds, offset: float = 0.0):
     """``S(u, v) = C(u) + v W``: the curve's B-spline net in rows ``P_i + v0 W``
     and ``P_i + v1 W`` (degree 1 in v), exactly, OCCT's parameters; an
     extruded circle along its axis is a cylinder."""
     u0, u1, v0, v1 = bounds
-    dd = g.Direction()
-    w = np.array([dd.X(), dd.Y(), dd.Z()])
+    w = _pnt(g.Direction())
     curve = _unwrap(g.BasisCurve())
     if type(curve).__name__ == "Geom_Circle":
         from OCP.gp import gp_Ax3, gp_Cylinder
@@ -527,65 +534,26 @@ def _extrusion(g, bounds):
             ax3 = gp_Ax3(ax2)
             if n @ w < 0:
                 ax3.ZReverse()
-            return _elementary(gp_Cylinder(ax3, circ.Radius()))
+            return _elementary(gp_Cylinder(ax3, circ.Radius()), offset)
     p, knots, P, W, periodic = _bspline_curve(curve, u0, u1)
     if v1 <= v0:
         raise _Unmapped("the face has an empty extrusion range")
     net = np.stack([P + v0 * w, P + v1 * w], axis=1)             # (n, 2, 3)
     weights = None if W is None else np.column_stack([W, W])
-    return _identity(Nurbs(p, 1, knots, [v0, v0, v1, v1], net, weights, u_periodic=periodic))
+    return _offset(_identity(Nurbs(p, 1, knots, [v0, v0, v1, v1], net, weights,
+                                   u_periodic=periodic)), offset)
 
 
-def _samples(curve, t0: float, t1: float, tol: float, fit):
-    """Parameters of ``curve`` (an Adaptor3d curve) from ``t0`` to ``t1``,
-    doubled until ``fit(params, points)`` (a spline through them) is within
-    ``tol`` of the curve at the midpoints; returns ``(params, points, dev)``."""
-    def pts(ts):
-        return np.array([_pnt(curve.Value(float(x))) for x in ts])
-
-    n = 8
-    while True:
-        ts = np.linspace(t0, t1, n + 1)
-        P = pts(ts)
-        mids = 0.5 * (ts[:-1] + ts[1:])
-        dev = float(np.max(np.linalg.norm(fit(ts, P, mids) - pts(mids), axis=1)))
-        if dev <= tol or n >= 512:
-            return ts, P, dev
-        n *= 2
-
-
-def _revolution(g, bounds, tol=1e-4):
+def _revolution(g, bounds):
+    """``S(u, v) = Rot(axis, u) C(v)``: a :class:`CurveRevolution` of the
+    basis curve's exact B-spline in a frame whose z is the axis (u the
+    angle, v the curve's parameter: OCCT's, the identity map)."""
     ax = g.Axis()
-    o, d = _pnt(ax.Location()), _pnt(ax.Direction())
-    curve = g.BasisCurve()
+    frame = Transform.from_frame(_pnt(ax.Location()), _pnt(ax.Direction()))
     _, _, v0, v1 = bounds
-    # the profile's plane: the axis and the curve's farthest sample
-    probe = np.array([_pnt(curve.Value(float(x))) for x in np.linspace(v0, v1, 17)]) - o
-    radial = probe - np.outer(probe @ d, d)
-    k = int(np.argmax(np.linalg.norm(radial, axis=1)))
-    if np.linalg.norm(radial[k]) <= 0:
-        raise _Unmapped("the basis curve lies on the axis")
-    x = radial[k] / np.linalg.norm(radial[k])
-    y = np.cross(d, x)
-    frame = Transform(np.column_stack([x, y, d]), o)
-
-    def fg(P):
-        q = P - o
-        return np.column_stack([q @ x, q @ d]), q @ y
-
-    def fit(ts, P, mids):
-        prof, _ = fg(P)
-        f = CubicSpline(ts, prof, bc_type="not-a-knot")(mids)
-        return o + np.outer(f[:, 0], x) + np.outer(f[:, 1], d)
-
-    ts, P, dev = _samples(curve, v0, v1, tol, fit)
-    prof, off = fg(P)
-    if np.max(np.abs(off)) > tol:
-        raise _Unmapped("the profile does not lie in a meridian plane")
-    if np.any(prof[:, 0] <= 0):
-        raise _Unmapped("the profile touches or crosses the axis")
-    return (Revolution(ts, prof), frame, lambda u, v: np.column_stack([u, v]), True,
-            max(dev, float(np.max(np.abs(off)))))
+    p, knots, P, W, periodic = _bspline_curve(g.BasisCurve(), v0, v1)
+    surface = CurveRevolution(p, knots, frame.inverse().apply(P), W, curve_periodic=periodic)
+    return surface, frame, lambda u, v: np.column_stack([u, v]), True, 0.0
 
 
 # ---------------------------------------------------------------------------
@@ -594,7 +562,7 @@ def _revolution(g, bounds, tol=1e-4):
 def _map_face(face, name: str, tol: float) -> FaceMap:
     from OCP.BRepTools import BRepTools
 
-    surface, frame, to_uv, similar, dev = _surface(face, tol)
+    surface, frame, to_uv, similar, dev = _surface(face)
     u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
     outer = BRepTools.OuterWire_s(face)
     wires = _wires(face)

@@ -276,8 +276,8 @@ def _profile_face(points, curve=None, at=None):
 
 def make_vase():
     """A revolution about z of a profile whose side is a C2 cubic B-spline of
-    several spans (interpolated): not a single cubic, so the importer's
-    fitted profile deviates (within its tolerance)."""
+    several spans (interpolated): revolved exactly (a curveRevolution of the
+    B-spline itself)."""
     side = ((15.0, 0.0), (12.0, 8.0), (16.0, 16.0), (10.0, 24.0), (8.0, 32.0))
     through = HArray1_gp_Pnt(1, len(side))
     for i, (x, z) in enumerate(side):
@@ -294,7 +294,7 @@ def make_vase():
 
 def make_prism():
     """An extrusion along z of a profile with a cubic Bezier side: planes and
-    one surface of linear extrusion (cadlink's ruled surface)."""
+    one surface of linear extrusion (a degree-1 nurbs)."""
     poles = Array1_gp_Pnt(1, 4)
     for i, (x, y) in enumerate(((30.0, 0.0), (40.0, 5.0), (35.0, 15.0), (30.0, 20.0))):
         poles.SetValue(i + 1, gp_Pnt(x, y, 0.0))
@@ -417,11 +417,12 @@ def test_fixture_surface_types(shapes):
 # ---------------------------------------------------------------------------
 # helpers on imported solids
 # ---------------------------------------------------------------------------
-# Surface kinds the importer represents exactly (no fitting; nurbs are OCCT's
-# B-splines, Bezier surfaces and extrusions of B-spline curves): their points
-# must equal OCCT's to rounding. Fitted ones (revolution, ruled) must stay within their reported
-# deviation (measured at sample midpoints: allow twice that).
-EXACT_KINDS = {"plane", "cylinder", "cone", "sphere", "torus", "nurbs"}
+# Surface kinds the importer represents exactly (no fitting: nurbs are OCCT's
+# B-splines, Bezier surfaces and extrusions of B-spline curves, curveRevolution
+# its revolved B-spline curves): their points must equal OCCT's to rounding.
+# Any other kind must stay within its reported deviation (allow twice that).
+EXACT_KINDS = {"plane", "cylinder", "cone", "sphere", "torus", "nurbs", "curveRevolution",
+               "offset"}
 POINT_TOL = 1e-9  # m
 # OUT samples (and IN ones on approximated trims) closer than this to the
 # face's boundary are not judged.
@@ -512,7 +513,7 @@ def test_fixture_faces_mapped(imported, name):
     assert imp.unmapped == []
     sm = _only(imp)
     kinds = {"Plane": "plane", "Cylinder": "cylinder", "Cone": "cone", "Sphere": "sphere",
-             "Torus": "torus", "SurfaceOfRevolution": "revolution",
+             "Torus": "torus", "SurfaceOfRevolution": "curveRevolution",
              "SurfaceOfExtrusion": "nurbs", "BSplineSurface": "nurbs"}
     for fm in sm.faces:
         assert fm.kind == kinds[_surface_type(fm.face)], (name, fm.index, fm.kind)
@@ -909,7 +910,7 @@ def test_deviation_within_tolerance(imported):
             for fm in sm.faces:
                 assert 0.0 <= fm.deviation <= imp.tolerance, (name, sm.name, fm.index)
     assert imported["plate"].deviation == 0.0
-    assert imported["vase"].deviation > 1e-9    # a multi-span profile is fitted
+    assert imported["vase"].deviation == 0.0    # a multi-span profile, revolved exactly
     assert imported["prism"].deviation > 1e-9   # its Bezier edge trims planes by polylines
 
 
