@@ -11,26 +11,34 @@ entities:
   :attr:`FaceMap.to_uv`: identity for planes, cylinders and spheres, the
   axial parameter scaled for cones, u and v swapped for tori, the axial one
   negated where the placement is left-handed);
-- surfaces of revolution (planar profile in a meridian plane) and of
-  linear extrusion as cadlink's ``revolution`` and ``ruled`` surfaces, their
-  basis curve interpolated by the not-a-knot cubic of those surfaces through
-  samples, refined until it is within the tolerance (the deviation is
-  reported);
-- non-rational Bezier surfaces of degree up to 3, and B-spline surfaces that
-  are one such patch, as ``bicubic`` Bezier entities (degree elevated).
+- B-spline and Bezier surfaces of any degree and number of spans, rational
+  or not, periodic or not, as ``nurbs`` (OCCT's flat knots, poles and
+  weights; a periodic direction is made non-periodic by OCCT, which keeps
+  the surface and its parameters, then flagged periodic);
+- surfaces of linear extrusion of a B-spline, Bezier or line as a degree-1
+  ``nurbs`` (rows ``P_i + v0 W`` and ``P_i + v1 W``), of a circle along its
+  axis as a cylinder; surfaces of revolution of a B-spline, Bezier or line
+  as ``curveRevolution`` about the axis;
+- offset surfaces: of planes, cylinders, cones, spheres and tori the same
+  kind offset (a shifted plane, a radius changed, a cone's apex moved), of
+  any other mapped surface the ``offset`` kind.
 
-Other faces (multi-span B-splines, offset and rational surfaces, profiles
-that do not lie in a meridian plane) are **not** mapped; each is named in
-:attr:`StepImport.unmapped`, never dropped silently.
+Every one keeps OCCT's parameters (the identity (u, v) map for all but the
+analytic kinds): nothing is interpolated. Other faces (extrusions and
+revolutions of conics not covered above or of offset curves, other surface
+types, trimming curves that are not exactly B-splines) are **not** mapped;
+each is named in :attr:`StepImport.unmapped`, never dropped silently.
 
 Trimming: a face whose boundary lies on its parameter rectangle's sides
 (a drilled hole's wall, a fillet strip, a rectangular face) gets ranges
 (a whole period becomes no range); any other face gets its outer wire as a
-loop in its (u, v) plane — lines and circles of the parameter plane as exact
-straight and arc edges (when the parameter map keeps circles circles), other
-pcurves as polylines within the tolerance (the deviation is reported). Each
-solid also gets OCCT's own tessellation (``BRepMesh`` at the tolerance),
-written as its ``cadlink:role = "mesh"`` mesh.
+loop in its (u, v) plane, exactly — lines and circles of the parameter plane
+as straight and arc edges (arcs when the parameter map keeps circles
+circles), B-spline, Bezier and conic pcurves as ``nurbs`` edges (OCCT's
+B-spline of the edge's piece, its poles through the affine ``to_uv``). The
+deviation reported is OCCT's own gap between consecutive pcurves, which the
+loop closes. Each solid also gets OCCT's own tessellation (``BRepMesh`` at
+the tolerance), written as its ``cadlink:role = "mesh"`` mesh.
 
 OCP is an optional dependency (``pip install 'cadlink[step]'``); the rest
 of cadlink imports and runs without it.
@@ -38,6 +46,7 @@ of cadlink imports and runs without it.
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -55,6 +64,7 @@ from cadlink.entities import (
     GeometryError,
     Loop,
     Nurbs,
+    NurbsCurve,
     Offset,
     Plane,
     Region,
@@ -83,7 +93,6 @@ __all__ = [
 
 STEP_SUFFIXES = (".step", ".stp")
 _INSTALL = "pip install 'cadlink[step]'"
-_MAX_SEGMENTS = 4096
 
 
 def require_ocp() -> None:
@@ -112,8 +121,8 @@ class FaceMap:
     holes : list of Entity
         Negative entities from the face's inner wires.
     deviation : float
-        Largest distance of an approximated curve (polyline edges, spline
-        profiles) from OCCT's; 0 when everything is exact.
+        The largest gap in space between consecutive pcurves of the face's
+        wires (OCCT's edge tolerance), which its loops close; 0 for most.
     to_uv : callable
         ``to_uv(u, v) -> (n, 2)``: OCCT's face parameters to the entity's.
     """
@@ -149,7 +158,7 @@ class StepImport:
 
     @property
     def deviation(self) -> float:
-        """The largest approximation deviation over every face."""
+        """The largest deviation (pcurve gap closed) over every face."""
         return max((f.deviation for s in self.solids for f in s.faces), default=0.0)
 
 
@@ -235,8 +244,7 @@ def import_step(path: str | os.PathLike, tolerance: float = 1e-4) -> StepImport:
     Parameters
     ----------
     tolerance : float
-        Metres: the largest deviation allowed for approximated curves and
-        OCCT's tessellation deflection.
+        Metres: the deflection of OCCT's tessellation (each solid's mesh).
 
     Raises
     ------
@@ -304,7 +312,7 @@ def _solid(file, prim, placed, local, pose, tol, unmapped) -> StepSolid:
     for i, (fw, fl) in enumerate(zip(_faces(placed), _faces(local), strict=True)):
         name = f"{prim}/face{i}"
         try:
-            fm = _map_face(fl, name, tol)
+            fm = _map_face(fl, name)
         except (_Unmapped, GeometryError) as exc:
             unmapped.append(Incomplete(prim, f"face {i} ({_surface_type(fl)})", str(exc)))
             continue
@@ -559,7 +567,7 @@ def _revolution(g, bounds):
 # ---------------------------------------------------------------------------
 # trimming
 # ---------------------------------------------------------------------------
-def _map_face(face, name: str, tol: float) -> FaceMap:
+def _map_face(face, name: str) -> FaceMap:
     from OCP.BRepTools import BRepTools
 
     surface, frame, to_uv, similar, dev = _surface(face)
@@ -577,12 +585,12 @@ def _map_face(face, name: str, tol: float) -> FaceMap:
         if region.u_range is None and region.v_range is None and not (pu and pv):
             region = Region(v_range=vr)
     else:
-        loop, d = _loop(face, outer, to_uv, similar, tol)
+        loop, d = _loop(face, outer, to_uv, similar)
         region, dev = Region(loops=[loop]), max(dev, d)
     entity = Entity(surface, region, frame=frame, name=name)
     holes = []
     for j, w in enumerate(inner):
-        loop, d = _loop(face, w, to_uv, similar, tol)
+        loop, d = _loop(face, w, to_uv, similar)
         dev = max(dev, d)
         holes.append(Entity(region=Region(loops=[loop]), sign="negative", host=entity,
                             name=f"{name}_hole{j}"))
@@ -664,14 +672,18 @@ def _arc_bulge(a, m, b) -> float | None:
     return float(np.tan(theta / 4.0))
 
 
-def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
-    """A wire as a loop of the entity's (u, v) plane and its deviation."""
+def _loop(face, wire, to_uv, similar: bool) -> tuple[Loop, float]:
+    """A wire as a loop of the entity's (u, v) plane, exactly: lines and
+    (where ``to_uv`` keeps circles circles) circles as straight and arc
+    edges, every other pcurve as a ``nurbs`` edge; and the deviation: the
+    largest gap (in space) between one pcurve's end and the next one's start,
+    which the loop closes."""
     from OCP.BRep import BRep_Tool
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_CurveType as C
 
     srf = BRepAdaptor_Surface(face, True)
-    pts, bulges, dev = [], [], 0.0
+    pts, bulges, curves = [], [], []
 
     def uv(p2):
         return to_uv(np.array([p2[0]]), np.array([p2[1]]))[0]
@@ -683,6 +695,7 @@ def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
         if kind == C.GeomAbs_Line:
             pts.append(uv(_xy(c.Value(t0))))
             bulges.append(0.0)
+            curves.append(None)
         elif kind == C.GeomAbs_Circle and similar:
             # split at quarter turns: no arc edge closes on itself
             n = max(1, int(np.ceil(abs(t1 - t0) / (np.pi / 2) - 1e-9)))
@@ -691,37 +704,89 @@ def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
                 pa, pm, pb = (uv(_xy(c.Value(float(x)))) for x in (a, 0.5 * (a + b), b))
                 pts.append(pa)
                 bulges.append(_arc_bulge(pa, pm, pb) or 0.0)
+                curves.append(None)
         else:
-            ts, d = _polyline(c, srf, e, t0, t1, tol)
-            dev = max(dev, d)
-            for x in ts[:-1]:
-                pts.append(uv(_xy(c.Value(float(x)))))
+            # a closed pcurve (a hole's single edge) in halves: each edge
+            # runs between two distinct vertices
+            closed = np.linalg.norm(_xy(c.Value(t0)) - _xy(c.Value(t1))) <= 1e-12 * (
+                1.0 + np.abs(_xy(c.Value(t0))).max())
+            cuts = np.linspace(t0, t1, 3 if closed else 2)
+            for a, b in itertools.pairwise(cuts):
+                curve = _pcurve(c, float(a), float(b), to_uv)
+                pts.append(curve.points(curve.domain[0])[0])
                 bulges.append(0.0)
+                curves.append(curve)
     P = np.array(pts)
-    keep = np.ones(len(P), dtype=bool)
-    if len(P) > 1:   # drop repeated vertices (zero-length edges)
+    # each curve edge must end on the next vertex: close OCCT's gaps (within
+    # its edge tolerance) by moving the curve's last pole there
+    dev = 0.0
+    n = len(P)
+    for k, curve in enumerate(curves):
+        if curve is None:
+            continue
+        end = curve.points(curve.domain[1])[0]
+        nxt = P[(k + 1) % n]
+        if not np.array_equal(end, nxt):
+            curves[k] = _ending_at(curve, nxt)
+            dev = max(dev, _gap(srf, to_uv, end, nxt))
+    keep = np.ones(n, dtype=bool)
+    if n > 1:   # drop repeated vertices (zero-length straight edges)
         nxt = np.roll(P, -1, axis=0)
-        keep = np.linalg.norm(P - nxt, axis=1) > 1e-12 * (1.0 + np.abs(P).max())
-    return Loop(P[keep], np.array(bulges)[keep]), dev
+        short = np.linalg.norm(P - nxt, axis=1) <= 1e-12 * (1.0 + np.abs(P).max())
+        keep = ~short | np.array([c is not None for c in curves])
+    kept = [c for c, k in zip(curves, keep, strict=True) if k]
+    loop = Loop(P[keep], np.array(bulges)[keep],
+                kept if any(c is not None for c in kept) else None)
+    return loop, dev
 
 
-def _polyline(c, srf, edge, t0: float, t1: float, tol: float) -> tuple[np.ndarray, float]:
-    """Parameters of the pcurve from t0 to t1 whose chords in (u, v) stay
-    within ``tol`` of the edge in space; and the deviation reached."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve
+def _gap(srf, to_uv, a, b) -> float:
+    """The distance in space between two entity (u, v) points of a face
+    (through the inverse of the affine ``to_uv``)."""
+    o = to_uv(np.array([0.0]), np.array([0.0]))[0]
+    J = np.column_stack([to_uv(np.array([1.0]), np.array([0.0]))[0] - o,
+                         to_uv(np.array([0.0]), np.array([1.0]))[0] - o])
+    pa, pb = (np.linalg.solve(J, q - o) for q in (a, b))
+    return float(np.linalg.norm(_pnt(srf.Value(*pa)) - _pnt(srf.Value(*pb))))
 
-    c3 = BRepAdaptor_Curve(edge)
-    n = 8
-    while True:
-        ts = np.linspace(t0, t1, n + 1)
-        mids = 0.5 * (ts[:-1] + ts[1:])
-        uva = np.array([_xy(c.Value(float(x))) for x in ts])
-        chord = 0.5 * (uva[:-1] + uva[1:])
-        dev = float(max(np.linalg.norm(_pnt(srf.Value(q[0], q[1])) - _pnt(c3.Value(float(m))))
-                        for q, m in zip(chord, mids, strict=True)))
-        if dev <= tol or n >= _MAX_SEGMENTS:
-            return ts, dev
-        n *= 2
+
+def _ending_at(curve: NurbsCurve, point) -> NurbsCurve:
+    """The same clamped curve with its last control point moved to ``point``."""
+    h = curve.homogeneous.copy()
+    w = h[-1, -1]
+    h[-1, :-1] = np.asarray(point, dtype=float) * w
+    return NurbsCurve(curve.degree, curve.knots, h[:, :-1] / h[:, -1:],
+                      None if np.all(h[:, -1] == 1.0) else h[:, -1])
+
+
+# pcurve types OCCT converts to a B-spline exactly (Geom2dConvert: B-splines
+# and Bezier curves as they are, conics as rational quadratics)
+_EXACT_PCURVES = ("GeomAbs_BSplineCurve", "GeomAbs_BezierCurve", "GeomAbs_Circle",
+                  "GeomAbs_Ellipse", "GeomAbs_Hyperbola", "GeomAbs_Parabola")
+
+
+def _pcurve(c, t0: float, t1: float, to_uv) -> NurbsCurve:
+    """The pcurve ``c`` (a ``BRepAdaptor_Curve2d``) from ``t0`` to ``t1`` as
+    an exact 2-D :class:`NurbsCurve` of the entity's (u, v): OCCT's B-spline
+    of the piece, its poles through the affine ``to_uv`` (weights kept);
+    reversed when ``t1 < t0``."""
+    from OCP.Geom2d import Geom2d_TrimmedCurve
+    from OCP.Geom2dConvert import Geom2dConvert
+
+    kind = str(c.GetType()).rsplit(".", 1)[-1]
+    if kind not in _EXACT_PCURVES:
+        raise _Unmapped(f"a trimming curve is a {kind.removeprefix('GeomAbs_')} (not exactly "
+                        "a B-spline)")
+    lo, hi = min(t0, t1), max(t0, t1)
+    bs = Geom2dConvert.CurveToBSplineCurve_s(Geom2d_TrimmedCurve(c.Curve(), lo, hi))
+    if bs.IsPeriodic():
+        bs.SetNotPeriodic()
+    if t1 < t0:
+        bs.Reverse()
+    n = bs.NbPoles()
+    P = np.array([_xy(bs.Pole(i)) for i in range(1, n + 1)])
+    W = np.array([bs.Weight(i) for i in range(1, n + 1)]) if bs.IsRational() else None
+    return NurbsCurve(bs.Degree(), _array(bs.KnotSequence()), to_uv(P[:, 0], P[:, 1]), W)
 
 
 # ---------------------------------------------------------------------------

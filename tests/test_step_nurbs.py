@@ -39,20 +39,30 @@ from OCP.BRepGProp import BRepGProp  # noqa: E402
 from OCP.BRepOffsetAPI import BRepOffsetAPI_MakeOffsetShape, BRepOffsetAPI_MakePipe  # noqa: E402
 from OCP.BRepPrimAPI import (  # noqa: E402
     BRepPrimAPI_MakeBox,
+    BRepPrimAPI_MakeCone,
     BRepPrimAPI_MakeCylinder,
     BRepPrimAPI_MakePrism,
     BRepPrimAPI_MakeRevol,
+    BRepPrimAPI_MakeSphere,
+    BRepPrimAPI_MakeTorus,
 )
 from OCP.BRepTools import BRepTools  # noqa: E402
 from OCP.collections import Array1_gp_Pnt, Array2_gp_Pnt, HArray1_gp_Pnt  # noqa: E402
-from OCP.Geom import Geom_CylindricalSurface, Geom_OffsetSurface, Geom_Plane  # noqa: E402
+from OCP.Geom import (  # noqa: E402
+    Geom_ConicalSurface,
+    Geom_CylindricalSurface,
+    Geom_OffsetSurface,
+    Geom_Plane,
+    Geom_SphericalSurface,
+    Geom_ToroidalSurface,
+)
 from OCP.GeomAbs import GeomAbs_C2  # noqa: E402
 from OCP.GeomAPI import (  # noqa: E402
     GeomAPI_Interpolate,
     GeomAPI_PointsToBSpline,
     GeomAPI_PointsToBSplineSurface,
 )
-from OCP.gp import gp_Ax1, gp_Ax2, gp_Ax3, gp_Circ, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec  # noqa: E402
+from OCP.gp import gp_Ax1, gp_Ax2, gp_Circ, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec  # noqa: E402
 from OCP.GProp import GProp_GProps  # noqa: E402
 from OCP.IFSelect import IFSelect_RetDone  # noqa: E402
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer  # noqa: E402
@@ -236,36 +246,59 @@ def make_extruded():
     return _solid(BRepPrimAPI_MakePrism(face, gp_Vec(0, 0, 8.0)).Shape())
 
 
-def make_offset_cylinder(radius: float = 6.0, height: float = 15.0, d: float = 1.5):
-    """A cylinder whose three faces carry offset surfaces of an analytic
-    basis (a cylinder of radius r - d, planes d below/above): the same
-    geometry and parameters, so the pcurves stay valid."""
-    cyl = BRepPrimAPI_MakeCylinder(radius, height).Shape()
+def _offset_basis(g, d: float):
+    """The analytic surface whose offset by d (along S_u x S_v) is ``g``: a
+    plane d below, a radius d smaller, a cone's apex moved back."""
+    name = type(g).__name__
+    if name == "Geom_Plane":
+        pos = g.Pln().Position()
+        z = pos.Direction()
+        n = gp_Vec(z.X(), z.Y(), z.Z()) if pos.Direct() else gp_Vec(-z.X(), -z.Y(), -z.Z())
+        return Geom_Plane(pos.Translated(n.Multiplied(-d)))
+    if name == "Geom_ConicalSurface":
+        c = g.Cone()
+        pos, a = c.Position(), c.SemiAngle()
+        e = d if pos.Direct() else -d
+        z = pos.Direction()
+        moved = pos.Translated(gp_Vec(z.X(), z.Y(), z.Z()).Multiplied(e * math.sin(a)))
+        return Geom_ConicalSurface(moved, a, c.RefRadius() - e * math.cos(a))
+    make, get, radius = {
+        "Geom_CylindricalSurface": (Geom_CylindricalSurface, "Cylinder", "Radius"),
+        "Geom_SphericalSurface": (Geom_SphericalSurface, "Sphere", "Radius"),
+        "Geom_ToroidalSurface": (Geom_ToroidalSurface, "Torus", "MinorRadius")}[name]
+    c = getattr(g, get)()
+    e = d if c.Position().Direct() else -d
+    if name == "Geom_ToroidalSurface":
+        return make(c.Position(), c.MajorRadius(), c.MinorRadius() - e)
+    return make(c.Position(), getattr(c, radius)() - e)
+
+
+def make_offset(shape, d: float = 1.5):
+    """``shape`` with every face's surface replaced by an offset surface (of
+    an analytic basis) of the same geometry and parameters: the pcurves stay
+    valid."""
     builder = BRep_Builder()
-    for face in _faces(cyl):
+    for face in _faces(shape):
         g = BRep_Tool.Surface_s(face)
-        name = type(g).__name__
-        if name == "Geom_CylindricalSurface":
-            c = g.Cylinder()
-            basis = Geom_CylindricalSurface(c.Position(), radius - d)
-        else:
-            pos = g.Pln().Position()
-            z = pos.Direction()
-            basis = Geom_Plane(gp_Ax3(pos.Location().Translated(
-                gp_Vec(z.X(), z.Y(), z.Z()).Multiplied(-d)), z, pos.XDirection()))
-        builder.UpdateFace(face, Geom_OffsetSurface(basis, d), TopLoc_Location(), 1e-7)
-    return _solid(cyl)
+        builder.UpdateFace(face, Geom_OffsetSurface(_offset_basis(g, d), d),
+                           TopLoc_Location(), 1e-7)
+    return _solid(shape)
 
 
 PARTS = {"bump": make_bump, "pipe": make_pipe, "varfillet": make_varfillet,
          "cylbox": make_cylbox, "offset_bump": make_offset_bump, "revolved": make_revolved,
-         "extruded": make_extruded, "offset_cylinder": make_offset_cylinder}
+         "extruded": make_extruded,
+         "offset_cylinder": lambda: make_offset(BRepPrimAPI_MakeCylinder(6.0, 15.0).Shape()),
+         "offset_cone": lambda: make_offset(BRepPrimAPI_MakeCone(6.0, 3.0, 10.0).Shape()),
+         "offset_sphere": lambda: make_offset(BRepPrimAPI_MakeSphere(6.0).Shape()),
+         "offset_torus": lambda: make_offset(BRepPrimAPI_MakeTorus(10.0, 3.0).Shape())}
 # The OCCT face types each part must hold (what the mapping is tested on).
 HOLDS = {"bump": {"BSplineSurface", "SurfaceOfExtrusion"}, "pipe": {"BSplineSurface"},
          "varfillet": {"BSplineSurface"}, "cylbox": {"BSplineSurface"},
          "offset_bump": {"OffsetSurface", "BSplineSurface"},
          "revolved": {"SurfaceOfRevolution"}, "extruded": {"SurfaceOfExtrusion"},
-         "offset_cylinder": {"OffsetSurface"}}
+         "offset_cylinder": {"OffsetSurface"}, "offset_cone": {"OffsetSurface"},
+         "offset_sphere": {"OffsetSurface"}, "offset_torus": {"OffsetSurface"}}
 KINDS = {"Plane": {"plane"}, "Cylinder": {"cylinder"}, "Cone": {"cone"}, "Sphere": {"sphere"},
          "Torus": {"torus"}, "BSplineSurface": {"nurbs"}, "BezierSurface": {"nurbs"},
          "SurfaceOfExtrusion": {"nurbs", "cylinder"}, "SurfaceOfRevolution": {"curveRevolution"},
