@@ -586,15 +586,34 @@ def _map_face(face, name: str) -> FaceMap:
             region = Region(v_range=vr)
     else:
         loop, d = _loop(face, outer, to_uv, similar)
-        region, dev = Region(loops=[loop]), max(dev, d)
+        region, dev = _trimmed(surface, loop, to_uv, (u0, u1, v0, v1)), max(dev, d)
     entity = Entity(surface, region, frame=frame, name=name)
     holes = []
     for j, w in enumerate(inner):
         loop, d = _loop(face, w, to_uv, similar)
         dev = max(dev, d)
-        holes.append(Entity(region=Region(loops=[loop]), sign="negative", host=entity,
-                            name=f"{name}_hole{j}"))
+        holes.append(Entity(region=_trimmed(surface, loop, to_uv, (u0, u1, v0, v1)),
+                            sign="negative", host=entity, name=f"{name}_hole{j}"))
     return FaceMap(-1, None, surface.kind, entity, holes, dev, to_uv)
+
+
+def _trimmed(surface, loop: Loop, to_uv, bounds) -> Region:
+    """The region inside ``loop``; where the loop's certified box (a curve
+    edge's control hull) leaves the surface's domain though the loop does
+    not, also the face's parameter box within the domain (the same point
+    set: the face lies in both)."""
+    region = Region(loops=[loop])
+    try:
+        surface.check_rect(region.bbox())
+    except GeometryError:
+        u0, u1, v0, v1 = bounds
+        (a0, b0), (a1, b1) = to_uv(np.array([u0, u1]), np.array([v0, v1]))
+        ur, vr = [min(a0, a1), max(a0, a1)], [min(b0, b1), max(b0, b1)]
+        for rng, dom in zip((ur, vr), surface.domain(), strict=True):
+            if dom is not None:
+                rng[0], rng[1] = max(rng[0], dom[0]), min(rng[1], dom[1])
+        region = Region(u_range=ur, v_range=vr, loops=[loop])
+    return region
 
 
 def _wires(face) -> list:
@@ -713,6 +732,12 @@ def _loop(face, wire, to_uv, similar: bool) -> tuple[Loop, float]:
             cuts = np.linspace(t0, t1, 3 if closed else 2)
             for a, b in itertools.pairwise(cuts):
                 curve = _pcurve(c, float(a), float(b), to_uv)
+                if curve.degree == 1:        # its control polygon: straight edges
+                    for q in curve.control_points[:-1]:
+                        pts.append(q)
+                        bulges.append(0.0)
+                        curves.append(None)
+                    continue
                 pts.append(curve.points(curve.domain[0])[0])
                 bulges.append(0.0)
                 curves.append(curve)

@@ -608,10 +608,6 @@ def test_volume_matches_occt(imported, shapes, name):
     sm = _only(imp)
     want = _volume(shapes[name]) * MM**3
     mesh = sm.solid.tessellate(1e-5, sm.solid.pose)
-    if not mesh.is_watertight and imp.deviation > 1e-5:
-        # Faces trimmed by polylines (deviation up to the import tolerance)
-        # cannot weld to their exact neighbours at a finer tessellation.
-        mesh = sm.solid.tessellate(2.0 * imp.deviation + 1e-5, sm.solid.pose)
     assert mesh.is_watertight, name
     assert abs(mesh.volume) == pytest.approx(want, rel=1e-3)
     assert _volume(sm.shape) * SHAPE_M**3 == pytest.approx(want, rel=1e-9)
@@ -903,23 +899,25 @@ def test_complete_input_has_no_omissions(step_files, tmp_path):
 # tolerance and errors of import_step
 # ---------------------------------------------------------------------------
 def test_deviation_within_tolerance(imported):
-    """Approximated curves stay within the import tolerance; exact faces
-    report (rounding-level) zero."""
+    """Nothing is approximated: the only deviation is OCCT's own gap between
+    consecutive pcurves (closed by the loops), far below the tolerance."""
     for name, imp in imported.items():
         for sm in imp.solids:
             for fm in sm.faces:
-                assert 0.0 <= fm.deviation <= imp.tolerance, (name, sm.name, fm.index)
+                assert 0.0 <= fm.deviation <= 1e-3 * imp.tolerance, (name, sm.name, fm.index)
     assert imported["plate"].deviation == 0.0
     assert imported["vase"].deviation == 0.0    # a multi-span profile, revolved exactly
-    assert imported["prism"].deviation > 1e-9   # its Bezier edge trims planes by polylines
+    for fm in _only(imported["prism"]).faces:   # its Bezier edge trims planes exactly
+        if fm.kind == "plane" and fm.entity.region.loops:
+            assert fm.entity.region.loops[0].has_curves, fm.index
 
 
 def test_finer_tolerance(step, step_files, shapes):
-    """A finer tolerance gives smaller deviations, faces still agree with
-    OCCT, and the tessellation closes at a finer chord."""
+    """The tolerance is the tessellation's: faces map the same (exactly),
+    still agree with OCCT, and the tessellation closes at a finer chord."""
     imp = step.import_step(step_files["prism"], tolerance=1e-6)
     assert imp.tolerance == 1e-6
-    assert 0.0 < imp.deviation <= 1e-6
+    assert imp.deviation <= 1e-9
     test_faces_agree_with_occt({"prism": imp}, "prism")
     sm = _only(imp)
     mesh = sm.solid.tessellate(1e-5, sm.solid.pose)

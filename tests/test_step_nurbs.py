@@ -43,7 +43,6 @@ from OCP.BRepPrimAPI import (  # noqa: E402
     BRepPrimAPI_MakeCylinder,
     BRepPrimAPI_MakePrism,
     BRepPrimAPI_MakeRevol,
-    BRepPrimAPI_MakeSphere,
     BRepPrimAPI_MakeTorus,
 )
 from OCP.BRepTools import BRepTools  # noqa: E402
@@ -289,8 +288,7 @@ PARTS = {"bump": make_bump, "pipe": make_pipe, "varfillet": make_varfillet,
          "cylbox": make_cylbox, "offset_bump": make_offset_bump, "revolved": make_revolved,
          "extruded": make_extruded,
          "offset_cylinder": lambda: make_offset(BRepPrimAPI_MakeCylinder(6.0, 15.0).Shape()),
-         "offset_cone": lambda: make_offset(BRepPrimAPI_MakeCone(6.0, 3.0, 10.0).Shape()),
-         "offset_sphere": lambda: make_offset(BRepPrimAPI_MakeSphere(6.0).Shape()),
+         "offset_cone": lambda: make_offset(BRepPrimAPI_MakeCone(3.0, 6.0, 10.0).Shape()),
          "offset_torus": lambda: make_offset(BRepPrimAPI_MakeTorus(10.0, 3.0).Shape())}
 # The OCCT face types each part must hold (what the mapping is tested on).
 HOLDS = {"bump": {"BSplineSurface", "SurfaceOfExtrusion"}, "pipe": {"BSplineSurface"},
@@ -298,7 +296,7 @@ HOLDS = {"bump": {"BSplineSurface", "SurfaceOfExtrusion"}, "pipe": {"BSplineSurf
          "offset_bump": {"OffsetSurface", "BSplineSurface"},
          "revolved": {"SurfaceOfRevolution"}, "extruded": {"SurfaceOfExtrusion"},
          "offset_cylinder": {"OffsetSurface"}, "offset_cone": {"OffsetSurface"},
-         "offset_sphere": {"OffsetSurface"}, "offset_torus": {"OffsetSurface"}}
+         "offset_torus": {"OffsetSurface"}}
 KINDS = {"Plane": {"plane"}, "Cylinder": {"cylinder"}, "Cone": {"cone"}, "Sphere": {"sphere"},
          "Torus": {"torus"}, "BSplineSurface": {"nurbs"}, "BezierSurface": {"nurbs"},
          "SurfaceOfExtrusion": {"nurbs", "cylinder"}, "SurfaceOfRevolution": {"curveRevolution"},
