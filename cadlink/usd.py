@@ -14,6 +14,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from cadlink.entities import Entity, Solid, Transform, surface_attributes
+from cadlink.entities.regions import curve_arrays
 
 __all__ = ["EXACT_VOLUME", "author_solid", "new_stage"]
 
@@ -37,6 +38,9 @@ _TYPES = {
     "uDegree": _T.Int, "vDegree": _T.Int, "uKnots": _T.DoubleArray, "vKnots": _T.DoubleArray,
     "points": _T.Double3Array, "weights": _T.DoubleArray, "uPeriodic": _T.Bool,
     "vPeriodic": _T.Bool, "omitted": _T.StringArray,
+    "loops:curveEdges": _T.IntArray, "loops:curveDegrees": _T.IntArray,
+    "loops:curveCounts": _T.IntArray, "loops:curvePoints": _T.Double2Array,
+    "loops:curveKnots": _T.DoubleArray, "loops:curveWeights": _T.DoubleArray,
 }
 _UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted"}
 
@@ -129,4 +133,6 @@ def author_solid(stage: Usd.Stage, solid: Solid, path: str | None = None,
             bulges = np.concatenate([lp.bulges for lp in reg.loops])
             if bulges.any():
                 _set(ep, "loops:bulges", bulges)
+            for name, value in curve_arrays(reg.loops).items():
+                _set(ep, name, value)
     return prim
