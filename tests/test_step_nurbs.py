@@ -24,15 +24,18 @@ import pytest
 OCP = pytest.importorskip(
     "OCP", reason="STEP import needs OpenCASCADE (pip install 'cadlink[step]')")
 
+from OCP.Bnd import Bnd_Box  # noqa: E402
 from OCP.BRep import BRep_Builder, BRep_Tool  # noqa: E402
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface  # noqa: E402
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Common, BRepAlgoAPI_Fuse  # noqa: E402
+from OCP.BRepBndLib import BRepBndLib  # noqa: E402
 from OCP.BRepBuilderAPI import (  # noqa: E402
     BRepBuilderAPI_MakeEdge,
     BRepBuilderAPI_MakeFace,
     BRepBuilderAPI_MakeWire,
     BRepBuilderAPI_Transform,
 )
+from OCP.BRepClass import BRepClass_FaceClassifier  # noqa: E402
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape  # noqa: E402
 from OCP.BRepFilletAPI import BRepFilletAPI_MakeFillet  # noqa: E402
 from OCP.BRepGProp import BRepGProp  # noqa: E402
@@ -61,14 +64,15 @@ from OCP.GeomAPI import (  # noqa: E402
     GeomAPI_PointsToBSpline,
     GeomAPI_PointsToBSplineSurface,
 )
-from OCP.gp import gp_Ax1, gp_Ax2, gp_Circ, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec  # noqa: E402
+from OCP.gp import gp_Ax1, gp_Ax2, gp_Circ, gp_Dir, gp_Pnt, gp_Pnt2d, gp_Trsf, gp_Vec  # noqa: E402
 from OCP.GProp import GProp_GProps  # noqa: E402
 from OCP.IFSelect import IFSelect_RetDone  # noqa: E402
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer  # noqa: E402
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SOLID  # noqa: E402
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_IN, TopAbs_OUT, TopAbs_SOLID  # noqa: E402
 from OCP.TopExp import TopExp_Explorer  # noqa: E402
 from OCP.TopLoc import TopLoc_Location  # noqa: E402
 from OCP.TopoDS import TopoDS, TopoDS_Compound  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
 
 from cadlink.cli import main  # noqa: E402
 from cadlink.detector import check_solids  # noqa: E402
@@ -385,6 +389,59 @@ def test_faces_agree_with_occt(imported, name):
         assert np.abs(dv - occ[:, 2]).max() <= 1e-9 * max(scale, size), where
 
 
+def _edge_samples(face) -> np.ndarray:
+    """Dense points of a face's edges ``(n, 3)`` (m)."""
+    out = []
+    for edge in _explore(face, TopAbs_EDGE, TopoDS.Edge):
+        c = BRepAdaptor_Curve(edge)
+        for t in np.linspace(c.FirstParameter(), c.LastParameter(), 2001):
+            p = c.Value(float(t))
+            out.append((p.X(), p.Y(), p.Z()))
+    return np.array(out)
+
+
+BAND = 1e-4   # m: samples this close to a face's edges are not judged
+
+
+@pytest.mark.parametrize("name", PARTS)
+def test_trimming_agrees_with_occt(imported, name):
+    """Random (u, v) of each face's parameter box: material exactly where
+    OCCT's classifier says IN (OUT: not material), away from the edges; the
+    loops' curve edges are OCCT's pcurves."""
+    rng = np.random.default_rng(RNG_SEED + 1)
+    (sm,) = imported[name].solids
+    judged = 0
+    for fm in sm.faces:
+        u0, u1, v0, v1 = BRepTools.UVBounds_s(fm.face)
+        u, v = rng.uniform(u0, u1, 60), rng.uniform(v0, v1, 60)
+        occ = _occ_d1(fm.face, u, v)[:, 0]
+        far = cKDTree(_edge_samples(fm.face)).query(occ)[0] > BAND
+        state = np.array([BRepClass_FaceClassifier(fm.face, gp_Pnt2d(float(a), float(b)),
+                                                   1e-9).State()
+                          for a, b in zip(u, v, strict=True)])
+        material = np.asarray(fm.entity.material(fm.to_uv(u, v), fm.holes))
+        where = f"{name} face {fm.index} ({fm.kind})"
+        inside, outside = far & (state == TopAbs_IN), far & (state == TopAbs_OUT)
+        assert np.all(material[inside] == 1), where
+        assert np.all(material[outside] == 0), where
+        judged += int(inside.sum() + outside.sum())
+    assert judged > 0
+
+
+def test_pcurves_are_exact_curve_edges(imported):
+    """The B-spline and conic pcurves of these parts are nurbs loop edges
+    (no polylines): some faces of the pipe, the fillets, the offset, the
+    revolved and the extruded parts have them, and the loops close OCCT's
+    pcurve gaps only (deviation ~ 0)."""
+    for name in ("pipe", "varfillet", "cylbox", "offset_bump", "revolved", "extruded"):
+        (sm,) = imported[name].solids
+        curved = [fm for fm in sm.faces
+                  if any(loop.has_curves for e in (fm.entity, *fm.holes)
+                         for loop in e.region.loops)]
+        assert curved, name
+        assert max(fm.deviation for fm in sm.faces) <= 1e-9, name
+
+
 def test_cli_import_step_maps_every_face(files, tmp_path, capsys):
     out = tmp_path / "cylbox.usda"
     assert main(["import-step", files["cylbox"], "--out", str(out)]) == 0
@@ -434,9 +491,6 @@ def _approach(a, b, R, start, direction, steps: int = 6) -> tuple[float, float]:
 
 
 def _box(shape) -> tuple[np.ndarray, np.ndarray]:
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
-
     box = Bnd_Box()
     BRepBndLib.Add_s(shape, box)
     p, q = box.CornerMin(), box.CornerMax()
