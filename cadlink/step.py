@@ -390,6 +390,8 @@ def _geometry(g, bounds, offset: float):
     elif name == "Geom_BezierSurface":
         out = _identity(_bezier_surface(g))
     elif name == "Geom_SurfaceOfRevolution":
+        if type(_unwrap(g.BasisCurve())).__name__ == "Geom_Circle":
+            return _revolved_circle(g, offset)
         out = _revolution(g, bounds)
     else:
         raise _Unmapped(f"no cadlink surface for a {name.removeprefix('Geom_')}")
@@ -550,6 +552,39 @@ def _extrusion(g, bounds, offset: float = 0.0):
     weights = None if W is None else np.column_stack([W, W])
     return _offset(_identity(Nurbs(p, 1, knots, [v0, v0, v1, v1], net, weights,
                                    u_periodic=periodic)), offset)
+
+
+def _revolved_circle(g, offset: float):
+    """A circle revolved about an axis in its plane: a torus (a sphere when
+    its centre is on the axis), the circle's angle an affine function of the
+    tube's (``alpha + eps v``); elsewhere not mapped."""
+    from OCP.gp import gp_Ax3, gp_Dir, gp_Pnt, gp_Sphere, gp_Torus
+
+    circ = _unwrap(g.BasisCurve()).Circ()
+    ax = g.Axis()
+    o, d = _pnt(ax.Location()), _pnt(ax.Direction())
+    c, r = _pnt(circ.Location()), circ.Radius()
+    n, x = _pnt(circ.Axis().Direction()), _pnt(circ.XAxis().Direction())
+    y = np.cross(n, x)
+    scale = 1.0 + np.abs(c).max() + r
+    foot = o + ((c - o) @ d) * d
+    radial = c - foot
+    R = float(np.linalg.norm(radial))
+    if abs(n @ d) > 1e-12 or abs(n @ (c - o)) > 1e-12 * scale:
+        raise _Unmapped("a revolved circle whose plane does not hold the axis")
+    xt = radial / R if R > 1e-12 * scale else np.cross(n, d)
+    # the circle's point at angle v is r (cos(alpha + eps v) xt + sin(alpha + eps v) d)
+    alpha = float(np.arctan2(x @ d, x @ xt))
+    eps = 1.0 if y @ (np.cos(alpha) * d - np.sin(alpha) * xt) > 0 else -1.0
+    ax3 = gp_Ax3(gp_Pnt(*foot), gp_Dir(*d), gp_Dir(*xt))
+    if R > 1e-12 * scale:
+        gp = gp_Torus(ax3, R, r)
+    else:
+        gp = gp_Sphere(ax3, r)
+    # the offset along S_u x S_v: the revolution's normal is eps times the torus'
+    surface, frame, to_uv, similar, dev = _elementary(gp, eps * offset)
+    return (surface, frame,
+            lambda u, v: to_uv(np.asarray(u), alpha + eps * np.asarray(v)), similar, dev)
 
 
 def _revolution(g, bounds):

@@ -51,11 +51,13 @@ from OCP.BRepPrimAPI import (  # noqa: E402
 from OCP.BRepTools import BRepTools  # noqa: E402
 from OCP.collections import Array1_gp_Pnt, Array2_gp_Pnt, HArray1_gp_Pnt  # noqa: E402
 from OCP.Geom import (  # noqa: E402
+    Geom_Circle,
     Geom_ConicalSurface,
     Geom_CylindricalSurface,
     Geom_OffsetSurface,
     Geom_Plane,
     Geom_SphericalSurface,
+    Geom_SurfaceOfRevolution,
     Geom_ToroidalSurface,
 )
 from OCP.GeomAbs import GeomAbs_C2  # noqa: E402
@@ -232,6 +234,19 @@ def make_revolved():
     return _solid(revol.Shape())
 
 
+def make_revolved_circle(alpha: float = 0.7):
+    """A torus whose face is a surface of revolution of a circle (the way
+    some CAD systems write tori): the circle's angle starts ``alpha`` off the
+    radial direction and runs clockwise, so OCCT's v is ``alpha - theta``."""
+    shape = BRepPrimAPI_MakeTorus(10.0, 3.0).Shape()
+    (face,) = _faces(shape)
+    circle = Geom_Circle(gp_Ax2(gp_Pnt(10, 0, 0), gp_Dir(0, 1, 0),
+                                gp_Dir(math.cos(alpha), 0, math.sin(alpha))), 3.0)
+    surface = Geom_SurfaceOfRevolution(circle, gp_Ax1(gp_Pnt(0, 0, 0), gp_Dir(0, 0, 1)))
+    BRep_Builder().UpdateFace(face, surface, TopLoc_Location(), 1e-7)
+    return _solid(shape)
+
+
 def make_extruded():
     """A closed periodic B-spline outline extruded 8 mm: a periodic
     extrusion and two planes."""
@@ -290,7 +305,7 @@ def make_offset(shape, d: float = 1.5):
 
 PARTS = {"bump": make_bump, "pipe": make_pipe, "varfillet": make_varfillet,
          "cylbox": make_cylbox, "offset_bump": make_offset_bump, "revolved": make_revolved,
-         "extruded": make_extruded,
+         "revolved_circle": make_revolved_circle, "extruded": make_extruded,
          "offset_cylinder": lambda: make_offset(BRepPrimAPI_MakeCylinder(6.0, 15.0).Shape()),
          "offset_cone": lambda: make_offset(BRepPrimAPI_MakeCone(3.0, 6.0, 10.0).Shape()),
          "offset_torus": lambda: make_offset(BRepPrimAPI_MakeTorus(10.0, 3.0).Shape())}
@@ -298,12 +313,14 @@ PARTS = {"bump": make_bump, "pipe": make_pipe, "varfillet": make_varfillet,
 HOLDS = {"bump": {"BSplineSurface", "SurfaceOfExtrusion"}, "pipe": {"BSplineSurface"},
          "varfillet": {"BSplineSurface"}, "cylbox": {"BSplineSurface"},
          "offset_bump": {"OffsetSurface", "BSplineSurface"},
-         "revolved": {"SurfaceOfRevolution"}, "extruded": {"SurfaceOfExtrusion"},
+         "revolved": {"SurfaceOfRevolution"}, "revolved_circle": {"SurfaceOfRevolution"},
+         "extruded": {"SurfaceOfExtrusion"},
          "offset_cylinder": {"OffsetSurface"}, "offset_cone": {"OffsetSurface"},
          "offset_torus": {"OffsetSurface"}}
 KINDS = {"Plane": {"plane"}, "Cylinder": {"cylinder"}, "Cone": {"cone"}, "Sphere": {"sphere"},
          "Torus": {"torus"}, "BSplineSurface": {"nurbs"}, "BezierSurface": {"nurbs"},
-         "SurfaceOfExtrusion": {"nurbs", "cylinder"}, "SurfaceOfRevolution": {"curveRevolution"},
+         "SurfaceOfExtrusion": {"nurbs", "cylinder"},
+         "SurfaceOfRevolution": {"curveRevolution", "torus", "sphere"},
          "OffsetSurface": {"offset", "plane", "cylinder", "cone", "sphere", "torus"}}
 
 
