@@ -18,7 +18,8 @@ entities:
 - surfaces of linear extrusion of a B-spline, Bezier or line as a degree-1
   ``nurbs`` (rows ``P_i + v0 W`` and ``P_i + v1 W``), of a circle along its
   axis as a cylinder; surfaces of revolution of a B-spline, Bezier or line
-  as ``curveRevolution`` about the axis;
+  as ``curveRevolution`` about the axis, of a circle in a plane holding the
+  axis as a torus (a sphere when centred on it);
 - offset surfaces: of planes, cylinders, cones, spheres and tori the same
   kind offset (a shifted plane, a radius changed, a cone's apex moved), of
   any other mapped surface the ``offset`` kind.
