@@ -847,9 +847,14 @@ def partial_pair(step_files, shapes, tmp_path_factory):
                        str(d / "partial.step"))
 
 
-def test_unmapped_face_is_bad_input_by_default(partial_pair, capsys):
+def test_unmapped_face_is_bad_input_by_default(partial_pair, tmp_path, capsys):
     """check, plan and crossval refuse a STEP file with an unmapped face
-    (exit 2, naming the face and its type) instead of deciding on the rest."""
+    (exit 2, naming the face and its type) instead of deciding on the rest;
+    import-step writes the rest and exits 1, listing it."""
+    out = tmp_path / "partial.usda"
+    assert main(["import-step", partial_pair, "--out", str(out)]) == 1
+    assert out.is_file()
+    assert "SurfaceOfExtrusion" in capsys.readouterr().out
     with pytest.raises(CadlinkError, match=r"face \d+ \(SurfaceOfExtrusion\)"):
         load_scene(partial_pair)
     for cmd in (["check"], ["crossval", "--chord", "0.01"], ["plan", "--trajectory", "x.csv"]):
