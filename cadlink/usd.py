@@ -38,12 +38,12 @@ _TYPES = {
     "uDegree": _T.Int, "vDegree": _T.Int, "uKnots": _T.DoubleArray, "vKnots": _T.DoubleArray,
     "points": _T.Double3Array, "weights": _T.DoubleArray, "uPeriodic": _T.Bool,
     "vPeriodic": _T.Bool, "omitted": _T.StringArray,
-    "loops:curveEdges": _T.IntArray, "loops:curveDegrees": _T.IntArray,
-    "loops:curveCounts": _T.IntArray, "loops:curvePoints": _T.Double2Array,
-    "loops:curveKnots": _T.DoubleArray, "loops:curveWeights": _T.DoubleArray,
     "curveDegree": _T.Int, "curveKnots": _T.DoubleArray, "curvePoints": _T.Double3Array,
     "curveWeights": _T.DoubleArray, "curvePeriodic": _T.Bool,
     "offsetDistance": _T.Double, "basis:surface": _T.Token,
+    "loops:curveEdges": _T.IntArray, "loops:curveDegrees": _T.IntArray,
+    "loops:curveCounts": _T.IntArray, "loops:curvePoints": _T.Double2Array,
+    "loops:curveKnots": _T.DoubleArray, "loops:curveWeights": _T.DoubleArray,
 }
 _UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted", "curveDegree",
             "curvePeriodic"}

@@ -15,6 +15,7 @@ from cadlink.entities import (
     NurbsCurve,
     Plane,
     Region,
+    SceneError,
     Solid,
     circle_loop,
     make_entity,
@@ -276,13 +277,136 @@ def test_usd_round_trip_and_cli_exit_2(tmp_path, capsys):
     assert disk.entities[0].region.loops[0] == lp
     assert main(["check", str(path), "--no-progress"]) in (0, 1)
     capsys.readouterr()
-    # a malformed array: exit 2 naming file, prim and attribute
-    stage = Usd.Stage.Open(str(path))
-    prim = next(p for p in stage.Traverse() if p.HasAttribute("cadlink:loops:curveKnots"))
-    attr = prim.GetAttribute("cadlink:loops:curveKnots")
-    attr.Set(Vt.DoubleArray(list(attr.Get())[:-1]))
-    stage.GetRootLayer().Save()
-    status = main(["check", str(path), "--no-progress"])
-    err = capsys.readouterr().err
-    assert status == 2 and "Traceback" not in err
-    assert "loops:curveKnots" in err and str(prim.GetPath()) in err
+    good = path.read_text()
+    # each malformed array: exit 2 naming file, prim and attribute
+    for i, (name, edit) in enumerate((
+                       ("loops:curveKnots", lambda v: Vt.DoubleArray(list(v)[:-1])),
+                       ("loops:curveWeights", lambda v: Vt.DoubleArray([0.0, *list(v)[1:]])),
+                       ("loops:curveEdges", lambda v: Vt.IntArray([0, 5])),
+                       ("loops:curveCounts", lambda v: Vt.IntArray([5, 6])))):
+        path = tmp_path / f"bad{i}.usda"          # a new layer (USD caches opened ones)
+        path.write_text(good)
+        stage = Usd.Stage.Open(str(path))
+        prim = next(p for p in stage.Traverse() if p.HasAttribute(f"cadlink:{name}"))
+        attr = prim.GetAttribute(f"cadlink:{name}")
+        attr.Set(edit(attr.Get()))
+        stage.GetRootLayer().Save()
+        status = main(["check", str(path), "--no-progress"])
+        err = capsys.readouterr().err
+        assert status == 2 and "Traceback" not in err, (name, err)
+        assert name in err and str(prim.GetPath()) in err and str(path) in err, (name, err)
+    # a curve array of the wrong USD type is named with the type expected
+    path = tmp_path / "typed.usda"
+    path.write_text(good.replace("int[] cadlink:loops:curveDegrees", "double[] "
+                                 "cadlink:loops:curveDegrees"))
+    with pytest.raises(SceneError, match=r"must be of type int\[\]"):
+        load_scene(path)
+
+
+# ------------------------------------------------------------------- detector
+def _verdicts(pairs, poses):
+    from cadlink.detector import check_solids
+
+    return [[check_solids(a, o, pose_b=p).colliding for a in pairs] for o, p in poses]
+
+
+def test_planar_face_with_a_nurbs_outline_gives_the_arc_loops_verdicts():
+    from cadlink.entities import Transform, box_solid, cylinder_solid, sphere_solid
+
+    disks = [_disk_solid(circle_loop(1.0), "Arc"),
+             _disk_solid(circle_curve_loop(0.0, 0.0, 1.0), "Two"),
+             _disk_solid(Loop([[1.0, 0.0]], None, [nurbs_circle()]), "One")]
+    ball, block, post = sphere_solid("S", 0.4), box_solid("B", (0.5, 0.6, 0.7)), \
+        cylinder_solid("C", 0.3, 1.0)
+    rng = np.random.default_rng(7)
+    poses, truth = [], []
+    for i in range(3):                                   # random poses near the rim
+        ang, rad, z = rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.5), rng.uniform(-.3, .3)
+        poses.append(((ball, block, post)[i % 3], Transform.from_rotvec(
+            rng.normal(size=3), [rad * np.cos(ang), rad * np.sin(ang), z])))
+        truth.append(None)
+    for eps in (1e-6, -1e-6):                            # grazing: apart / overlapping
+        a = rng.uniform(0, 2 * np.pi)
+        e = np.array([np.cos(a), np.sin(a), 0.0])
+        rz = Transform.from_rotvec([0.0, 0.0, a], (1.4 + eps) * e)
+        poses += [(ball, rz),                            # the ball against the rim
+                  (post, Transform.from_rotvec([0.0, 0.0, a], (1.3 + eps) * e)),
+                  (block, Transform.from_rotvec([0.0, 0.0, a], (1.25 + eps) * e)),
+                  (ball, Transform.from_rotvec([0.0, 0.0, 0.0], [0.2, -0.3, 0.4 + eps]))]
+        truth += [eps < 0] * 4
+    got = _verdicts(disks, poses)
+    for (o, _), row, want in zip(poses, got, truth, strict=True):
+        assert row[1] == row[0] and row[2] == row[0], (o.name, row)
+        if want is not None:
+            assert row[0] == want, (o.name, row)
+
+
+def test_cylinder_window_trimmed_by_a_nurbs_loop():
+    from cadlink.entities import Cylinder, Transform, sphere_solid
+
+    def window(loop: Loop, name: str) -> Solid:
+        return Solid(name, [Entity(Cylinder(1.0), Region(loops=[loop]), name="side")],
+                     closed=False)
+
+    arc = window(circle_loop(0.5, (np.pi, 0.0)), "Arc")
+    nur = window(circle_curve_loop(np.pi, 0.0, 0.5), "Nurbs")
+    ball = sphere_solid("S", 0.2)
+    rng = np.random.default_rng(8)
+    poses = []
+    for _ in range(5):
+        # a ball poking 0.05 through the side, its footprint near the window's rim
+        phi = rng.uniform(0, 2 * np.pi)
+        rho = 0.5 + rng.uniform(-0.25, 0.25)
+        u, v = np.pi + rho * np.cos(phi), rho * np.sin(phi)
+        r = 1.0 + 0.2 - 0.05
+        poses.append((ball, Transform(None, [r * np.cos(u), r * np.sin(u), v])))
+    got = _verdicts([arc, nur], poses)
+    assert all(row[0] == row[1] for row in got), got
+    assert any(row[0] for row in got) and not all(row[0] for row in got)
+
+
+def test_tessellation_follows_curve_edges():
+    from cadlink.entities import tessellate_solid
+
+    for lp in (circle_curve_loop(0.0, 0.0, 1.0), blob()):
+        mesh = tessellate_solid(_disk_solid(lp), 1e-3)
+        reg = Region(loops=[lp])
+        # every mesh vertex is in the region, the boundary ones on the curves
+        # (to rounding), and the area is the loop's to the tolerance's band
+        uv = np.asarray(mesh.vertices)[:, :2]
+        assert reg.contains(uv, tol=1e-12).all()
+        perimeter = float(np.sum(np.hypot(*np.diff(lp.polyline(np.pi / 256), axis=0).T)))
+        assert abs(mesh.area - abs(lp.area)) <= perimeter * 1e-3
+        assert abs(mesh.area - abs(lp.area)) > 0             # a polygon, not the curve
+
+
+def _polygon_winding(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    d = poly[None, :, :] - pts[:, None, :]
+    a, b = d, np.roll(d, -1, axis=1)
+    ang = np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], np.sum(a * b, axis=2))
+    return np.rint(ang.sum(axis=1) / (2 * np.pi)).astype(int)
+
+
+def test_periodic_and_mixed_loops_against_a_fine_polygon():
+    ang = np.linspace(0, 2 * np.pi, 8)[:-1]
+    rad = np.array([1.0, 0.5, 1.2, 0.7, 1.1, 0.45, 0.9])
+    ring = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+    P = np.vstack([ring, ring[:3]])                      # periodic cubic: wrap 3 points
+    per = NurbsCurve(3, np.arange(len(P) + 4, dtype=float), P, periodic=True)
+    periodic = Loop(per.points([per.domain[0]]), None, [per])
+    # a square whose bottom side is a rational cubic bump, right side an arc
+    bump = NurbsCurve(3, [0, 0, 0, 0, 1, 1, 1, 1], [[-1, -1], [-0.3, -2.0], [0.4, 0.2], [1, -1]],
+                      [1.0, 2.0, 0.5, 1.0])
+    mixed = Loop([[-1, -1], [1, -1], [1, 1], [-1, 1]], [0, 0.4, 0, 0], [bump, None, None, None])
+    rng = np.random.default_rng(9)
+    pts = rng.uniform(-1.6, 1.6, (700, 2))
+    for lp in (periodic, mixed):
+        poly = lp.polyline(np.pi / 720, 2e-3)
+        ref = _polygon_winding(poly, pts)
+        reg = Region(loops=[lp])
+        clear = reg.boundary_distance(pts) > 1e-4
+        assert clear.sum() > 650
+        assert np.array_equal(lp.winding(pts)[clear], ref[clear])
+        assert np.array_equal(reg.contains(pts)[clear], (ref != 0)[clear])
+        # the polyline's vertices lie on the loop's boundary
+        assert np.all(reg.boundary_distance(poly[::9]) <= TOL.param)
