@@ -689,18 +689,25 @@ def _xy(p) -> np.ndarray:
 
 
 def _on_rectangle(face, wire, bounds) -> bool:
-    """Whether every pcurve of the wire is a straight line along a side of
-    the parameter rectangle (the face is the whole rectangle)."""
+    """Whether every pcurve of the wire runs along a side of the parameter
+    rectangle (the face is the whole rectangle): a straight line, or a
+    B-spline or Bezier curve whose poles all lie on one side (so does the
+    curve, their convex combination)."""
     from OCP.GeomAbs import GeomAbs_CurveType as C
 
     u0, u1, v0, v1 = bounds
     eps = 1e-9 * (1.0 + max(abs(u0), abs(u1), abs(v0), abs(v1)))
     for _, c, t0, t1 in _edges(face, wire):
-        if c.GetType() != C.GeomAbs_Line:
+        kind = c.GetType()
+        if kind == C.GeomAbs_Line:
+            P = np.array([_xy(c.Value(t0)), _xy(c.Value(t1))])
+        elif kind in (C.GeomAbs_BSplineCurve, C.GeomAbs_BezierCurve):
+            g = c.BSpline() if kind == C.GeomAbs_BSplineCurve else c.Bezier()
+            P = np.array([_xy(g.Pole(i)) for i in range(1, g.NbPoles() + 1)])
+        else:
             return False
-        a, b = _xy(c.Value(t0)), _xy(c.Value(t1))
-        on_u = abs(a[0] - b[0]) <= eps and min(abs(a[0] - u0), abs(a[0] - u1)) <= eps
-        on_v = abs(a[1] - b[1]) <= eps and min(abs(a[1] - v0), abs(a[1] - v1)) <= eps
+        on_u = np.ptp(P[:, 0]) <= eps and min(abs(P[0, 0] - u0), abs(P[0, 0] - u1)) <= eps
+        on_v = np.ptp(P[:, 1]) <= eps and min(abs(P[0, 1] - v0), abs(P[0, 1] - v1)) <= eps
         if not (on_u or on_v):
             return False
     return True
