@@ -608,8 +608,8 @@ def _import_step(args: argparse.Namespace) -> int:
           + ", ".join(s.path for s in imp.solids), file=out)
     print(f"{sum(kinds.values())} faces mapped (" + ", ".join(f"{n} {k}" for k, n
                                                          in sorted(kinds.items()))
-          + f"), {holes} inner wires as negative entities; largest approximation "
-            f"deviation {imp.deviation:.3g} m (tolerance {imp.tolerance:g} m)", file=out)
+          + f"), {holes} inner wires as negative entities, exactly; largest pcurve gap "
+            f"closed {imp.deviation:.3g} m (mesh tolerance {imp.tolerance:g} m)", file=out)
     for msg in imp.unmapped:
         print(f"not mapped: {msg}", file=out)
     print(f"wrote {out_file}", file=out)
@@ -825,8 +825,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the USD file to write (default: PART.usda beside the STEP file)")
     st.add_argument("--force", action="store_true", help="replace an existing --out file")
     st.add_argument("--tolerance", type=_positive, default=1e-4, metavar="M",
-                    help="metres: largest geometric deviation of approximated curves and of "
-                         "the tessellation (default 1e-4)")
+                    help="metres: the deflection of OpenCASCADE's tessellation written as "
+                         "each solid's mesh (default 1e-4; faces map exactly)")
     st.set_defaults(func=_import_step)
     b = sub.add_parser(
         "batch", parents=[g["common"], g["progress"], g["reads"]],
