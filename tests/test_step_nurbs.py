@@ -79,6 +79,7 @@ from scipy.spatial import cKDTree  # noqa: E402
 from cadlink.cli import main  # noqa: E402
 from cadlink.detector import check_solids  # noqa: E402
 from cadlink.entities import Transform  # noqa: E402
+from cadlink.scene import load_scene  # noqa: E402
 
 MM = 1e-3
 RNG_SEED = 17
@@ -457,6 +458,30 @@ def test_pcurves_are_exact_curve_edges(imported):
                          for loop in e.region.loops)]
         assert curved, name
         assert max(fm.deviation for fm in sm.faces) <= 1e-9, name
+
+
+@pytest.mark.parametrize("name", PARTS)
+def test_scene_round_trip(imported, files, name):
+    """The scene read from the STEP file (through its USD, in memory) holds
+    the same entities: equal surfaces (nurbs, curveRevolution and offset
+    attributes) and regions (curve edges included), points equal at random
+    parameters."""
+    rng = np.random.default_rng(RNG_SEED + 2)
+    (sm,) = imported[name].solids
+    (ss,) = load_scene(files[name]).solids
+    got = {e.name: e for e in ss.solid.entities}
+    for fm in sm.faces:
+        for e in (fm.entity, *fm.holes):
+            other = got[e.name]
+            a, b = other.region, e.region
+            assert (a.u_range, a.v_range) == (b.u_range, b.v_range), e.name
+            assert a.loops == b.loops, e.name
+            if e.surface is not None and not e.is_negative:
+                assert other.surface == e.surface, e.name
+                u0, u1, v0, v1 = BRepTools.UVBounds_s(fm.face)
+                uv = fm.to_uv(rng.uniform(u0, u1, 20), rng.uniform(v0, v1, 20))
+                np.testing.assert_allclose(other.points(uv[:, 0], uv[:, 1]),
+                                           e.points(uv[:, 0], uv[:, 1]), rtol=0, atol=1e-12)
 
 
 def test_cli_import_step_maps_every_face(files, tmp_path, capsys):
