@@ -27,12 +27,13 @@ OCP = pytest.importorskip(
 from OCP.Bnd import Bnd_Box  # noqa: E402
 from OCP.BRep import BRep_Builder, BRep_Tool  # noqa: E402
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface  # noqa: E402
-from OCP.BRepAlgoAPI import BRepAlgoAPI_Common, BRepAlgoAPI_Fuse  # noqa: E402
+from OCP.BRepAlgoAPI import BRepAlgoAPI_Common, BRepAlgoAPI_Cut, BRepAlgoAPI_Fuse  # noqa: E402
 from OCP.BRepBndLib import BRepBndLib  # noqa: E402
 from OCP.BRepBuilderAPI import (  # noqa: E402
     BRepBuilderAPI_MakeEdge,
     BRepBuilderAPI_MakeFace,
     BRepBuilderAPI_MakeWire,
+    BRepBuilderAPI_NurbsConvert,
     BRepBuilderAPI_Transform,
 )
 from OCP.BRepClass import BRepClass_FaceClassifier  # noqa: E402
@@ -265,6 +266,30 @@ def make_extruded():
     return _solid(BRepPrimAPI_MakePrism(face, gp_Vec(0, 0, 8.0)).Shape())
 
 
+def make_nurbs_plate():
+    """A plate with two drilled holes, converted to NURBS: B-spline planes
+    with circular inner wires (rational B-spline pcurves: curve-edge holes)
+    and periodic B-spline hole walls."""
+    shape = BRepPrimAPI_MakeBox(40.0, 30.0, 8.0).Shape()
+    for x, y, r in ((12.0, 15.0, 5.0), (28.0, 12.0, 3.0)):
+        drill = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(x, y, -5.0), gp_Dir(0, 0, 1)), r,
+                                         20.0).Shape()
+        cut = BRepAlgoAPI_Cut(shape, drill)
+        cut.Build()
+        shape = cut.Shape()
+    return _solid(BRepBuilderAPI_NurbsConvert(_solid(shape), True).Shape())
+
+
+def make_nurbs_peg():
+    """A cylinder with its top edge filleted (a torus), converted to NURBS:
+    periodic B-spline side and blend, B-spline caps trimmed by circles."""
+    cyl = BRepPrimAPI_MakeCylinder(6.0, 20.0).Shape()
+    top = [e for e in _explore(cyl, TopAbs_EDGE, TopoDS.Edge)
+           if str(BRepAdaptor_Curve(e).GetType()).endswith("Circle")
+           and BRepAdaptor_Curve(e).Value(0.0).Z() > 19.0]
+    return _solid(BRepBuilderAPI_NurbsConvert(_fillet(cyl, [(2.0, top[0])]), True).Shape())
+
+
 def _offset_basis(g, d: float):
     """The analytic surface whose offset by d (along S_u x S_v) is ``g``: a
     plane d below, a radius d smaller, a cone's apex moved back."""
@@ -307,6 +332,7 @@ def make_offset(shape, d: float = 1.5):
 PARTS = {"bump": make_bump, "pipe": make_pipe, "varfillet": make_varfillet,
          "cylbox": make_cylbox, "offset_bump": make_offset_bump, "revolved": make_revolved,
          "revolved_circle": make_revolved_circle, "extruded": make_extruded,
+         "nurbs_plate": make_nurbs_plate, "nurbs_peg": make_nurbs_peg,
          "offset_cylinder": lambda: make_offset(BRepPrimAPI_MakeCylinder(6.0, 15.0).Shape()),
          "offset_cone": lambda: make_offset(BRepPrimAPI_MakeCone(3.0, 6.0, 10.0).Shape()),
          "offset_torus": lambda: make_offset(BRepPrimAPI_MakeTorus(10.0, 3.0).Shape())}
@@ -315,7 +341,8 @@ HOLDS = {"bump": {"BSplineSurface", "SurfaceOfExtrusion"}, "pipe": {"BSplineSurf
          "varfillet": {"BSplineSurface"}, "cylbox": {"BSplineSurface"},
          "offset_bump": {"OffsetSurface", "BSplineSurface"},
          "revolved": {"SurfaceOfRevolution"}, "revolved_circle": {"SurfaceOfRevolution"},
-         "extruded": {"SurfaceOfExtrusion"},
+         "extruded": {"SurfaceOfExtrusion"}, "nurbs_plate": {"BSplineSurface"},
+         "nurbs_peg": {"BSplineSurface"},
          "offset_cylinder": {"OffsetSurface"}, "offset_cone": {"OffsetSurface"},
          "offset_torus": {"OffsetSurface"}}
 KINDS = {"Plane": {"plane"}, "Cylinder": {"cylinder"}, "Cone": {"cone"}, "Sphere": {"sphere"},
@@ -451,7 +478,8 @@ def test_pcurves_are_exact_curve_edges(imported):
     (no polylines): some faces of the pipe, the fillets, the offset, the
     revolved and the extruded parts have them, and the loops close OCCT's
     pcurve gaps only (deviation ~ 0)."""
-    for name in ("pipe", "varfillet", "cylbox", "offset_bump", "revolved", "extruded"):
+    for name in ("pipe", "varfillet", "cylbox", "offset_bump", "revolved", "extruded",
+                 "nurbs_plate", "nurbs_peg"):
         (sm,) = imported[name].solids
         curved = [fm for fm in sm.faces
                   if any(loop.has_curves for e in (fm.entity, *fm.holes)
