@@ -635,20 +635,17 @@ def _map_face(face, name: str) -> FaceMap:
 
 def _trimmed(surface, loop: Loop, to_uv, bounds) -> Region:
     """The region inside ``loop``; where the loop's certified box (a curve
-    edge's control hull) leaves the surface's domain though the loop does
-    not, also the face's parameter box within the domain (the same point
-    set: the face lies in both)."""
+    edge's control hull) leaves the surface's domain, also the face's
+    parameter box (the same point set: the face lies in both), which must
+    itself lie in the domain."""
     region = Region(loops=[loop])
     try:
         surface.check_rect(region.bbox())
     except GeometryError:
         u0, u1, v0, v1 = bounds
         (a0, b0), (a1, b1) = to_uv(np.array([u0, u1]), np.array([v0, v1]))
-        ur, vr = [min(a0, a1), max(a0, a1)], [min(b0, b1), max(b0, b1)]
-        for rng, dom in zip((ur, vr), surface.domain(), strict=True):
-            if dom is not None:
-                rng[0], rng[1] = max(rng[0], dom[0]), min(rng[1], dom[1])
-        region = Region(u_range=ur, v_range=vr, loops=[loop])
+        region = Region(u_range=(min(a0, a1), max(a0, a1)), v_range=(min(b0, b1), max(b0, b1)),
+                        loops=[loop])
     return region
 
 
