@@ -567,23 +567,28 @@ def _box(shape) -> tuple[np.ndarray, np.ndarray]:
     return np.array([p.X(), p.Y(), p.Z()]), np.array([q.X(), q.Y(), q.Z()])
 
 
-# (fixed part, moving part): the moving one is dropped onto the fixed one
-# from above, then placed 0.3 mm short of OCCT's contact, 0.05 mm and 0.3 mm
-# past it.
-PAIRS = [("varfillet", "revolved"), ("pipe", "bump")]
+# (fixed part, moving part, (dx, dy) mm off the boxes' centres): the moving
+# one is dropped onto the fixed one from above, then placed 0.3 mm short of
+# OCCT's contact, 0.05 mm and 0.3 mm past it. The NURBS peg (radius 6) lands
+# on the rim of the plate's 5 mm hole: a ring of B-spline plane trimmed by
+# curve edges on both.
+PAIRS = [("varfillet", "revolved", (0.0, 0.0)), ("pipe", "bump", (0.0, 0.0)),
+         ("nurbs_plate", "nurbs_peg", (-8.0, 0.0))]
 DELTAS = (-0.3, 0.05, 0.3)
 TIE_DISTANCE = 1e-3      # mm
 TIE_VOLUME = 1e-4        # mm^3
 
 
-@pytest.mark.parametrize(("fixed", "moving"), PAIRS, ids=[f"{a}-{b}" for a, b in PAIRS])
-def test_verdicts_agree_with_occt(parts, imported, fixed, moving):
+@pytest.mark.parametrize(("fixed", "moving", "shift"), PAIRS,
+                         ids=[f"{a}-{b}" for a, b, _ in PAIRS])
+def test_verdicts_agree_with_occt(parts, imported, fixed, moving, shift):
     """Near-contact placements: cadlink collides exactly where OCCT's common
     volume is > 0 and is free where OCCT's distance is > 0 (ties skipped)."""
     A, B = parts[fixed], parts[moving]
     la, ha = _box(A)
     lb, hb = _box(B)
     start = 0.5 * (la + ha) - 0.5 * (lb + hb)
+    start[:2] += shift
     start[2] = ha[2] - lb[2] + 5.0
     down = np.array([0.0, 0.0, -1.0])
     travel, left = _approach(A, B, np.eye(3), start, down)
