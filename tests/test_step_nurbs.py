@@ -58,6 +58,7 @@ from OCP.Geom import (  # noqa: E402
     Geom_OffsetSurface,
     Geom_Plane,
     Geom_SphericalSurface,
+    Geom_SurfaceOfLinearExtrusion,
     Geom_SurfaceOfRevolution,
     Geom_ToroidalSurface,
 )
@@ -249,6 +250,19 @@ def make_revolved_circle(alpha: float = 0.7):
     return _solid(shape)
 
 
+def make_extruded_circle():
+    """A cylinder whose side is written as an extrusion of a clockwise circle
+    (its normal against the extrusion): a cylinder with a left-handed
+    placement."""
+    shape = BRepPrimAPI_MakeCylinder(5.0, 12.0).Shape()
+    circle = Geom_Circle(gp_Ax2(gp_Pnt(0, 0, 0), gp_Dir(0, 0, -1), gp_Dir(1, 0, 0)), 5.0)
+    side = Geom_SurfaceOfLinearExtrusion(circle, gp_Dir(0, 0, 1))
+    for face in _faces(shape):
+        if type(BRep_Tool.Surface_s(face)).__name__ == "Geom_CylindricalSurface":
+            BRep_Builder().UpdateFace(face, side, TopLoc_Location(), 1e-7)
+    return _solid(shape)
+
+
 def make_extruded():
     """A closed periodic B-spline outline extruded 8 mm: a periodic
     extrusion and two planes."""
@@ -332,6 +346,7 @@ def make_offset(shape, d: float = 1.5):
 PARTS = {"bump": make_bump, "pipe": make_pipe, "varfillet": make_varfillet,
          "cylbox": make_cylbox, "offset_bump": make_offset_bump, "revolved": make_revolved,
          "revolved_circle": make_revolved_circle, "extruded": make_extruded,
+         "extruded_circle": make_extruded_circle,
          "nurbs_plate": make_nurbs_plate, "nurbs_peg": make_nurbs_peg,
          "offset_cylinder": lambda: make_offset(BRepPrimAPI_MakeCylinder(6.0, 15.0).Shape()),
          "offset_cone": lambda: make_offset(BRepPrimAPI_MakeCone(3.0, 6.0, 10.0).Shape()),
@@ -341,7 +356,8 @@ HOLDS = {"bump": {"BSplineSurface", "SurfaceOfExtrusion"}, "pipe": {"BSplineSurf
          "varfillet": {"BSplineSurface"}, "cylbox": {"BSplineSurface"},
          "offset_bump": {"OffsetSurface", "BSplineSurface"},
          "revolved": {"SurfaceOfRevolution"}, "revolved_circle": {"SurfaceOfRevolution"},
-         "extruded": {"SurfaceOfExtrusion"}, "nurbs_plate": {"BSplineSurface"},
+         "extruded": {"SurfaceOfExtrusion"}, "extruded_circle": {"SurfaceOfExtrusion"},
+         "nurbs_plate": {"BSplineSurface"},
          "nurbs_peg": {"BSplineSurface"},
          "offset_cylinder": {"OffsetSurface"}, "offset_cone": {"OffsetSurface"},
          "offset_torus": {"OffsetSurface"}}
