@@ -625,3 +625,22 @@ def test_verdicts_agree_with_occt(parts, imported, fixed, moving, shift):
         assert res.colliding == occt, where
         seen.add(occt)
     assert seen == {True, False}
+
+
+def test_cli_check_on_a_step_pair(parts, tmp_path, capsys):
+    """``cadlink check`` of a STEP file holding the NURBS plate and peg:
+    exit 1 where OCCT finds them overlapping (0.3 mm past contact), 0 where
+    its distance is 0.3 mm."""
+    A, B = parts["nurbs_plate"], parts["nurbs_peg"]
+    la, ha = _box(A)
+    lb, hb = _box(B)
+    start = 0.5 * (la + ha) - 0.5 * (lb + hb) + np.array([-8.0, 0.0, 0.0])
+    start[2] = ha[2] - lb[2] + 5.0
+    down = np.array([0.0, 0.0, -1.0])
+    travel, left = _approach(A, B, np.eye(3), start, down)
+    for delta, code in ((0.3, 1), (-0.3, 0)):
+        placed = _moved(B, np.eye(3), start + (travel + left + delta) * down)
+        assert (_common(A, placed) > TIE_VOLUME) == (code == 1)
+        path = _write_step(_compound(A, placed), str(tmp_path / f"pair{code}.step"))
+        capsys.readouterr()
+        assert main(["check", path, "--no-progress"]) == code, capsys.readouterr().out
