@@ -11,26 +11,35 @@ entities:
   :attr:`FaceMap.to_uv`: identity for planes, cylinders and spheres, the
   axial parameter scaled for cones, u and v swapped for tori, the axial one
   negated where the placement is left-handed);
-- surfaces of revolution (planar profile in a meridian plane) and of
-  linear extrusion as cadlink's ``revolution`` and ``ruled`` surfaces, their
-  basis curve interpolated by the not-a-knot cubic of those surfaces through
-  samples, refined until it is within the tolerance (the deviation is
-  reported);
-- non-rational Bezier surfaces of degree up to 3, and B-spline surfaces that
-  are one such patch, as ``bicubic`` Bezier entities (degree elevated).
+- B-spline and Bezier surfaces of any degree and number of spans, rational
+  or not, periodic or not, as ``nurbs`` (OCCT's flat knots, poles and
+  weights; a periodic direction is made non-periodic by OCCT, which keeps
+  the surface and its parameters, then flagged periodic);
+- surfaces of linear extrusion of a B-spline, Bezier or line as a degree-1
+  ``nurbs`` (rows ``P_i + v0 W`` and ``P_i + v1 W``), of a circle along its
+  axis as a cylinder; surfaces of revolution of a B-spline, Bezier or line
+  as ``curveRevolution`` about the axis, of a circle in a plane holding the
+  axis as a torus (a sphere when centred on it);
+- offset surfaces: of planes, cylinders, cones, spheres and tori the same
+  kind offset (a shifted plane, a radius changed, a cone's apex moved), of
+  any other mapped surface the ``offset`` kind.
 
-Other faces (multi-span B-splines, offset and rational surfaces, profiles
-that do not lie in a meridian plane) are **not** mapped; each is named in
-:attr:`StepImport.unmapped`, never dropped silently.
+Every one keeps OCCT's parameters (the identity (u, v) map for all but the
+analytic kinds): nothing is interpolated. Other faces (extrusions and
+revolutions of conics not covered above or of offset curves, other surface
+types, trimming curves that are not exactly B-splines) are **not** mapped;
+each is named in :attr:`StepImport.unmapped`, never dropped silently.
 
 Trimming: a face whose boundary lies on its parameter rectangle's sides
 (a drilled hole's wall, a fillet strip, a rectangular face) gets ranges
 (a whole period becomes no range); any other face gets its outer wire as a
-loop in its (u, v) plane — lines and circles of the parameter plane as exact
-straight and arc edges (when the parameter map keeps circles circles), other
-pcurves as polylines within the tolerance (the deviation is reported). Each
-solid also gets OCCT's own tessellation (``BRepMesh`` at the tolerance),
-written as its ``cadlink:role = "mesh"`` mesh.
+loop in its (u, v) plane, exactly — lines and circles of the parameter plane
+as straight and arc edges (arcs when the parameter map keeps circles
+circles), B-spline, Bezier and conic pcurves as ``nurbs`` edges (OCCT's
+B-spline of the edge's piece, its poles through the affine ``to_uv``). The
+deviation reported is OCCT's own gap between consecutive pcurves, which the
+loop closes. Each solid also gets OCCT's own tessellation (``BRepMesh`` at
+the tolerance), written as its ``cadlink:role = "mesh"`` mesh.
 
 OCP is an optional dependency (``pip install 'cadlink[step]'``); the rest
 of cadlink imports and runs without it.
@@ -38,6 +47,7 @@ of cadlink imports and runs without it.
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,20 +55,20 @@ from pathlib import Path
 
 import numpy as np
 from pxr import Sdf, Tf, UsdGeom, Vt
-from scipy.interpolate import CubicSpline
 
 from cadlink.entities import (
-    Bicubic,
     CadlinkError,
     Cone,
+    CurveRevolution,
     Cylinder,
     Entity,
     GeometryError,
     Loop,
+    Nurbs,
+    NurbsCurve,
+    Offset,
     Plane,
     Region,
-    Revolution,
-    Ruled,
     SceneError,
     Solid,
     Sphere,
@@ -84,7 +94,6 @@ __all__ = [
 
 STEP_SUFFIXES = (".step", ".stp")
 _INSTALL = "pip install 'cadlink[step]'"
-_MAX_SEGMENTS = 4096
 
 
 def require_ocp() -> None:
@@ -113,8 +122,8 @@ class FaceMap:
     holes : list of Entity
         Negative entities from the face's inner wires.
     deviation : float
-        Largest distance of an approximated curve (polyline edges, spline
-        profiles) from OCCT's; 0 when everything is exact.
+        The largest gap in space between consecutive pcurves of the face's
+        wires (OCCT's edge tolerance), which its loops close; 0 for most.
     to_uv : callable
         ``to_uv(u, v) -> (n, 2)``: OCCT's face parameters to the entity's.
     """
@@ -150,7 +159,7 @@ class StepImport:
 
     @property
     def deviation(self) -> float:
-        """The largest approximation deviation over every face."""
+        """The largest deviation (pcurve gap closed) over every face."""
         return max((f.deviation for s in self.solids for f in s.faces), default=0.0)
 
 
@@ -236,8 +245,7 @@ def import_step(path: str | os.PathLike, tolerance: float = 1e-4) -> StepImport:
     Parameters
     ----------
     tolerance : float
-        Metres: the largest deviation allowed for approximated curves and
-        OCCT's tessellation deflection.
+        Metres: the deflection of OCCT's tessellation (each solid's mesh).
 
     Raises
     ------
@@ -305,7 +313,7 @@ def _solid(file, prim, placed, local, pose, tol, unmapped) -> StepSolid:
     for i, (fw, fl) in enumerate(zip(_faces(placed), _faces(local), strict=True)):
         name = f"{prim}/face{i}"
         try:
-            fm = _map_face(fl, name, tol)
+            fm = _map_face(fl, name)
         except (_Unmapped, GeometryError) as exc:
             unmapped.append(Incomplete(prim, f"face {i} ({_surface_type(fl)})", str(exc)))
             continue
@@ -346,159 +354,259 @@ def _pnt(p) -> np.ndarray:
     return np.array([p.X(), p.Y(), p.Z()])
 
 
-def _surface(face, tol: float):
+def _surface(face):
     """``(surface, frame, to_uv, similar, deviation)`` of a face: ``similar``
     when ``to_uv`` keeps circles circles (arcs stay exact edges)."""
-    from OCP.BRepAdaptor import BRepAdaptor_Surface
-    from OCP.GeomAbs import GeomAbs_SurfaceType as T
-
-    ad = BRepAdaptor_Surface(face, True)
-    t = ad.GetType()
-    if t == T.GeomAbs_Plane:
-        frame, _ = _frame(ad.Plane().Position())
-        return Plane(), frame, lambda u, v: np.column_stack([u, v]), True, 0.0
-    if t == T.GeomAbs_Cylinder:
-        c = ad.Cylinder()
-        frame, s = _frame(c.Position())
-        return (Cylinder(c.Radius()), frame, lambda u, v: np.column_stack([u, s * v]), True,
-                0.0)
-    if t == T.GeomAbs_Cone:
-        c = ad.Cone()
-        frame, s = _frame(c.Position())
-        a = c.SemiAngle()
-        ca = float(np.cos(a))
-        return (Cone(c.RefRadius(), s * a), frame,
-                lambda u, v: np.column_stack([u, s * ca * np.asarray(v)]), False, 0.0)
-    if t == T.GeomAbs_Sphere:
-        c = ad.Sphere()
-        frame, s = _frame(c.Position())
-        return Sphere(c.Radius()), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
-    if t == T.GeomAbs_Torus:
-        c = ad.Torus()
-        frame, s = _frame(c.Position())
-        return (Torus(c.MajorRadius(), c.MinorRadius()), frame,
-                lambda u, v: np.column_stack([s * np.asarray(v), u]), True, 0.0)
-    if t == T.GeomAbs_SurfaceOfRevolution:
-        return _revolution(ad, face, tol)
-    if t == T.GeomAbs_SurfaceOfExtrusion:
-        return _extrusion(ad, face, tol)
-    if t in (T.GeomAbs_BezierSurface, T.GeomAbs_BSplineSurface):
-        return _bezier(ad, t == T.GeomAbs_BSplineSurface)
-    raise _Unmapped("no cadlink surface for this kind")
-
-
-def _samples(curve, t0: float, t1: float, tol: float, fit):
-    """Parameters of ``curve`` (an Adaptor3d curve) from ``t0`` to ``t1``,
-    doubled until ``fit(params, points)`` (a spline through them) is within
-    ``tol`` of the curve at the midpoints; returns ``(params, points, dev)``."""
-    def pts(ts):
-        return np.array([_pnt(curve.Value(float(x))) for x in ts])
-
-    n = 8
-    while True:
-        ts = np.linspace(t0, t1, n + 1)
-        P = pts(ts)
-        mids = 0.5 * (ts[:-1] + ts[1:])
-        dev = float(np.max(np.linalg.norm(fit(ts, P, mids) - pts(mids), axis=1)))
-        if dev <= tol or n >= 512:
-            return ts, P, dev
-        n *= 2
-
-
-def _revolution(ad, face, tol):
+    from OCP.BRep import BRep_Tool
     from OCP.BRepTools import BRepTools
 
-    ax = ad.AxeOfRevolution()
-    o, d = _pnt(ax.Location()), _pnt(ax.Direction())
-    curve = ad.BasisCurve()
-    _, _, v0, v1 = BRepTools.UVBounds_s(face)
-    # the profile's plane: the axis and the curve's farthest sample
-    probe = np.array([_pnt(curve.Value(float(x))) for x in np.linspace(v0, v1, 17)]) - o
-    radial = probe - np.outer(probe @ d, d)
-    k = int(np.argmax(np.linalg.norm(radial, axis=1)))
-    if np.linalg.norm(radial[k]) <= 0:
-        raise _Unmapped("the basis curve lies on the axis")
-    x = radial[k] / np.linalg.norm(radial[k])
-    y = np.cross(d, x)
-    frame = Transform(np.column_stack([x, y, d]), o)
-
-    def fg(P):
-        q = P - o
-        return np.column_stack([q @ x, q @ d]), q @ y
-
-    def fit(ts, P, mids):
-        prof, _ = fg(P)
-        f = CubicSpline(ts, prof, bc_type="not-a-knot")(mids)
-        return o + np.outer(f[:, 0], x) + np.outer(f[:, 1], d)
-
-    ts, P, dev = _samples(curve, v0, v1, tol, fit)
-    prof, off = fg(P)
-    if np.max(np.abs(off)) > tol:
-        raise _Unmapped("the profile does not lie in a meridian plane")
-    if np.any(prof[:, 0] <= 0):
-        raise _Unmapped("the profile touches or crosses the axis")
-    return (Revolution(ts, prof), frame, lambda u, v: np.column_stack([u, v]), True,
-            max(dev, float(np.max(np.abs(off)))))
+    # the face's geometry in its own frame (BRep_Tool gives a located copy)
+    return _geometry(BRep_Tool.Surface_s(face), BRepTools.UVBounds_s(face), 0.0)
 
 
-def _extrusion(ad, face, tol):
-    from OCP.BRepTools import BRepTools
-
-    dd = ad.Direction()
-    w = np.array([dd.X(), dd.Y(), dd.Z()])
-    curve = ad.BasisCurve()
-    u0, u1, _, _ = BRepTools.UVBounds_s(face)
-
-    def fit(ts, P, mids):
-        return CubicSpline(ts, P, bc_type="not-a-knot")(mids)
-
-    ts, P, dev = _samples(curve, u0, u1, tol, fit)
-    return (Ruled(ts, P, np.tile(w, (len(ts), 1))), Transform(),
-            lambda u, v: np.column_stack([u, v]), True, dev)
+def _unwrap(g):
+    """A trimmed surface or curve's basis (the same parametrization)."""
+    while type(g).__name__ in ("Geom_RectangularTrimmedSurface", "Geom_TrimmedCurve"):
+        g = g.BasisSurface() if hasattr(g, "BasisSurface") else g.BasisCurve()
+    return g
 
 
-def _bezier(ad, bspline: bool):
-    from OCP.Geom import Geom_BezierSurface
-
-    if bspline:
-        bs = ad.BSpline()
-        if bs.NbUKnots() != 2 or bs.NbVKnots() != 2:
-            raise _Unmapped(f"B-spline surface with {bs.NbUKnots() - 1} x "
-                            f"{bs.NbVKnots() - 1} spans (cadlink maps single Bezier patches)")
-        if bs.IsURational() or bs.IsVRational():
-            raise _Unmapped("rational B-spline surface")
-        nu, nv = bs.NbUPoles(), bs.NbVPoles()
-        poles = [[bs.Pole(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)]
-        from OCP.collections import Array2_gp_Pnt
-
-        arr = Array2_gp_Pnt(1, nu, 1, nv)
-        for i in range(nu):
-            for j in range(nv):
-                arr.SetValue(i + 1, j + 1, poles[i][j])
-        bz = Geom_BezierSurface(arr)
-        ku0, ku1 = bs.UKnot(1), bs.UKnot(2)
-        kv0, kv1 = bs.VKnot(1), bs.VKnot(2)
+def _geometry(g, bounds, offset: float):
+    """The mapping of a ``Geom_Surface`` offset by ``offset`` along its
+    ``S_u x S_v`` normal (OCCT's offset surface); ``bounds`` are the face's
+    parameter box ``(u0, u1, v0, v1)``."""
+    g = _unwrap(g)
+    name = type(g).__name__
+    if name == "Geom_OffsetSurface":
+        return _geometry(g.BasisSurface(), bounds, offset + g.Offset())
+    elementary = {"Geom_Plane": "Pln", "Geom_CylindricalSurface": "Cylinder",
+                  "Geom_ConicalSurface": "Cone", "Geom_SphericalSurface": "Sphere",
+                  "Geom_ToroidalSurface": "Torus"}
+    if name in elementary:
+        return _elementary(getattr(g, elementary[name])(), offset)
+    if name == "Geom_SurfaceOfLinearExtrusion":
+        return _extrusion(g, bounds, offset)
+    if name == "Geom_BSplineSurface":
+        out = _identity(_bspline_surface(g))
+    elif name == "Geom_BezierSurface":
+        out = _identity(_bezier_surface(g))
+    elif name == "Geom_SurfaceOfRevolution":
+        if type(_unwrap(g.BasisCurve())).__name__ == "Geom_Circle":
+            return _revolved_circle(g, offset)
+        out = _revolution(g, bounds)
     else:
-        bz = ad.Bezier()
-        if bz.IsURational() or bz.IsVRational():
-            raise _Unmapped("rational Bezier surface")
-        ku0, ku1, kv0, kv1 = 0.0, 1.0, 0.0, 1.0
-    if bz.UDegree() > 3 or bz.VDegree() > 3:
-        raise _Unmapped(f"Bezier surface of degree {bz.UDegree()} x {bz.VDegree()} (> 3)")
-    bz.Increase(3, 3)                      # degree elevation (a copy for B-splines)
-    P = np.array([[_pnt(bz.Pole(i, j)) for j in range(1, 5)] for i in range(1, 5)])
-    return (Bicubic(P.reshape(16, 3), "bezier"), Transform(),
-            lambda u, v: np.column_stack([(np.asarray(u) - ku0) / (ku1 - ku0),
-                                          (np.asarray(v) - kv0) / (kv1 - kv0)]), False, 0.0)
+        raise _Unmapped(f"no cadlink surface for a {name.removeprefix('Geom_')}")
+    return _offset(out, offset)
+
+
+def _offset(mapped, offset: float):
+    """A mapping's surface offset along ``b_u x b_v`` (which the rotation of
+    its frame keeps): the ``offset`` kind."""
+    if offset == 0.0:
+        return mapped
+    surface, frame, to_uv, similar, dev = mapped
+    return Offset(surface, offset), frame, to_uv, similar, dev
+
+
+def _identity(surface):
+    """A surface whose parameters are OCCT's (no frame: its points are in the
+    solid's)."""
+    return surface, Transform(), lambda u, v: np.column_stack([u, v]), True, 0.0
+
+
+def _elementary(gp, offset: float = 0.0):
+    """Planes, cylinders, cones, spheres and tori (``gp_Pln``, ...) offset by
+    ``offset`` along ``S_u x S_v``: the offset of each is the same kind, with
+    the same parameters (a plane shifted, a radius changed, a cone's apex
+    moved along its axis)."""
+    from OCP.gp import gp_Cone, gp_Cylinder, gp_Pln, gp_Sphere, gp_Torus, gp_Vec
+
+    pos = gp.Position()
+    frame, s = _frame(pos)
+    # the unit normal S_u x S_v points along +z of the right-handed frame for
+    # planes, and outward (away from the axis or centre) times s for the rest
+    if isinstance(gp, gp_Pln):
+        frame = Transform(frame.matrix3, frame.translation + offset * frame.matrix3[:, 2])
+        return Plane(), frame, lambda u, v: np.column_stack([u, v]), True, 0.0
+    e = s * offset
+
+    def positive(r: float, what: str) -> float:
+        if not r > 0:
+            raise _Unmapped(f"the offset ({offset:g}) leaves a {what} of radius {r:g}")
+        return r
+
+    if isinstance(gp, gp_Cylinder):
+        r = positive(gp.Radius() + e, "cylinder")
+        return Cylinder(r), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
+    if isinstance(gp, gp_Cone):
+        a = gp.SemiAngle()
+        ref = gp.RefRadius() + e * float(np.cos(a))
+        if offset != 0.0:
+            if ref < 0:
+                raise _Unmapped(f"the offset ({offset:g}) moves the cone past its apex")
+            # the outward normal is cos(a) radial - sin(a) axis: the apex moves
+            d = pos.Direction()
+            pos = pos.Translated(gp_Vec(d.X(), d.Y(), d.Z()).Multiplied(-e * float(np.sin(a))))
+            frame, s = _frame(pos)
+        ca = float(np.cos(a))
+        return (Cone(ref, s * a), frame,
+                lambda u, v: np.column_stack([u, s * ca * np.asarray(v)]), False, 0.0)
+    if isinstance(gp, gp_Sphere):
+        r = positive(gp.Radius() + e, "sphere")
+        return Sphere(r), frame, lambda u, v: np.column_stack([u, s * v]), True, 0.0
+    if isinstance(gp, gp_Torus):
+        r = positive(gp.MinorRadius() + e, "torus tube")
+        return (Torus(gp.MajorRadius(), r), frame,
+                lambda u, v: np.column_stack([s * np.asarray(v), u]), True, 0.0)
+    raise _Unmapped(f"no cadlink surface for {type(gp).__name__}")
+
+
+def _array(arr) -> np.ndarray:
+    return np.array([arr.Value(i) for i in range(arr.Lower(), arr.Upper() + 1)], dtype=float)
+
+
+def _bspline_surface(bs):
+    """A ``Geom_BSplineSurface`` as a :class:`Nurbs`, exactly: its flat knot
+    sequences, poles and weights; a periodic direction is first made
+    non-periodic (OCCT inserts knots: the same surface, same parameters) and
+    flagged periodic on the closed net."""
+    uper, vper = bool(bs.IsUPeriodic()), bool(bs.IsVPeriodic())
+    if uper or vper:
+        bs = bs.Copy()
+        if uper:
+            bs.SetUNotPeriodic()
+        if vper:
+            bs.SetVNotPeriodic()
+    nu, nv = bs.NbUPoles(), bs.NbVPoles()
+    P = np.array([[_pnt(bs.Pole(i, j)) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    W = None
+    if bs.IsURational() or bs.IsVRational():
+        W = np.array([[bs.Weight(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    return Nurbs(bs.UDegree(), bs.VDegree(), _array(bs.UKnotSequence()),
+                 _array(bs.VKnotSequence()), P, W, u_periodic=uper, v_periodic=vper)
+
+
+def _bezier_surface(bz):
+    """A ``Geom_BezierSurface`` (parameters in [0, 1]^2) as a :class:`Nurbs`."""
+    p, q = bz.UDegree(), bz.VDegree()
+    nu, nv = bz.NbUPoles(), bz.NbVPoles()
+    P = np.array([[_pnt(bz.Pole(i, j)) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    W = None
+    if bz.IsURational() or bz.IsVRational():
+        W = np.array([[bz.Weight(i, j) for j in range(1, nv + 1)] for i in range(1, nu + 1)])
+    return Nurbs(p, q, [0.0] * (p + 1) + [1.0] * (p + 1), [0.0] * (q + 1) + [1.0] * (q + 1),
+                 P, W)
+
+
+def _bspline_curve(c, t0: float, t1: float):
+    """``(degree, flat knots, poles (n, 3), weights or None, periodic)`` of a
+    Geom curve that is exactly a B-spline *in its own parameter*: B-spline and
+    Bezier curves, and lines (over ``[t0, t1]``). Conics are not: their
+    rational B-splines are not parametrized by the angle."""
+    c = _unwrap(c)
+    name = type(c).__name__
+    if name == "Geom_Line":
+        a, b = _pnt(c.Value(t0)), _pnt(c.Value(t1))
+        return 1, np.array([t0, t0, t1, t1]), np.array([a, b]), None, False
+    if name == "Geom_BezierCurve":
+        p, n = c.Degree(), c.NbPoles()
+        P = np.array([_pnt(c.Pole(i)) for i in range(1, n + 1)])
+        W = np.array([c.Weight(i) for i in range(1, n + 1)]) if c.IsRational() else None
+        return p, np.array([0.0] * (p + 1) + [1.0] * (p + 1)), P, W, False
+    if name == "Geom_BSplineCurve":
+        periodic = bool(c.IsPeriodic())
+        if periodic:
+            c = c.Copy()
+            c.SetNotPeriodic()
+        n = c.NbPoles()
+        P = np.array([_pnt(c.Pole(i)) for i in range(1, n + 1)])
+        W = np.array([c.Weight(i) for i in range(1, n + 1)]) if c.IsRational() else None
+        return c.Degree(), _array(c.KnotSequence()), P, W, periodic
+    raise _Unmapped(f"the basis curve ({name.removeprefix('Geom_')}) is not exactly a B-spline "
+                    "in its own parameter")
+
+
+def _extrusion(g, bounds, offset: float = 0.0):
+    """``S(u, v) = C(u) + v W``: the curve's B-spline net in rows ``P_i + v0 W``
+    and ``P_i + v1 W`` (degree 1 in v), exactly, OCCT's parameters; an
+    extruded circle along its axis is a cylinder."""
+    u0, u1, v0, v1 = bounds
+    w = _pnt(g.Direction())
+    curve = _unwrap(g.BasisCurve())
+    if type(curve).__name__ == "Geom_Circle":
+        from OCP.gp import gp_Ax3, gp_Cylinder
+
+        circ = curve.Circ()
+        ax2 = circ.Position()
+        n = _pnt(ax2.Direction())
+        if np.linalg.norm(np.cross(n, w)) <= 1e-12:
+            # C(u) = O + r (cos u X + sin u Y): the cylinder on the same X and
+            # Y, its axis along W (a left-handed placement when W = -N)
+            ax3 = gp_Ax3(ax2)
+            if n @ w < 0:
+                ax3.ZReverse()
+            return _elementary(gp_Cylinder(ax3, circ.Radius()), offset)
+    p, knots, P, W, periodic = _bspline_curve(curve, u0, u1)
+    if v1 <= v0:
+        raise _Unmapped("the face has an empty extrusion range")
+    net = np.stack([P + v0 * w, P + v1 * w], axis=1)             # (n, 2, 3)
+    weights = None if W is None else np.column_stack([W, W])
+    return _offset(_identity(Nurbs(p, 1, knots, [v0, v0, v1, v1], net, weights,
+                                   u_periodic=periodic)), offset)
+
+
+def _revolved_circle(g, offset: float):
+    """A circle revolved about an axis in its plane: a torus (a sphere when
+    its centre is on the axis), the circle's angle an affine function of the
+    tube's (``alpha + eps v``); elsewhere not mapped."""
+    from OCP.gp import gp_Ax3, gp_Dir, gp_Pnt, gp_Sphere, gp_Torus
+
+    circ = _unwrap(g.BasisCurve()).Circ()
+    ax = g.Axis()
+    o, d = _pnt(ax.Location()), _pnt(ax.Direction())
+    c, r = _pnt(circ.Location()), circ.Radius()
+    n, x = _pnt(circ.Axis().Direction()), _pnt(circ.XAxis().Direction())
+    y = np.cross(n, x)
+    scale = 1.0 + np.abs(c).max() + r
+    foot = o + ((c - o) @ d) * d
+    radial = c - foot
+    R = float(np.linalg.norm(radial))
+    if abs(n @ d) > 1e-12 or abs(n @ (c - o)) > 1e-12 * scale:
+        raise _Unmapped("a revolved circle whose plane does not hold the axis")
+    xt = radial / R if R > 1e-12 * scale else np.cross(n, d)
+    # the circle's point at angle v is r (cos(alpha + eps v) xt + sin(alpha + eps v) d)
+    alpha = float(np.arctan2(x @ d, x @ xt))
+    eps = 1.0 if y @ (np.cos(alpha) * d - np.sin(alpha) * xt) > 0 else -1.0
+    ax3 = gp_Ax3(gp_Pnt(*foot), gp_Dir(*d), gp_Dir(*xt))
+    if R > 1e-12 * scale:
+        gp = gp_Torus(ax3, R, r)
+    else:
+        gp = gp_Sphere(ax3, r)
+    # the offset along S_u x S_v: the revolution's normal is eps times the torus'
+    surface, frame, to_uv, similar, dev = _elementary(gp, eps * offset)
+    return (surface, frame,
+            lambda u, v: to_uv(np.asarray(u), alpha + eps * np.asarray(v)), similar, dev)
+
+
+def _revolution(g, bounds):
+    """``S(u, v) = Rot(axis, u) C(v)``: a :class:`CurveRevolution` of the
+    basis curve's exact B-spline in a frame whose z is the axis (u the
+    angle, v the curve's parameter: OCCT's, the identity map)."""
+    ax = g.Axis()
+    frame = Transform.from_frame(_pnt(ax.Location()), _pnt(ax.Direction()))
+    _, _, v0, v1 = bounds
+    p, knots, P, W, periodic = _bspline_curve(g.BasisCurve(), v0, v1)
+    surface = CurveRevolution(p, knots, frame.inverse().apply(P), W, curve_periodic=periodic)
+    return surface, frame, lambda u, v: np.column_stack([u, v]), True, 0.0
 
 
 # ---------------------------------------------------------------------------
 # trimming
 # ---------------------------------------------------------------------------
-def _map_face(face, name: str, tol: float) -> FaceMap:
+def _map_face(face, name: str) -> FaceMap:
     from OCP.BRepTools import BRepTools
 
-    surface, frame, to_uv, similar, dev = _surface(face, tol)
+    surface, frame, to_uv, similar, dev = _surface(face)
     u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
     outer = BRepTools.OuterWire_s(face)
     wires = _wires(face)
@@ -508,21 +616,37 @@ def _map_face(face, name: str, tol: float) -> FaceMap:
         (a0, b0), (a1, b1) = corners
         ur, vr = (min(a0, a1), max(a0, a1)), (min(b0, b1), max(b0, b1))
         pu, pv = surface.periods
-        region = Region(u_range=None if pu and ur[1] - ur[0] >= TWO_PI - 1e-9 else ur,
-                        v_range=None if pv and vr[1] - vr[0] >= TWO_PI - 1e-9 else vr)
-        if region.u_range is None and region.v_range is None and surface.kind != "torus":
+        region = Region(u_range=None if pu and ur[1] - ur[0] >= pu * (1 - 1e-12) - 1e-9 else ur,
+                        v_range=None if pv and vr[1] - vr[0] >= pv * (1 - 1e-12) - 1e-9 else vr)
+        if region.u_range is None and region.v_range is None and not (pu and pv):
             region = Region(v_range=vr)
     else:
-        loop, d = _loop(face, outer, to_uv, similar, tol)
-        region, dev = Region(loops=[loop]), max(dev, d)
+        loop, d = _loop(face, outer, to_uv, similar)
+        region, dev = _trimmed(surface, loop, to_uv, (u0, u1, v0, v1)), max(dev, d)
     entity = Entity(surface, region, frame=frame, name=name)
     holes = []
     for j, w in enumerate(inner):
-        loop, d = _loop(face, w, to_uv, similar, tol)
+        loop, d = _loop(face, w, to_uv, similar)
         dev = max(dev, d)
-        holes.append(Entity(region=Region(loops=[loop]), sign="negative", host=entity,
-                            name=f"{name}_hole{j}"))
+        holes.append(Entity(region=_trimmed(surface, loop, to_uv, (u0, u1, v0, v1)),
+                            sign="negative", host=entity, name=f"{name}_hole{j}"))
     return FaceMap(-1, None, surface.kind, entity, holes, dev, to_uv)
+
+
+def _trimmed(surface, loop: Loop, to_uv, bounds) -> Region:
+    """The region inside ``loop``; where the loop's certified box (a curve
+    edge's control hull) leaves the surface's domain, also the face's
+    parameter box (the same point set: the face lies in both), which must
+    itself lie in the domain."""
+    region = Region(loops=[loop])
+    try:
+        surface.check_rect(region.bbox())
+    except GeometryError:
+        u0, u1, v0, v1 = bounds
+        (a0, b0), (a1, b1) = to_uv(np.array([u0, u1]), np.array([v0, v1]))
+        region = Region(u_range=(min(a0, a1), max(a0, a1)), v_range=(min(b0, b1), max(b0, b1)),
+                        loops=[loop])
+    return region
 
 
 def _wires(face) -> list:
@@ -562,18 +686,25 @@ def _xy(p) -> np.ndarray:
 
 
 def _on_rectangle(face, wire, bounds) -> bool:
-    """Whether every pcurve of the wire is a straight line along a side of
-    the parameter rectangle (the face is the whole rectangle)."""
+    """Whether every pcurve of the wire runs along a side of the parameter
+    rectangle (the face is the whole rectangle): a straight line, or a
+    B-spline or Bezier curve whose poles all lie on one side (so does the
+    curve, their convex combination)."""
     from OCP.GeomAbs import GeomAbs_CurveType as C
 
     u0, u1, v0, v1 = bounds
     eps = 1e-9 * (1.0 + max(abs(u0), abs(u1), abs(v0), abs(v1)))
     for _, c, t0, t1 in _edges(face, wire):
-        if c.GetType() != C.GeomAbs_Line:
+        kind = c.GetType()
+        if kind == C.GeomAbs_Line:
+            P = np.array([_xy(c.Value(t0)), _xy(c.Value(t1))])
+        elif kind in (C.GeomAbs_BSplineCurve, C.GeomAbs_BezierCurve):
+            g = c.BSpline() if kind == C.GeomAbs_BSplineCurve else c.Bezier()
+            P = np.array([_xy(g.Pole(i)) for i in range(1, g.NbPoles() + 1)])
+        else:
             return False
-        a, b = _xy(c.Value(t0)), _xy(c.Value(t1))
-        on_u = abs(a[0] - b[0]) <= eps and min(abs(a[0] - u0), abs(a[0] - u1)) <= eps
-        on_v = abs(a[1] - b[1]) <= eps and min(abs(a[1] - v0), abs(a[1] - v1)) <= eps
+        on_u = np.ptp(P[:, 0]) <= eps and min(abs(P[0, 0] - u0), abs(P[0, 0] - u1)) <= eps
+        on_v = np.ptp(P[:, 1]) <= eps and min(abs(P[0, 1] - v0), abs(P[0, 1] - v1)) <= eps
         if not (on_u or on_v):
             return False
     return True
@@ -600,14 +731,18 @@ def _arc_bulge(a, m, b) -> float | None:
     return float(np.tan(theta / 4.0))
 
 
-def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
-    """A wire as a loop of the entity's (u, v) plane and its deviation."""
+def _loop(face, wire, to_uv, similar: bool) -> tuple[Loop, float]:
+    """A wire as a loop of the entity's (u, v) plane, exactly: lines and
+    (where ``to_uv`` keeps circles circles) circles as straight and arc
+    edges, every other pcurve as a ``nurbs`` edge; and the deviation: the
+    largest gap (in space) between one pcurve's end and the next one's start,
+    which the loop closes."""
     from OCP.BRep import BRep_Tool
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_CurveType as C
 
     srf = BRepAdaptor_Surface(face, True)
-    pts, bulges, dev = [], [], 0.0
+    pts, bulges, curves = [], [], []
 
     def uv(p2):
         return to_uv(np.array([p2[0]]), np.array([p2[1]]))[0]
@@ -619,6 +754,7 @@ def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
         if kind == C.GeomAbs_Line:
             pts.append(uv(_xy(c.Value(t0))))
             bulges.append(0.0)
+            curves.append(None)
         elif kind == C.GeomAbs_Circle and similar:
             # split at quarter turns: no arc edge closes on itself
             n = max(1, int(np.ceil(abs(t1 - t0) / (np.pi / 2) - 1e-9)))
@@ -627,37 +763,95 @@ def _loop(face, wire, to_uv, similar: bool, tol: float) -> tuple[Loop, float]:
                 pa, pm, pb = (uv(_xy(c.Value(float(x)))) for x in (a, 0.5 * (a + b), b))
                 pts.append(pa)
                 bulges.append(_arc_bulge(pa, pm, pb) or 0.0)
+                curves.append(None)
         else:
-            ts, d = _polyline(c, srf, e, t0, t1, tol)
-            dev = max(dev, d)
-            for x in ts[:-1]:
-                pts.append(uv(_xy(c.Value(float(x)))))
+            # a closed pcurve (a hole's single edge) in halves: each edge
+            # runs between two distinct vertices
+            closed = np.linalg.norm(_xy(c.Value(t0)) - _xy(c.Value(t1))) <= 1e-12 * (
+                1.0 + np.abs(_xy(c.Value(t0))).max())
+            cuts = np.linspace(t0, t1, 3 if closed else 2)
+            for a, b in itertools.pairwise(cuts):
+                curve = _pcurve(c, float(a), float(b), to_uv)
+                if curve.degree == 1:        # its control polygon: straight edges
+                    for q in curve.control_points[:-1]:
+                        pts.append(q)
+                        bulges.append(0.0)
+                        curves.append(None)
+                    continue
+                pts.append(curve.points(curve.domain[0])[0])
                 bulges.append(0.0)
+                curves.append(curve)
     P = np.array(pts)
-    keep = np.ones(len(P), dtype=bool)
-    if len(P) > 1:   # drop repeated vertices (zero-length edges)
+    # each curve edge must end on the next vertex: close OCCT's gaps (within
+    # its edge tolerance) by moving the curve's last pole there
+    dev = 0.0
+    n = len(P)
+    for k, curve in enumerate(curves):
+        if curve is None:
+            continue
+        end = curve.points(curve.domain[1])[0]
+        nxt = P[(k + 1) % n]
+        if not np.array_equal(end, nxt):
+            curves[k] = _ending_at(curve, nxt)
+            dev = max(dev, _gap(srf, to_uv, end, nxt))
+    keep = np.ones(n, dtype=bool)
+    if n > 1:   # drop repeated vertices (zero-length straight edges)
         nxt = np.roll(P, -1, axis=0)
-        keep = np.linalg.norm(P - nxt, axis=1) > 1e-12 * (1.0 + np.abs(P).max())
-    return Loop(P[keep], np.array(bulges)[keep]), dev
+        short = np.linalg.norm(P - nxt, axis=1) <= 1e-12 * (1.0 + np.abs(P).max())
+        keep = ~short | np.array([c is not None for c in curves])
+    kept = [c for c, k in zip(curves, keep, strict=True) if k]
+    loop = Loop(P[keep], np.array(bulges)[keep],
+                kept if any(c is not None for c in kept) else None)
+    return loop, dev
 
 
-def _polyline(c, srf, edge, t0: float, t1: float, tol: float) -> tuple[np.ndarray, float]:
-    """Parameters of the pcurve from t0 to t1 whose chords in (u, v) stay
-    within ``tol`` of the edge in space; and the deviation reached."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve
+def _gap(srf, to_uv, a, b) -> float:
+    """The distance in space between two entity (u, v) points of a face
+    (through the inverse of the affine ``to_uv``)."""
+    o = to_uv(np.array([0.0]), np.array([0.0]))[0]
+    J = np.column_stack([to_uv(np.array([1.0]), np.array([0.0]))[0] - o,
+                         to_uv(np.array([0.0]), np.array([1.0]))[0] - o])
+    pa, pb = (np.linalg.solve(J, q - o) for q in (a, b))
+    return float(np.linalg.norm(_pnt(srf.Value(*pa)) - _pnt(srf.Value(*pb))))
 
-    c3 = BRepAdaptor_Curve(edge)
-    n = 8
-    while True:
-        ts = np.linspace(t0, t1, n + 1)
-        mids = 0.5 * (ts[:-1] + ts[1:])
-        uva = np.array([_xy(c.Value(float(x))) for x in ts])
-        chord = 0.5 * (uva[:-1] + uva[1:])
-        dev = float(max(np.linalg.norm(_pnt(srf.Value(q[0], q[1])) - _pnt(c3.Value(float(m))))
-                        for q, m in zip(chord, mids, strict=True)))
-        if dev <= tol or n >= _MAX_SEGMENTS:
-            return ts, dev
-        n *= 2
+
+def _ending_at(curve: NurbsCurve, point) -> NurbsCurve:
+    """The same clamped curve with its last control point moved to ``point``."""
+    h = curve.homogeneous.copy()
+    w = h[-1, -1]
+    h[-1, :-1] = np.asarray(point, dtype=float) * w
+    return NurbsCurve(curve.degree, curve.knots, h[:, :-1] / h[:, -1:],
+                      None if np.all(h[:, -1] == 1.0) else h[:, -1])
+
+
+# pcurve types OCCT converts to a B-spline exactly (Geom2dConvert: B-splines
+# and Bezier curves as they are, conics as rational quadratics)
+_EXACT_PCURVES = ("GeomAbs_BSplineCurve", "GeomAbs_BezierCurve", "GeomAbs_Circle",
+                  "GeomAbs_Ellipse", "GeomAbs_Hyperbola", "GeomAbs_Parabola")
+
+
+def _pcurve(c, t0: float, t1: float, to_uv) -> NurbsCurve:
+    """The pcurve ``c`` (a ``BRepAdaptor_Curve2d``) from ``t0`` to ``t1`` as
+    an exact 2-D :class:`NurbsCurve` of the entity's (u, v): OCCT's B-spline
+    of the piece, its poles through the affine ``to_uv`` (weights kept);
+    reversed when ``t1 < t0``."""
+    from OCP.Geom2d import Geom2d_TrimmedCurve
+    from OCP.Geom2dConvert import Geom2dConvert
+
+    kind = str(c.GetType()).rsplit(".", 1)[-1]
+    if kind not in _EXACT_PCURVES:
+        raise _Unmapped(f"a trimming curve is a {kind.removeprefix('GeomAbs_')} (not exactly "
+                        "a B-spline)")
+    lo, hi = min(t0, t1), max(t0, t1)
+    bs = Geom2dConvert.CurveToBSplineCurve_s(Geom2d_TrimmedCurve(c.Curve(), lo, hi))
+    if bs.IsPeriodic():
+        bs.SetNotPeriodic()
+    if t1 < t0:
+        bs.Reverse()
+    n = bs.NbPoles()
+    P = np.array([_xy(bs.Pole(i)) for i in range(1, n + 1)])
+    W = np.array([bs.Weight(i) for i in range(1, n + 1)]) if bs.IsRational() else None
+    return NurbsCurve(bs.Degree(), _array(bs.KnotSequence()), to_uv(P[:, 0], P[:, 1]), W)
 
 
 # ---------------------------------------------------------------------------
