@@ -622,31 +622,15 @@ def _map_face(face, name: str) -> FaceMap:
             region = Region(v_range=vr)
     else:
         loop, d = _loop(face, outer, to_uv, similar)
-        region, dev = _trimmed(surface, loop, to_uv, (u0, u1, v0, v1)), max(dev, d)
+        region, dev = Region(loops=[loop]), max(dev, d)
     entity = Entity(surface, region, frame=frame, name=name)
     holes = []
     for j, w in enumerate(inner):
         loop, d = _loop(face, w, to_uv, similar)
         dev = max(dev, d)
-        holes.append(Entity(region=_trimmed(surface, loop, to_uv, (u0, u1, v0, v1)),
+        holes.append(Entity(region=Region(loops=[loop]),
                             sign="negative", host=entity, name=f"{name}_hole{j}"))
     return FaceMap(-1, None, surface.kind, entity, holes, dev, to_uv)
-
-
-def _trimmed(surface, loop: Loop, to_uv, bounds) -> Region:
-    """The region inside ``loop``; where the loop's certified box (a curve
-    edge's control hull) leaves the surface's domain, also the face's
-    parameter box (the same point set: the face lies in both), which must
-    itself lie in the domain."""
-    region = Region(loops=[loop])
-    try:
-        surface.check_rect(region.bbox())
-    except GeometryError:
-        u0, u1, v0, v1 = bounds
-        (a0, b0), (a1, b1) = to_uv(np.array([u0, u1]), np.array([v0, v1]))
-        region = Region(u_range=(min(a0, a1), max(a0, a1)), v_range=(min(b0, b1), max(b0, b1)),
-                        loops=[loop])
-    return region
 
 
 def _wires(face) -> list:

@@ -504,6 +504,43 @@ class NurbsCurve:
         hi = _reduce(Q.max(axis=1) + slack, k, len(t0), np.maximum)
         return np.stack([lo, hi], axis=-1).reshape(len(t0), -1)
 
+    def bounds(self, rel: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+        """The curve's axis-aligned box ``(lo, hi)`` (``(dim,)`` each), tight to
+        ``rel`` of its size and never smaller than the curve.
+
+        The control hull alone can be far off (OCCT's 120-degree rational arcs
+        put their middle poles at twice the radius). Here pieces are halved
+        only where their certified :meth:`box` still reaches past the values
+        the curve attains at the pieces' ends and midpoints by more than the
+        allowance, so the work concentrates at the extremes.
+        """
+        lo_t, hi_t = self.domain
+        t0, t1 = np.array([lo_t]), np.array([hi_t])
+        P = self.points(np.linspace(lo_t, hi_t, 9))
+        seen_lo, seen_hi = P.min(axis=0), P.max(axis=0)
+        eps = rel * max(float(np.ptp(P, axis=0).max()), float(np.abs(P).max()), 1e-300)
+        box_lo, box_hi = seen_lo.copy(), seen_hi.copy()
+        for _ in range(64):
+            mid = 0.5 * (t0 + t1)
+            P = self.points(np.concatenate([t0, mid, t1]))
+            seen_lo = np.minimum(seen_lo, P.min(axis=0))
+            seen_hi = np.maximum(seen_hi, P.max(axis=0))
+            b = self.box(t0, t1).reshape(len(t0), self.dim, 2)
+            loose = np.any((b[..., 0] < seen_lo - eps) | (b[..., 1] > seen_hi + eps), axis=1)
+            done = ~loose
+            if done.any():
+                box_lo = np.minimum(box_lo, b[done, :, 0].min(axis=0))
+                box_hi = np.maximum(box_hi, b[done, :, 1].max(axis=0))
+            if not loose.any():
+                break
+            t0, t1, mid = t0[loose], t1[loose], mid[loose]
+            t0, t1 = np.concatenate([t0, mid]), np.concatenate([mid, t1])
+        else:   # never reached at sane sizes: the pieces' boxes are certified anyway
+            b = self.box(t0, t1).reshape(len(t0), self.dim, 2)
+            box_lo = np.minimum(box_lo, b[..., 0].min(axis=0))
+            box_hi = np.maximum(box_hi, b[..., 1].max(axis=0))
+        return np.minimum(box_lo, seen_lo), np.maximum(box_hi, seen_hi)
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, NurbsCurve):
             return NotImplemented

@@ -695,15 +695,15 @@ class Loop:
         """Bounding box ``(umin, umax, vmin, vmax)`` including arc bulges and curves.
 
         An arc adds each axis-extreme point of its circle that lies on it (exact);
-        a curve edge its certified box (:meth:`~entities.nurbs.NurbsCurve.box`,
-        never smaller than the curve).
+        a curve edge its certified box, tight to 1e-12 of its size
+        (:meth:`~entities.nurbs.NurbsCurve.bounds`, never smaller than the curve).
         """
         if self._bbox is None:
             p = self._points
             arc = self._bulges != 0
             boxes = _arc_boxes(p[arc], np.roll(p, -1, axis=0)[arc], self._bulges[arc])
-            boxes = np.concatenate([boxes] + [c.box(*c.domain) for c in self._curves
-                                              if c is not None])
+            boxes = np.concatenate([boxes] + [np.stack(c.bounds(), axis=1).reshape(1, 4)
+                                              for c in self._curves if c is not None])
             self._bbox = (float(min(p[:, 0].min(), boxes[:, 0].min(initial=np.inf))),
                           float(max(p[:, 0].max(), boxes[:, 1].max(initial=-np.inf))),
                           float(min(p[:, 1].min(), boxes[:, 2].min(initial=np.inf))),

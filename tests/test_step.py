@@ -131,8 +131,10 @@ def _types(shape) -> Counter:
 
 
 def _volume(shape) -> float:
+    """OCCT's volume by its adaptive integration (the default fixed-order
+    rule is 0.9 % off on a NURBS-converted cylinder)."""
     props = GProp_GProps()
-    BRepGProp.VolumeProperties_s(shape, props)
+    BRepGProp.VolumeProperties_s(shape, props, 1e-10)
     return props.Mass()
 
 
@@ -600,16 +602,7 @@ def test_units_are_metres(imported, shapes):
                                                            rel=1e-9)
 
 
-# The NURBS cylinder's periodic B-spline side (ranges) and its caps (loops of
-# rational curve edges) do not yet tessellate conformingly: 28 rim edges stay
-# unshared (tessellate_solid's conformity pass; issue 17's conforming
-# tessellation). Strict: the mark must go when they do.
-_OPEN_MESH = pytest.mark.xfail(strict=True, reason="rim of a NURBS cylinder: periodic "
-                               "ranges against curve-edge loops do not conform yet")
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=_OPEN_MESH) if n == "nurbs_cylinder"
-                                  else n for n in SINGLE])
+@pytest.mark.parametrize("name", SINGLE)
 def test_volume_matches_occt(imported, shapes, name):
     """cadlink's tessellation of the imported solid (world pose) encloses
     OCCT's volume of the shape as written; OCCT's own mesh of it too."""
