@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom
-from scenes import hinge
+from scenes import hinge, nurbs_box
 
 from cadlink.cli import main
 from cadlink.detector import CollisionRequest
@@ -34,7 +34,7 @@ X_HIT = math.asin(R_LINK / math.hypot(RHO0, W / 2)) + math.atan2(W / 2, RHO0)
 T_HIT = (PHI - math.degrees(X_HIT)) / SPEED
 
 
-def write_cell(path):
+def write_cell(path, plate=box_solid):
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     UsdGeom.Xform.Define(stage, "/World")
@@ -47,7 +47,7 @@ def write_cell(path):
     phi = math.radians(PHI)
     mid = 0.5 * (RHO0 + RHO1)
     pose = Transform.from_rotvec([0, 0, phi], [mid * math.cos(phi), mid * math.sin(phi), 0])
-    author_solid(stage, box_solid("/World/Plate", [RHO1 - RHO0, W, 0.2], pose=pose))
+    author_solid(stage, plate("/World/Plate", [RHO1 - RHO0, W, 0.2], pose=pose))
     hinge(stage, "/World/J1", "/World/Base", "/World/Link", (-0.5, 0, 0),
           limits=(-170.0, 170.0))
     stage.GetRootLayer().Save()
@@ -85,6 +85,21 @@ def test_continuous_finds_the_first_contact(cell, resolution):
     # the first colliding sample comes after the contact, within the resolution
     assert T_HIT <= seg.first_collision <= T_HIT + resolution + 1e-9
     assert run.first_contact_time == seg.first_collision
+
+
+def test_continuous_on_a_nurbs_plate(tmp_path):
+    """The same sweep past the plate with every face a multi-span NURBS plane:
+    continuous checking takes NURBS through the Surface interface and finds
+    the same first contact; the free motion is certified."""
+    path = write_cell(tmp_path / "cell.usda", plate=nurbs_box)
+    assert {e.surface.kind for s in load_scene(str(path)).solids
+            if s.path == "/World/Plate" for e in s.solid.entities} == {"nurbs"}
+    run = _run(path, SWEEP, continuous=True, resolution=0.05)
+    (seg,) = run.segments
+    assert run.colliding and seg.pairs == [("/World/Link", "/World/Plate")]
+    assert T_HIT <= seg.first_collision <= T_HIT + 0.05 + 1e-9
+    free = _run(path, "time,J1\n0,0\n1,-30\n", continuous=True)
+    assert not free.colliding and [s.certified for s in free.segments] == [True]
 
 
 def test_free_motion_is_certified(cell):
