@@ -14,7 +14,7 @@ from math import comb
 import numpy as np
 
 from .errors import GeometryError
-from .surface import Surface, as_rects
+from .surface import Surface, as_directions, as_rects
 
 __all__ = ["BASES", "BERNSTEIN", "HERMITE", "Bicubic"]
 
@@ -159,11 +159,7 @@ class Bicubic(Surface):
         convex-hull property: the bounds are the extreme values of ``d . P``
         over the 16 control points (tight at the corners, never too small).
         """
-        d = np.asarray(directions, dtype=float)
-        if d.ndim == 1:
-            d = d[None, :]
-        if d.ndim != 2 or d.shape[1] != 3:
-            raise GeometryError("directions must have shape (k, 3)", "directions")
+        d = as_directions(directions)
         r = as_rects(rects)
         qu = _subnet(r[:, 0], r[:, 1])
         qv = _subnet(r[:, 2], r[:, 3])

@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import GeometryError
 from .nurbs import Nurbs, NurbsCurve
-from .surface import TWO_PI, Surface, as_rects, trig_range
+from .surface import TWO_PI, Surface, as_directions, as_rects, trig_range
 
 __all__ = ["CurveRevolution", "Offset", "normal_cone", "partial_keys"]
 
@@ -39,15 +39,6 @@ _ANGLE_SLACK = 1e-12
 def partial_keys(order: int) -> list[tuple[int, int]]:
     """The ``(a, b)`` partials with ``a + b <= order``, by total order, u first."""
     return [(a, t - a) for t in range(order + 1) for a in range(t, -1, -1)]
-
-
-def _directions(directions) -> np.ndarray:
-    d = np.asarray(directions, dtype=float)
-    if d.ndim == 1:
-        d = d[None, :]
-    if d.ndim != 2 or d.shape[1] != 3:
-        raise GeometryError("directions must have shape (k, 3)", "directions")
-    return d
 
 
 class CurveRevolution(Surface):
@@ -150,7 +141,7 @@ class CurveRevolution(Surface):
         linear in ``c(v)``, which lies in the convex hull of its pieces'
         Bezier control points; each control point's term has an exact range
         over the angle interval."""
-        d = _directions(directions)
+        d = as_directions(directions)
         r, k, Q = self._terms(rects)
         lo, hi = self._ranges(Q[:, :, None, :], d[None, None], r[k, 0, None, None],
                               r[k, 1, None, None])            # (m, p+1, K)
@@ -488,7 +479,7 @@ class Offset(Surface):
         """The basis's extents plus the bounds of ``distance * d . n``, n in a
         certified cone of the basis normal over each rectangle
         (:func:`normal_cone`): both tighten as the rectangle shrinks."""
-        d = _directions(directions)
+        d = as_directions(directions)
         r = as_rects(rects)
         lo, hi = self.basis.extent(d, r)
         axis, half = normal_cone(self.basis, r, self._normal)

@@ -34,7 +34,7 @@ from math import comb, factorial
 import numpy as np
 
 from .errors import GeometryError
-from .surface import Surface, as_rects
+from .surface import Surface, as_directions, as_rects
 
 __all__ = ["Basis", "Nurbs", "NurbsCurve"]
 
@@ -788,11 +788,7 @@ class Nurbs(Surface):
     def extent(self, directions, rects):
         """Bounds of ``d . x`` from the rational Bezier nets of each rectangle's
         pieces (the convex-hull property; exact at the net's corners)."""
-        d = np.asarray(directions, dtype=float)
-        if d.ndim == 1:
-            d = d[None, :]
-        if d.ndim != 2 or d.shape[1] != 3:
-            raise GeometryError("directions must have shape (k, 3)", "directions")
+        d = as_directions(directions)
         r = as_rects(rects)
         owner, net, mag = self._nets(r)
         dA = net[..., :3] @ d.T                                  # (m, c, k)

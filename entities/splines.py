@@ -15,7 +15,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .errors import GeometryError
-from .surface import TWO_PI, Surface, as_rects, finite_array, trig_range
+from .surface import TWO_PI, Surface, as_directions, as_rects, finite_array, trig_range
 
 __all__ = ["Revolution", "Ruled", "piecewise_cubic_range"]
 
@@ -172,15 +172,6 @@ def _count(a: np.ndarray, n: int, name: str, params_name: str) -> None:
         raise GeometryError(f"has {len(a)} samples but {params_name} has {n}", name)
 
 
-def _directions(directions) -> np.ndarray:
-    d = np.asarray(directions, dtype=float)
-    if d.ndim == 1:
-        d = d[None, :]
-    if d.ndim != 2 or d.shape[1] != 3:
-        raise GeometryError("directions must have shape (k, 3)", "directions")
-    return d
-
-
 class Revolution(Surface):
     """``x(u, v) = (f(v) cos u, f(v) sin u, g(v))`` about the local z axis.
 
@@ -256,7 +247,7 @@ class Revolution(Surface):
         extrema lie at the extreme values of c over ``[u0, u1]``; for each,
         ``c f + dz g`` is a piecewise cubic in v with exact extrema.
         """
-        d = _directions(directions)
+        d = as_directions(directions)
         r = as_rects(rects)
         n, k = len(r), len(d)
         cmin, cmax = trig_range(d[:, 0], d[:, 1], r[:, 0, None], r[:, 1, None])  # (n, k)
@@ -331,7 +322,7 @@ class Ruled(Surface):
         Linear in v, so the extrema lie at ``v0`` or ``v1``; for each,
         ``d . a + v d . w`` is a piecewise cubic in u with exact extrema.
         """
-        d = _directions(directions)
+        d = as_directions(directions)
         r = as_rects(rects)
         n, k = len(r), len(d)
         dd = np.broadcast_to(d[None, :, None, :], (n, k, 2, 3))

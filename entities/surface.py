@@ -21,6 +21,7 @@ from .errors import GeometryError
 __all__ = [
     "Surface",
     "SurfaceEval",
+    "as_directions",
     "as_rects",
     "harmonic_range",
     "trig_range",
@@ -69,6 +70,16 @@ def as_rects(rects) -> np.ndarray:
     if r.ndim != 2 or r.shape[1] != 4:
         raise GeometryError("parameter rectangles must have shape (n, 4)", "rects")
     return r
+
+
+def as_directions(directions) -> np.ndarray:
+    """Directions as a ``(k, 3)`` float array (one 3-vector is ``k = 1``)."""
+    d = np.asarray(directions, dtype=float)
+    if d.ndim == 1:
+        d = d[None, :]
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise GeometryError("directions must have shape (k, 3)", "directions")
+    return d
 
 
 def harmonic_range(amp, phase, lo, hi) -> tuple[np.ndarray, np.ndarray]:
