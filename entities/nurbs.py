@@ -168,8 +168,8 @@ class Basis:
                                 f"degree {p} (got {len(t)})", names[1])
         if np.any(np.diff(t) < 0):
             i = int(np.argmax(np.diff(t) < 0))
-            raise GeometryError(f"must be non-decreasing (knot {i + 1} = {t[i + 1]!r} < "
-                                f"{t[i]!r})", names[1])
+            raise GeometryError(f"must be non-decreasing (knot {i + 1} = "
+                                f"{float(t[i + 1]):.17g} < {float(t[i]):.17g})", names[1])
         inner = t[p + 1:count]
         if len(inner):
             _, mult = np.unique(inner, return_counts=True)
@@ -178,7 +178,8 @@ class Basis:
                                     f"than the degree {p}", names[1])
         lo, hi = t[p], t[count]
         if not hi > lo:
-            raise GeometryError(f"the domain [{lo!r}, {hi!r}] is empty", names[1])
+            raise GeometryError(f"the domain [{float(lo):.17g}, {float(hi):.17g}] is empty",
+                                names[1])
         self.degree, self.knots, self.count, self.periodic = p, t, count, bool(periodic)
         j = np.flatnonzero(t[p:count] < t[p + 1:count + 1]) + p     # non-empty spans
         self.breaks = np.append(t[j], t[count])
