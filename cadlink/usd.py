@@ -14,6 +14,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from cadlink.entities import Entity, Solid, Transform, surface_attributes
+from cadlink.entities.regions import curve_arrays
 
 __all__ = ["EXACT_VOLUME", "author_solid", "new_stage"]
 
@@ -37,8 +38,17 @@ _TYPES = {
     "uDegree": _T.Int, "vDegree": _T.Int, "uKnots": _T.DoubleArray, "vKnots": _T.DoubleArray,
     "points": _T.Double3Array, "weights": _T.DoubleArray, "uPeriodic": _T.Bool,
     "vPeriodic": _T.Bool, "omitted": _T.StringArray,
+    "curveDegree": _T.Int, "curveKnots": _T.DoubleArray, "curvePoints": _T.Double3Array,
+    "curveWeights": _T.DoubleArray, "curvePeriodic": _T.Bool,
+    "offsetDistance": _T.Double, "basis:surface": _T.Token,
+    "loops:curveEdges": _T.IntArray, "loops:curveDegrees": _T.IntArray,
+    "loops:curveCounts": _T.IntArray, "loops:curvePoints": _T.Double2Array,
+    "loops:curveKnots": _T.DoubleArray, "loops:curveWeights": _T.DoubleArray,
 }
-_UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted"}
+_UNIFORM = {"basis", "uDegree", "vDegree", "uPeriodic", "vPeriodic", "omitted", "curveDegree",
+            "curvePeriodic"}
+#: An offset's basis attributes: the basis kind's own, prefixed.
+_BASIS = "basis:"
 
 
 def new_stage(path: str | None = None, meters_per_unit: float = 1.0,
@@ -56,8 +66,9 @@ def _matrix(tf: Transform) -> Gf.Matrix4d:
 
 
 def _set(prim: Usd.Prim, name: str, value, type_name=None) -> None:
-    type_name = type_name or _TYPES[name]
-    uniform = name in _UNIFORM or type_name == _T.Token
+    own = name[len(_BASIS):] if name.startswith(_BASIS) and name not in _TYPES else name
+    type_name = type_name or _TYPES[own]
+    uniform = own in _UNIFORM or type_name == _T.Token
     attr = prim.CreateAttribute(f"cadlink:{name}", type_name, custom=False,
                                 variability=Sdf.VariabilityUniform if uniform
                                 else Sdf.VariabilityVarying)
@@ -129,4 +140,6 @@ def author_solid(stage: Usd.Stage, solid: Solid, path: str | None = None,
             bulges = np.concatenate([lp.bulges for lp in reg.loops])
             if bulges.any():
                 _set(ep, "loops:bulges", bulges)
+            for name, value in curve_arrays(reg.loops).items():
+                _set(ep, name, value)
     return prim

@@ -28,6 +28,25 @@ so a positive bulge bows the arc to the right of ``A -> B`` (e.g.
 through ``(0, 1)``). Bulges of magnitude ``<= TOL.zero`` are straight edges
 (their sagitta ``|b| c / 2`` is far below any boundary band).
 
+Curve edges (nurbs form)
+------------------------
+An edge may instead be a 2-D :class:`~entities.nurbs.NurbsCurve`
+(``Loop(points, bulges, curves)``, ``curves[i]`` the edge ``p_i -> p_{i+1}``,
+traversed over its whole domain; its ends must be those vertices to
+``CURVE_END_TOL`` of the loop's size and its bulge 0; one vertex with one
+closed curve edge is a loop). Such an edge is exact everywhere: its
+winding-number share is the share of its chord plus that of the closed path
+(curve, chord back), found by subdividing the curve level by level against
+its pieces' rational Bezier nets — a point farther from a piece's chord than
+the net's deviation ``delta`` is outside that closed path, and halving a
+piece adds the exact crossing count of one triangle — vectorized over all
+(point, piece) pairs; never a fixed polyline. The band (a point *on* the
+boundary) holds every point within ``tol`` of the curve and none farther
+than ``1.5 tol`` (near a vertex that its curve's end misses by ``g``,
+allowed up to ``CURVE_END_TOL`` of the size, none farther than about
+``tol + 4 g``); :func:`boundary_distance` is within ``TOL.param / 2``
+above the exact distance (branch and bound on the same bounds).
+
 Point-in-boundary indicator (paper Sec. 3.1.1)
 ----------------------------------------------
 :func:`winding_number` computes the winding number ζ of Eq. 9–10 exactly for
@@ -60,7 +79,10 @@ open region is the set of points inside every constraint by more than
 even-odd rule makes interior (two loops sharing an edge).
 
 Loop validation errors name the scene-contract parameters ``"loops:points"``,
-``"loops:counts"``, ``"loops:bulges"``, ``"uRange"`` and ``"vRange"``.
+``"loops:counts"``, ``"loops:bulges"``, ``"uRange"`` and ``"vRange"``, and for
+curve edges ``"loops:curveEdges"`` (the item count), ``"loops:curvePoints"``
+(not a 2-D curve, ends away from the vertices) and the other
+``loops:curve*`` arrays (:func:`curves_from_arrays`).
 """
 
 from __future__ import annotations
@@ -71,18 +93,25 @@ import numpy as np
 
 from .edges import Edges
 from .errors import GeometryError
+from .nurbs import NurbsCurve
 from .surface import TWO_PI
 from .tolerance import TOL
 
 __all__ = [
+    "CURVE_ATTRIBUTES",
     "Loop",
     "Region",
     "boundary_distance",
     "combined_indicator",
+    "curve_arrays",
+    "curves_from_arrays",
     "from_sine",
     "in_sector",
+    "mapped_curve",
+    "reversed_curve",
     "sine_substitution",
     "to_sine",
+    "trimmed_curve",
     "winding_number",
 ]
 
@@ -202,10 +231,306 @@ def _segment_area(chord: np.ndarray, bulge: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------
+# NURBS curve edges
+# ---------------------------------------------------------------------------
+#: Gauss-Legendre nodes on [0, 1] for the curve edges' area integral (each
+#: span cut in _AREA_CUTS pieces): exact for polynomial curves up to degree
+#: ~11, far below 1e-15 relative for the rational ones of CAD.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
+_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W
+_AREA_CUTS = 8
+#: Curve ends must meet their loop vertices to this fraction of the loop's size.
+CURVE_END_TOL = 1e-9
+#: The subdivision of a curve edge stops after this many halvings (then the
+#: point counts as on the curve).
+_MAX_LEVELS = 64
+#: Relative rounding of a re-expressed Bezier net (as in entities.nurbs).
+_ROUND_REL = 64.0 * np.finfo(float).eps
+
+
+def _loop_size(p: np.ndarray, curves: Sequence[NurbsCurve | None]) -> float:
+    """The larger side of the box of the vertices and every curve's control points."""
+    pts = [p] + [c.control_points for c in curves if c is not None]
+    allp = np.concatenate(pts)
+    return float(np.max(np.ptp(allp, axis=0))) if len(allp) else 0.0
+
+
+def _as_curves(curves, p: np.ndarray, bu: np.ndarray) -> tuple[NurbsCurve | None, ...]:
+    """Validate a loop's ``curves`` (None or one item per vertex)."""
+    k = len(p)
+    if curves is None:
+        return (None,) * k
+    try:
+        cv = tuple(curves)
+    except TypeError:
+        raise GeometryError(f"curves must be a sequence (got {type(curves).__name__})",
+                            "loops:curveEdges") from None
+    if len(cv) != k:
+        raise GeometryError(f"needs one item (a curve or None) per vertex ({k} vertices, "
+                            f"{len(cv)} items)", "loops:curveEdges")
+    size = _loop_size(p, [c for c in cv if isinstance(c, NurbsCurve)])
+    for i, c in enumerate(cv):
+        if c is None:
+            continue
+        if not isinstance(c, NurbsCurve) or c.dim != 2:
+            raise GeometryError(f"edge {i}: a curve edge must be a 2-D NurbsCurve "
+                                f"(got {c!r})", "loops:curvePoints")
+        if bu[i] != 0:
+            raise GeometryError(f"edge {i} is a curve edge: its bulge must be 0 "
+                                f"(got {bu[i]!r})", "loops:bulges")
+        ends = c.points(np.array(c.domain))
+        want = np.stack([p[i], p[(i + 1) % k]])
+        gap = np.hypot(*(ends - want).T)
+        if np.any(gap > CURVE_END_TOL * size):
+            j = int(np.argmax(gap))
+            raise GeometryError(
+                f"edge {i}: the curve's {'start' if j == 0 else 'end'} "
+                f"{ends[j].tolist()} is not vertex {(i + j) % k} {want[j].tolist()} "
+                f"(gap {float(gap[j]):.3g} > {CURVE_END_TOL:g} x size {size:.6g})",
+                "loops:curvePoints")
+    return cv
+
+
+def reversed_curve(c: NurbsCurve) -> NurbsCurve:
+    """The curve ``c`` traversed backwards over the same domain (``t -> lo + hi - t``)."""
+    lo, hi = c.domain
+    w = c.weights
+    return NurbsCurve(c.degree, (lo + hi) - c.knots[::-1], c.control_points[::-1],
+                      None if np.all(w == 1.0) else w[::-1], c.basis.periodic)
+
+
+def trimmed_curve(c: NurbsCurve, t0: float, t1: float) -> NurbsCurve:
+    """The piece ``[t0, t1]`` of ``c`` (``t0 < t1``) as a NURBS curve of its own,
+    exactly: the rational Bezier nets of the spans it covers, joined at knots
+    of multiplicity ``degree``, over the same parameters ``[t0, t1]``.
+
+    For a STEP edge's pcurve or a USD trim curve used over a sub-range
+    (``trimCurve:ranges``). A periodic curve may be trimmed across its seam
+    (``t1`` up to one period past ``t0``); the result's parameters then run
+    on from ``t0`` by the pieces' lengths.
+    """
+    t0, t1 = float(t0), float(t1)
+    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
+        raise GeometryError(f"needs a finite range t0 < t1 (got [{t0!r}, {t1!r}])",
+                            "loops:curveKnots")
+    b = c.basis
+    _, span, s0, s1 = b.pieces(np.array([t0]), np.array([t1]))
+    h = (b.breaks[span + 1] - b.breaks[span]) * (s1 - s0)
+    keep = h > 0
+    if not keep.any():
+        raise GeometryError(f"the range [{t0!r}, {t1!r}] misses the curve's domain "
+                            f"{c.domain}", "loops:curveKnots")
+    _, net = c.bezier(np.array([t0]), np.array([t1]))
+    net, h = net[keep], h[keep]
+    p = c.degree
+    ends = t0 + np.concatenate([[0.0], np.cumsum(h)])
+    H = np.concatenate([net[0]] + [piece[1:] for piece in net[1:]])
+    knots = np.concatenate([[ends[0]] * (p + 1), np.repeat(ends[1:-1], p), [ends[-1]] * (p + 1)])
+    w = H[:, -1]
+    return NurbsCurve(p, knots, H[:, :-1] / w[:, None], None if np.allclose(w, 1.0, rtol=0,
+                      atol=1e-15) else w)
+
+
+def mapped_curve(c: NurbsCurve, matrix, offset) -> NurbsCurve:
+    """The curve under the affine map ``x -> M x + o`` of the plane (exact on the
+    control points: a NURBS curve is affinely invariant)."""
+    M = np.asarray(matrix, dtype=float)
+    o = np.asarray(offset, dtype=float)
+    w = c.weights
+    return NurbsCurve(c.degree, c.knots, c.control_points @ M.T + o,
+                      None if np.all(w == 1.0) else w, c.basis.periodic)
+
+
+def _curve_area(c: NurbsCurve) -> float:
+    """``(1/2) integral (x y' - y x') dt`` over the curve (Gauss-Legendre per piece)."""
+    brk = c.basis.breaks
+    cuts = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None]
+            * (np.arange(_AREA_CUTS + 1) / _AREA_CUTS)[None, :])
+    t0, t1 = cuts[:, :-1].reshape(-1), cuts[:, 1:].reshape(-1)
+    h = t1 - t0
+    t = (t0[:, None] + h[:, None] * _GL_X[None, :]).reshape(-1)
+    x, dx = c.derivatives(t, 1)
+    f = (x[:, 0] * dx[:, 1] - x[:, 1] * dx[:, 0]).reshape(len(h), -1)
+    return 0.5 * float(np.sum(f @ _GL_W * h))
+
+
+def _turn(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unsigned angles between the rows of ``u`` and ``v`` ``(n, 2)``."""
+    return np.abs(np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], np.sum(u * v, axis=1)))
+
+
+def _curve_samples(c: NurbsCurve, max_angle: float, max_length: float | None) -> np.ndarray:
+    """Parameters ``t_0 = lo < ... < t_m = hi`` of a curve whose pieces turn by at
+    most ``max_angle`` (tangent directions at both ends and the middle) and
+    have chords of at most ``max_length``; refined by halving, level by level."""
+    brk = c.basis.breaks
+    todo = np.stack([brk[:-1], brk[1:]], axis=1)
+    done = []
+    for _ in range(40):
+        if not len(todo):
+            break
+        t0, t1 = todo[:, 0], todo[:, 1]
+        tm = 0.5 * (t0 + t1)
+        x0, d0 = c.derivatives(t0, 1)
+        xm, dm = c.derivatives(tm, 1)
+        x1, d1 = c.derivatives(t1, 1)
+
+        ch0, ch1 = xm - x0, x1 - xm
+        bad = ((_turn(d0, dm) + _turn(dm, d1) > max_angle)
+               | (_turn(ch0, ch1) > max_angle))
+        if max_length is not None:
+            bad |= np.hypot(*(x1 - x0).T) > max_length
+        bad &= (t1 - t0) > 1e-12 * (brk[-1] - brk[0])
+        done.append(todo[~bad])
+        todo = np.concatenate([np.stack([t0[bad], tm[bad]], axis=1),
+                               np.stack([tm[bad], t1[bad]], axis=1)])
+    done.append(todo)
+    pieces = np.concatenate(done)
+    t = np.unique(np.concatenate([pieces[:, 0], [brk[-1]]]))
+    return t
+
+
+#: The contract attributes of curve edges (scene.md, loops), in order.
+CURVE_ATTRIBUTES = ("loops:curveEdges", "loops:curveDegrees", "loops:curveCounts",
+                    "loops:curvePoints", "loops:curveKnots", "loops:curveWeights")
+
+
+def _int_array(value, parameter: str) -> np.ndarray:
+    """A 1-D array of integers (bad input names ``parameter``)."""
+    a = np.asarray(value)
+    if a.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if a.ndim != 1 or a.dtype == bool or not np.issubdtype(a.dtype, np.number):
+        raise GeometryError(f"must be a list of integers (got shape {a.shape})", parameter)
+    af = a.astype(float)
+    if not np.all(np.isfinite(af)) or not np.all(af == np.round(af)):
+        raise GeometryError(f"must be integers (got {a.tolist()})", parameter)
+    return af.astype(np.int64)
+
+
+def _real_array(value, parameter: str, width: int = 0) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GeometryError("must be an array of numbers", parameter) from None
+    if width:
+        if a.size == 0:
+            a = a.reshape(0, width)
+        if a.ndim != 2 or a.shape[1] != width:
+            raise GeometryError(f"must have shape (n, {width}) (got {a.shape})", parameter)
+    elif a.ndim != 1:
+        raise GeometryError(f"must be a list of numbers (got shape {a.shape})", parameter)
+    if not np.all(np.isfinite(a)):
+        raise GeometryError("must be finite (NaN or infinity found)", parameter)
+    return a
+
+
+def curves_from_arrays(n_points: int, edges, degrees, counts, points, knots,
+                       weights=None) -> list[NurbsCurve | None]:
+    """The curve edges of the contract's flat arrays, one item per loop vertex.
+
+    Parameters
+    ----------
+    n_points : int
+        Number of loop vertices (``len(loops:points)``).
+    edges : (E,) array_like of int
+        ``loops:curveEdges``: global vertex index of each curve edge's start.
+    degrees, counts : (E,) array_like of int
+        ``loops:curveDegrees`` and ``loops:curveCounts`` (control points per curve).
+    points : (sum counts, 2) array_like
+        ``loops:curvePoints``, every curve's control points in turn.
+    knots : (sum (counts + degrees + 1),) array_like
+        ``loops:curveKnots``, every curve's flat knots in turn.
+    weights : (sum counts,) array_like, optional
+        ``loops:curveWeights`` (all > 0); absent or empty: non-rational.
+
+    Raises
+    ------
+    GeometryError
+        Naming the malformed attribute.
+    """
+    e = _int_array(edges, "loops:curveEdges")
+    E = len(e)
+    if np.any((e < 0) | (e >= n_points)):
+        bad = int(e[(e < 0) | (e >= n_points)][0])
+        raise GeometryError(f"curve edge index {bad} is out of range (there are {n_points} "
+                            f"loop vertices)", "loops:curveEdges")
+    if len(np.unique(e)) != E:
+        raise GeometryError(f"an edge is listed twice ({e.tolist()})", "loops:curveEdges")
+    deg = _int_array(degrees, "loops:curveDegrees")
+    if len(deg) != E:
+        raise GeometryError(f"needs one degree per curve edge ({E}; got {len(deg)})",
+                            "loops:curveDegrees")
+    if np.any(deg < 1):
+        raise GeometryError(f"degrees must be >= 1 (got {deg.tolist()})", "loops:curveDegrees")
+    cnt = _int_array(counts, "loops:curveCounts")
+    if len(cnt) != E:
+        raise GeometryError(f"needs one count per curve edge ({E}; got {len(cnt)})",
+                            "loops:curveCounts")
+    if np.any(cnt < deg + 1):
+        j = int(np.argmax(cnt < deg + 1))
+        raise GeometryError(f"curve {j}: a degree-{int(deg[j])} curve needs at least "
+                            f"{int(deg[j]) + 1} control points (got {int(cnt[j])})",
+                            "loops:curveCounts")
+    P = _real_array(points, "loops:curvePoints", 2)
+    if int(cnt.sum()) != len(P):
+        raise GeometryError(f"must sum to the number of curve points ({int(cnt.sum())} != "
+                            f"{len(P)})", "loops:curveCounts")
+    K = _real_array(knots, "loops:curveKnots")
+    nk = cnt + deg + 1
+    if int(nk.sum()) != len(K):
+        raise GeometryError(f"needs count + degree + 1 knots per curve ({int(nk.sum())} in "
+                            f"all; got {len(K)})", "loops:curveKnots")
+    W = None
+    if weights is not None and np.size(weights):
+        W = _real_array(weights, "loops:curveWeights")
+        if len(W) != len(P):
+            raise GeometryError(f"needs one weight per curve point ({len(P)}; got {len(W)})",
+                                "loops:curveWeights")
+        if np.any(W <= 0):
+            raise GeometryError("every weight must be > 0", "loops:curveWeights")
+    out: list[NurbsCurve | None] = [None] * n_points
+    p0 = np.cumsum(cnt) - cnt
+    k0 = np.cumsum(nk) - nk
+    names = ("loops:curveDegrees", "loops:curveKnots", "loops:curvePoints",
+             "loops:curveWeights")
+    for j in range(E):
+        sl = slice(int(p0[j]), int(p0[j] + cnt[j]))
+        try:
+            out[int(e[j])] = NurbsCurve(int(deg[j]), K[int(k0[j]):int(k0[j] + nk[j])], P[sl],
+                                        None if W is None else W[sl], names=names)
+        except GeometryError as exc:
+            raise GeometryError(f"curve {j}: {exc.message}", exc.parameter) from None
+    return out
+
+
+def curve_arrays(loops: Sequence[Loop]) -> dict[str, np.ndarray]:
+    """The contract arrays of the loops' curve edges (inverse of
+    :func:`curves_from_arrays`); empty without curve edges, no weights when
+    every curve is non-rational."""
+    curves = [c for lp in loops for c in lp.curves]
+    idx = [i for i, c in enumerate(curves) if c is not None]
+    if not idx:
+        return {}
+    cs = [curves[i] for i in idx]
+    out = {
+        "loops:curveEdges": np.array(idx, dtype=np.int64),
+        "loops:curveDegrees": np.array([c.degree for c in cs], dtype=np.int64),
+        "loops:curveCounts": np.array([len(c.weights) for c in cs], dtype=np.int64),
+        "loops:curvePoints": np.concatenate([c.control_points for c in cs]),
+        "loops:curveKnots": np.concatenate([c.knots for c in cs]),
+    }
+    w = np.concatenate([c.weights for c in cs])
+    if np.any(w != 1.0):
+        out["loops:curveWeights"] = w
+    return out
+
+
+# ---------------------------------------------------------------------------
 # Loop
 # ---------------------------------------------------------------------------
 class Loop:
-    """A closed loop of straight and circular-arc edges (bulge form).
+    """A closed loop of straight, circular-arc (bulge form) and NURBS curve edges.
 
     Parameters
     ----------
@@ -217,6 +542,10 @@ class Loop:
         ``theta`` its included angle, positive counter-clockwise; 0 (or
         omitted) is a straight edge. See the module docstring for the arc
         geometry.
+    curves : sequence of (NurbsCurve or None), optional
+        One item per vertex: a 2-D :class:`~entities.nurbs.NurbsCurve` for a
+        curve edge ``p_i -> p_{i+1}`` (its ends those vertices, its bulge 0),
+        None for a line or arc edge.
 
     Raises
     ------
@@ -227,9 +556,9 @@ class Loop:
         non-finite bulges or a count different from the vertices'.
     """
 
-    __slots__ = ("_area", "_bbox", "_bulges", "_edges", "_points")
+    __slots__ = ("_area", "_bbox", "_bulges", "_curves", "_edges", "_points")
 
-    def __init__(self, points, bulges=None):
+    def __init__(self, points, bulges=None, curves=None):
         try:
             p = np.array(points, dtype=float)
         except (TypeError, ValueError):
@@ -256,15 +585,19 @@ class Loop:
                 raise GeometryError("must be finite (NaN or infinity found)", "loops:bulges")
         # a bulge this small is a straight edge: its sagitta is below any band
         bu[np.abs(bu) <= TOL.zero] = 0.0
-        if k < 2:
-            raise GeometryError(f"a loop needs at least 2 vertices (got {k})", "loops:points")
-        if k == 2 and not np.any(bu != 0):
+        cv = _as_curves(curves, p, bu)
+        is_curve = np.array([c is not None for c in cv], dtype=bool)
+        if k < 1 or (k == 1 and not is_curve[0]):
+            raise GeometryError(
+                f"a loop needs at least 2 vertices, or 1 with a curve edge (got {k})",
+                "loops:points")
+        if k == 2 and not np.any((bu != 0) | is_curve):
             raise GeometryError(
                 "a loop of straight edges needs at least 3 vertices (got 2)", "loops:points")
         d = np.roll(p, -1, axis=0) - p
         chord = np.hypot(d[:, 0], d[:, 1])
-        size = float(np.max(np.ptp(p, axis=0)))
-        bad = np.flatnonzero(chord <= TOL.zero * size)
+        size = _loop_size(p, cv)
+        bad = np.flatnonzero((chord <= TOL.zero * size) & ~is_curve)
         if len(bad):
             i = int(bad[0])
             raise GeometryError(
@@ -272,6 +605,7 @@ class Loop:
                 f"({p[i].tolist()})", "loops:points")
         self._points = _readonly(p)
         self._bulges = _readonly(bu)
+        self._curves: tuple[NurbsCurve | None, ...] = cv
         self._edges: Edges | None = None
         self._bbox: tuple[float, float, float, float] | None = None
         self._area: float | None = None
@@ -303,7 +637,8 @@ class Loop:
         if not isinstance(other, Loop):
             return NotImplemented
         return (np.array_equal(self._points, other._points)
-                and np.array_equal(self._bulges, other._bulges))
+                and np.array_equal(self._bulges, other._bulges)
+                and self._curves == other._curves)
 
     def __hash__(self) -> int:
         return hash((len(self), float(self._points.sum()), float(self._bulges.sum())))
@@ -313,12 +648,26 @@ class Loop:
         """True when some edge is a circular arc."""
         return bool(np.any(self._bulges != 0))
 
+    @property
+    def curves(self) -> tuple[NurbsCurve | None, ...]:
+        """One item per edge: the 2-D :class:`~entities.nurbs.NurbsCurve` of a
+        curve edge (from ``points[i]`` to ``points[i+1]``), None for a line or arc."""
+        return self._curves
+
+    @property
+    def has_curves(self) -> bool:
+        """True when some edge is a NURBS curve."""
+        return any(c is not None for c in self._curves)
+
     # geometry ------------------------------------------------------------
     def edge_arrays(self) -> Edges:
-        """The loop's :class:`~entities.edges.Edges` (computed once, cached)."""
+        """The loop's :class:`~entities.edges.Edges` (computed once, cached).
+
+        Curve edges are there as chords flagged by :attr:`Edges.curve`."""
         if self._edges is None:
             self._edges = Edges.from_bulges(self._points, np.roll(self._points, -1, axis=0),
-                                            self._bulges)
+                                            self._bulges,
+                                            [c is not None for c in self._curves])
         return self._edges
 
     @property
@@ -333,19 +682,28 @@ class Loop:
             shoelace = 0.5 * float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
             chord = np.hypot(*(b - a).T)
             segments = float(np.sum(np.sign(self._bulges) * _segment_area(chord, self._bulges)))
+            # a curve edge: its own integral of (x dy - y dx) / 2 instead of its chord's
+            for i, c in enumerate(self._curves):
+                if c is not None:
+                    chord_term = 0.5 * (a[i, 0] * b[i, 1] - a[i, 1] * b[i, 0])
+                    segments += _curve_area(c) - chord_term
             self._area = shoelace + segments
         return self._area
 
     @property
     def bbox(self) -> tuple[float, float, float, float]:
-        """Exact bounding box ``(umin, umax, vmin, vmax)`` including arc bulges.
+        """Bounding box ``(umin, umax, vmin, vmax)`` including arc bulges and curves.
 
-        An arc adds each axis-extreme point of its circle that lies on it.
+        An arc adds each axis-extreme point of its circle that lies on it (exact);
+        a curve edge its certified box, tight to 1e-12 of its size
+        (:meth:`~entities.nurbs.NurbsCurve.bounds`, never smaller than the curve).
         """
         if self._bbox is None:
             p = self._points
             arc = self._bulges != 0
             boxes = _arc_boxes(p[arc], np.roll(p, -1, axis=0)[arc], self._bulges[arc])
+            boxes = np.concatenate([boxes] + [np.stack(c.bounds(), axis=1).reshape(1, 4)
+                                              for c in self._curves if c is not None])
             self._bbox = (float(min(p[:, 0].min(), boxes[:, 0].min(initial=np.inf))),
                           float(max(p[:, 0].max(), boxes[:, 1].max(initial=-np.inf))),
                           float(min(p[:, 1].min(), boxes[:, 2].min(initial=np.inf))),
@@ -356,12 +714,20 @@ class Loop:
     def reversed(self) -> Loop:
         """The same point set traversed in the opposite orientation."""
         # new edge j is old edge k-2-j reversed: p[k-1-j] -> p[k-2-j], bulge -b
-        return Loop(self._points[::-1], -np.roll(self._bulges[::-1], -1))
+        k = len(self)
+        curves = None
+        if self.has_curves:
+            curves = [None if (c := self._curves[(k - 2 - j) % k]) is None
+                      else reversed_curve(c) for j in range(k)]
+        return Loop(self._points[::-1], -np.roll(self._bulges[::-1], -1), curves)
 
     def rolled(self, k: int) -> Loop:
         """The same loop starting at vertex ``k``."""
         k = int(k) % len(self)
-        return Loop(np.roll(self._points, -k, axis=0), np.roll(self._bulges, -k))
+        curves = None
+        if self.has_curves:
+            curves = self._curves[k:] + self._curves[:k]
+        return Loop(np.roll(self._points, -k, axis=0), np.roll(self._bulges, -k), curves)
 
     def polyline(self, max_angle: float, max_length: float | None = None) -> np.ndarray:
         """A closed polyline through every vertex, arcs sampled.
@@ -409,13 +775,25 @@ class Loop:
         arc = beta[edge] > 0
         half = 0.5 * (phi - theta[edge])
         cos_h, sin_h = np.cos(half), np.sin(half)
-        ux, uy = (d[edge] / c[edge, None]).T
+        with np.errstate(invalid="ignore", divide="ignore"):     # a closed curve edge
+            ux, uy = (d[edge] / c[edge, None]).T
         sub = np.where(arc, 2.0 * radius[edge] * np.sin(0.5 * np.abs(phi)), frac * c[edge])
         dirx = np.where(arc, ux * cos_h - uy * sin_h, ux)
         diry = np.where(arc, ux * sin_h + uy * cos_h, uy)
         out = a[edge] + sub[:, None] * np.stack([dirx, diry], axis=1)
         out[j == 0] = a[edge[j == 0]]
-        return out
+        if not self.has_curves:
+            return out
+        # curve edges: the vertex, then samples of the curve (adaptive)
+        parts = []
+        for i in range(len(a)):
+            rows = out[edge == i]
+            c = self._curves[i]
+            if c is not None:
+                t = _curve_samples(c, max_angle, max_length)
+                rows = np.concatenate([a[i:i + 1], c.points(t[1:-1])])
+            parts.append(rows)
+        return np.concatenate(parts)
 
     def winding(self, points, method: str = "crossing") -> np.ndarray:
         """Winding number of this loop about ``points`` (see :func:`winding_number`)."""
@@ -453,6 +831,10 @@ class _EdgeSet:
         self.ylo, self.yhi = np.minimum(self.ay, self.by), np.maximum(self.ay, self.by)
         arc = bu != 0
         self.is_arc = arc
+        # -- NURBS curve edges: (curve, start vertex, end vertex); their chords
+        # are in the chord arrays above, each curve adds (curve - chord)
+        self.curves = [(c, a[i], b[i]) for i, c in
+                       enumerate(c for lp in loops for c in lp.curves) if c is not None]
         # -- arcs
         ab = bu[arc]
         self.a_ax, self.a_ay = self.ax[arc], self.ay[arc]
@@ -479,7 +861,7 @@ class _EdgeSet:
         boxes = _arc_boxes(a[arc], b[arc], ab)
         self.a_ylo, self.a_yhi = boxes[:, 2].copy(), boxes[:, 3].copy()
         # -- straight edges
-        line = ~arc
+        line = ~arc & ~edges.curve
         self.l_ax, self.l_ay = self.ax[line], self.ay[line]
         self.l_dx, self.l_dy = dx[line], dy[line]
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
@@ -626,9 +1008,213 @@ def _k_arc_dist(px, py, es: _EdgeSet, e) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------
+# NURBS curve edges: subdivision against the certified piece boxes
+# ---------------------------------------------------------------------------
+def _seg_cross(px, py, ax, ay, bx, by) -> np.ndarray:
+    """Signed crossings of the ray ``s + t (1, 0)``, t > 0, with segments ``a -> b``:
+    the rule of :func:`_k_chords`, bit for bit (so a segment and its reverse
+    cancel exactly, and a closed polygon's count is its winding number)."""
+    dx, dy = bx - ax, by - ay
+    se = np.where(dy >= 0, 1.0, -1.0)
+    k = (dx * se) * (py - ay)
+    k -= (dy * se) * (px - ax)
+    step = (ay <= py).astype(np.int64) - (by <= py).astype(np.int64)
+    return step * (k > 0)
+
+
+def _piece_deltas(c: NurbsCurve, t0: np.ndarray, t1: np.ndarray, x0: np.ndarray,
+                  x1: np.ndarray) -> np.ndarray:
+    """How far curve pieces ``[t0, t1]`` may be from the segments ``x0 -> x1``.
+
+    ``delta`` is the largest distance of a control point of the piece's
+    rational Bezier net from the segment, plus the net's rounding, plus
+    twice how far the net's ends are from ``x0`` and ``x1``. The piece lies in
+    the convex hull of its net, so within ``delta`` of the segment; and as the
+    piece runs from (near) ``x0`` to (near) ``x1`` every point of the segment
+    is within ``delta`` of the piece. So for any point ``s``:
+    ``|dist(s, piece) - dist(s, segment)| <= delta``, and the closed path
+    (piece, then the segment back) lies in the convex set of points within
+    ``delta`` of the segment. ``delta`` shrinks like the piece's length
+    squared.
+    """
+    k, net = c.bezier(t0, t1)
+    if len(k) != len(t0):                  # a piece across a span break: by spans
+        lo = np.full(len(t0), 0.0)
+        Qs = net[..., :-1] / net[..., -1:]
+        d = _seg_distance(Qs, x0[k], x1[k]).max(axis=1)
+        np.maximum.at(lo, k, d + _ROUND_REL * (np.abs(Qs).max(axis=(1, 2)) + 1e-300)
+                      * c.degree)
+        return lo
+    Q = net[..., :-1] / net[..., -1:]                           # (r, p+1, 2)
+    slack = _ROUND_REL * (np.abs(Q).max(axis=(1, 2)) + 1e-300) * c.degree
+    ends = np.maximum(np.hypot(*(Q[:, 0] - x0).T), np.hypot(*(Q[:, -1] - x1).T))
+    return _seg_distance(Q, x0, x1).max(axis=1) + slack + 2.0 * ends
+
+
+def _seg_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points ``x`` ``(r, j, 2)`` from the segments ``a -> b`` ``(r, 2)``."""
+    d = b - a
+    dd = np.maximum(np.sum(d * d, axis=1), 1e-300)
+    r = x - a[:, None, :]
+    u = np.clip(np.sum(r * d[:, None, :], axis=2) / dd[:, None], 0.0, 1.0)
+    e = r - u[..., None] * d[:, None, :]
+    return np.hypot(e[..., 0], e[..., 1])
+
+
+def _curve_start(c: NurbsCurve, a: np.ndarray, b: np.ndarray, m: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The curve's spans, each cut in ``m``, as parameters ``t`` ``(s+1,)`` and
+    vertices ``x`` ``(s+1, 2)`` (the loop's vertices at the two ends)."""
+    brk = c.basis.breaks
+    t = (brk[:-1, None] + (brk[1:] - brk[:-1])[:, None] * (np.arange(m) / m)[None, :])
+    t = np.append(t.reshape(-1), brk[-1])
+    x = c.points(t)
+    x[0], x[-1] = a, b
+    return t, x
+
+
+def _shared(t0: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Rows of ``arrays`` for the distinct pieces (keyed by ``t0``: the pieces of
+    one level are disjoint) and the map back to every (point, piece) row."""
+    _, first, inv = np.unique(t0, return_index=True, return_inverse=True)
+    return inv.reshape(-1), [x[first] for x in arrays]
+
+
+def _curve_winding(p: np.ndarray, c: NurbsCurve, a: np.ndarray, b: np.ndarray,
+                   tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Winding of (curve ``a -> b``) minus (chord ``a -> b``) about points ``p``,
+    and which points are within the curve's band.
+
+    With ``ds`` the distance of a point from a piece's chord and ``delta``
+    the piece's :func:`_piece_deltas`: ``ds > delta + tol`` puts the point
+    off the band and outside the closed path (piece, chord back), which then
+    adds 0; ``ds <= delta + tol`` with ``delta <= tol / 4`` puts it on the
+    band (its distance to the curve is at most ``1.5 tol``; every point
+    within ``tol`` of the curve gets there). Otherwise the piece is halved:
+    (piece - chord) = (left half - its chord) + (right half - its chord) +
+    the triangle of the three chord ends, whose crossing count is exact
+    (:func:`_seg_cross`), level by level over all (point, piece) pairs.
+    """
+    n = len(p)
+    w = np.zeros(n, dtype=np.int64)
+    near = np.zeros(n, dtype=bool)
+    if n == 0:
+        return w, near
+    t, x = _curve_start(c, a, b, 1)
+    px, py = p[:, 0:1], p[:, 1:2]
+    # the polyline through the span ends, minus the chord
+    w += _seg_cross(px, py, x[:-1, 0][None], x[:-1, 1][None],
+                    x[1:, 0][None], x[1:, 1][None]).sum(axis=1)
+    w -= _seg_cross(p[:, 0], p[:, 1], a[0], a[1], b[0], b[1])
+    m = len(t) - 1
+    pid = np.repeat(np.arange(n), m)
+    t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
+    x0, x1 = np.tile(x[:-1], (n, 1)), np.tile(x[1:], (n, 1))
+    # a zero band still stops at the rounding of the nets (tol = 0 callers)
+    thin_at = max(0.25 * tol, 1e-13 * (1.0 + float(np.abs(c.control_points).max())))
+    for level in range(_MAX_LEVELS + 1):
+        if not len(pid):
+            break
+        inv, (u0, u1, y0, y1) = _shared(t0, t0, t1, x0, x1)
+        delta = _piece_deltas(c, u0, u1, y0, y1)[inv]
+        q = p[pid]
+        ds = _seg_distance(q[:, None, :], x0, x1)[:, 0]
+        keep = ds <= delta + tol
+        thin = delta <= thin_at
+        if level == _MAX_LEVELS:
+            thin[:] = True
+        near[pid[keep & thin]] = True
+        go = keep & ~thin
+        pid, t0, t1, x0, x1, q = pid[go], t0[go], t1[go], x0[go], x1[go], q[go]
+        if not len(pid):
+            break
+        tm = 0.5 * (t0 + t1)
+        ui, (um,) = _shared(t0, tm)
+        xm = c.points(um)[ui]
+        tri = (_seg_cross(q[:, 0], q[:, 1], x0[:, 0], x0[:, 1], xm[:, 0], xm[:, 1])
+               + _seg_cross(q[:, 0], q[:, 1], xm[:, 0], xm[:, 1], x1[:, 0], x1[:, 1])
+               - _seg_cross(q[:, 0], q[:, 1], x0[:, 0], x0[:, 1], x1[:, 0], x1[:, 1]))
+        np.add.at(w, pid, tri)
+        pid = np.concatenate([pid, pid])
+        t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+        x0, x1 = np.concatenate([x0, xm]), np.concatenate([xm, x1])
+    return w, near
+
+
+def _curve_distance(p: np.ndarray, c: NurbsCurve, tol: float,
+                    bound: np.ndarray | None = None) -> np.ndarray:
+    """Distance from points ``p`` to the curve, within ``tol`` above the truth,
+    or ``bound`` where that is smaller (a distance already known to another
+    edge: pieces that cannot beat it are dropped at once).
+
+    Branch and bound: the upper bound ``U`` is the distance to the nearest
+    evaluated curve point, the lower bound of a piece ``dist(s, chord) -
+    delta`` (:func:`_piece_deltas`); a piece is dropped once that is ``>= U
+    - tol``, so the returned ``U`` is at most ``tol`` above the exact distance.
+    """
+    n = len(p)
+    t, _ = _curve_start(c, p[0] if n else np.zeros(2), p[0] if n else np.zeros(2), 4)
+    x = c.points(t)              # curve points (the ends may differ from the vertices)
+    U = np.sqrt(((p[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+    if bound is not None:
+        U = np.minimum(U, bound)
+    k = len(t) - 1
+    pid = np.repeat(np.arange(n), k)
+    t0, t1 = np.tile(t[:-1], n), np.tile(t[1:], n)
+    x0, x1 = np.tile(x[:-1], (n, 1)), np.tile(x[1:], (n, 1))
+    for _ in range(_MAX_LEVELS):
+        if not len(pid):
+            break
+        q = p[pid]
+        inv, (u0, u1, y0, y1) = _shared(t0, t0, t1, x0, x1)
+        delta = _piece_deltas(c, u0, u1, y0, y1)[inv]
+        lb = _seg_distance(q[:, None, :], x0, x1)[:, 0] - delta
+        go = lb < U[pid] - tol
+        pid, t0, t1, x0, x1, q = pid[go], t0[go], t1[go], x0[go], x1[go], q[go]
+        if not len(pid):
+            break
+        tm = 0.5 * (t0 + t1)
+        ui, (um,) = _shared(t0, tm)
+        xm = c.points(um)[ui]
+        np.minimum.at(U, pid, np.hypot(*(q - xm).T))
+        pid = np.concatenate([pid, pid])
+        t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+        x0, x1 = np.concatenate([x0, xm]), np.concatenate([xm, x1])
+    return U
+
+
+def _curves_winding(p: np.ndarray, es: _EdgeSet, tol: float = TOL.param
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Sum over curve edges of (curve - chord) winding, and the curve band flags."""
+    w = np.zeros(len(p), dtype=np.int64)
+    near = np.zeros(len(p), dtype=bool)
+    for c, a, b in es.curves:
+        box = c.box(*c.domain)[0]
+        sel = np.flatnonzero(_in_box(p, (min(box[0], a[0], b[0]), max(box[1], a[0], b[0]),
+                                         min(box[2], a[1], b[1]), max(box[3], a[1], b[1])),
+                                     tol))
+        for i in range(0, len(sel), 4096):
+            s = sel[i:i + 4096]
+            dw, dn = _curve_winding(p[s], c, a, b, tol)
+            w[s] += dw
+            near[s] |= dn
+    return w, near
+
+
+def _curves_distance(p: np.ndarray, es: _EdgeSet, tol: float = 0.5 * TOL.param,
+                     bound: np.ndarray | None = None) -> np.ndarray:
+    """The nearer of ``bound`` and every curve edge, per point (within ``tol``)."""
+    d = np.full(len(p), np.inf) if bound is None else bound.copy()
+    for c, _, _ in es.curves:
+        for i in range(0, len(p), 4096):
+            d[i:i + 4096] = _curve_distance(p[i:i + 4096], c, tol, d[i:i + 4096])
+    return d
+
+
+# ---------------------------------------------------------------------------
 # drivers
 # ---------------------------------------------------------------------------
-def _winding_crossing(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
+def _winding_crossing(p: np.ndarray, es: _EdgeSet, with_curves: bool = True) -> np.ndarray:
     order = np.argsort(p[:, 1])
     ps = p[order]
     ys = ps[:, 1]
@@ -640,6 +1226,8 @@ def _winding_crossing(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
         w[sl] += _k_segments(ps[sl, 0:1], ps[sl, 1:2], es, e)
     out = np.empty_like(w)
     out[order] = w
+    if es.curves and with_curves:
+        out += _curves_winding(p, es)[0]
     return out
 
 
@@ -650,7 +1238,10 @@ def _winding_angle(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
         t, k = _k_angle(p[sl, 0:1], p[sl, 1:2], es, e)
         total[sl] += t
         turns[sl] += k
-    return np.rint(total / TWO_PI).astype(np.int64) + turns
+    out = np.rint(total / TWO_PI).astype(np.int64) + turns
+    if es.curves:
+        out += _curves_winding(p, es)[0]
+    return out
 
 
 def _distance(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
@@ -661,6 +1252,8 @@ def _distance(p: np.ndarray, es: _EdgeSet) -> np.ndarray:
     d = np.sqrt(d2)
     for sl, e in _blocks(len(p), len(es.a_ax)):
         d[sl] = np.minimum(d[sl], _k_arc_dist(p[sl, 0:1], p[sl, 1:2], es, e))
+    if es.curves:
+        d = _curves_distance(p, es, bound=d)
     return d
 
 
@@ -909,7 +1502,8 @@ class Region:
         self._edges: _EdgeSet | None = None
 
     @classmethod
-    def from_arrays(cls, points, counts, bulges=None, u_range=None, v_range=None) -> Region:
+    def from_arrays(cls, points, counts, bulges=None, u_range=None, v_range=None,
+                    curves=None) -> Region:
         """Build from the scene contract's flat loop arrays.
 
         Parameters
@@ -921,6 +1515,9 @@ class Region:
         bulges : (N,) array_like, optional
             ``loops:bulges``, one per vertex.
         u_range, v_range : (2,) array_like, optional
+        curves : sequence of (NurbsCurve or None), optional
+            One item per vertex (global index, like ``bulges``): the curve of
+            the edge starting there, or None.
         """
         try:
             p = np.array(points, dtype=float)
@@ -958,11 +1555,22 @@ class Region:
                     "loops:bulges")
         else:
             b = np.zeros(len(p))
+        if curves is not None:
+            try:
+                cv = list(curves)
+            except TypeError:
+                raise GeometryError("curves must be a sequence", "loops:curveEdges") from None
+            if len(cv) != len(p):
+                raise GeometryError(f"needs one item (a curve or None) per point ({len(p)} "
+                                    f"points, {len(cv)} items)", "loops:curveEdges")
+        else:
+            cv = None
         starts = np.cumsum(c) - c
         loops = []
         for i, (s0, k) in enumerate(zip(starts.tolist(), c.tolist(), strict=True)):
             try:
-                loops.append(Loop(p[s0:s0 + k], b[s0:s0 + k]))
+                loops.append(Loop(p[s0:s0 + k], b[s0:s0 + k],
+                                  None if cv is None else cv[s0:s0 + k]))
             except GeometryError as exc:
                 raise GeometryError(f"loop {i}: {exc.message}", exc.parameter) from None
         return cls(u_range, v_range, loops)
@@ -1000,8 +1608,19 @@ class Region:
     @property
     def edges(self) -> Edges:
         """Every loop edge, loop after loop, as one :class:`~entities.edges.Edges`
-        (the loops' own arrays, gathered once and cached)."""
+        (the loops' own arrays, gathered once and cached). Curve edges are
+        flagged chords there (:attr:`Edges.curve`): see :attr:`curves`."""
         return self._edge_set().edges
+
+    @property
+    def curves(self) -> tuple[NurbsCurve | None, ...]:
+        """One item per edge of :attr:`edges`: the NURBS curve of a curve edge, else None."""
+        return tuple(c for lp in self._loops for c in lp.curves)
+
+    @property
+    def has_curves(self) -> bool:
+        """True when some loop has a NURBS curve edge."""
+        return any(lp.has_curves for lp in self._loops)
 
     def bbox(self) -> tuple[float, float, float, float]:
         """Tightest known rectangle ``(u0, u1, v0, v1)`` containing the region.
@@ -1090,6 +1709,11 @@ class Region:
             if len(sel):
                 ps = p[sel]
                 on = _near(ps, es, tol)
-                odd = (_winding_crossing(ps, es) & 1).astype(bool)
+                wn = _winding_crossing(ps, es, with_curves=False)
+                if es.curves:
+                    dw, dn = _curves_winding(ps, es, tol)
+                    wn += dw
+                    on |= dn
+                odd = (wn & 1).astype(bool)
                 ok[sel] = np.where(on, closed, odd)
         return ok.reshape(shape)

@@ -21,6 +21,7 @@ from .errors import GeometryError
 __all__ = [
     "Surface",
     "SurfaceEval",
+    "as_directions",
     "as_rects",
     "harmonic_range",
     "trig_range",
@@ -35,7 +36,8 @@ DOMAIN_SLACK = 1e-9
 class SurfaceEval:
     """Points and partial derivatives of a surface, each ``(..., 3)``.
 
-    Derivatives above the requested order are ``None``.
+    Derivatives above the requested order are ``None`` (the third partials
+    ``duuu`` .. ``dvvv`` are filled only at order 3).
     """
 
     p: np.ndarray
@@ -44,6 +46,10 @@ class SurfaceEval:
     duu: np.ndarray | None = None
     duv: np.ndarray | None = None
     dvv: np.ndarray | None = None
+    duuu: np.ndarray | None = None
+    duuv: np.ndarray | None = None
+    duvv: np.ndarray | None = None
+    dvvv: np.ndarray | None = None
 
     def map(self, transform) -> SurfaceEval:
         """The same evaluation seen through a rigid ``transform``."""
@@ -51,7 +57,8 @@ class SurfaceEval:
         return SurfaceEval(
             transform.apply(self.p),
             *(None if d is None else vec(d)
-              for d in (self.du, self.dv, self.duu, self.duv, self.dvv)),
+              for d in (self.du, self.dv, self.duu, self.duv, self.dvv,
+                        self.duuu, self.duuv, self.duvv, self.dvvv)),
         )
 
 
@@ -63,6 +70,16 @@ def as_rects(rects) -> np.ndarray:
     if r.ndim != 2 or r.shape[1] != 4:
         raise GeometryError("parameter rectangles must have shape (n, 4)", "rects")
     return r
+
+
+def as_directions(directions) -> np.ndarray:
+    """Directions as a ``(k, 3)`` float array (one 3-vector is ``k = 1``)."""
+    d = np.asarray(directions, dtype=float)
+    if d.ndim == 1:
+        d = d[None, :]
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise GeometryError("directions must have shape (k, 3)", "directions")
+    return d
 
 
 def harmonic_range(amp, phase, lo, hi) -> tuple[np.ndarray, np.ndarray]:
@@ -108,7 +125,9 @@ class Surface(ABC):
 
     # evaluation -------------------------------------------------------------
     def evaluate(self, u, v, order: int = 1) -> SurfaceEval:
-        """Points and partial derivatives up to ``order`` (0, 1 or 2).
+        """Points and partial derivatives up to ``order`` (0, 1 or 2; 3 where
+        the surface has ``derivatives(u, v, order)`` of any order — NURBS,
+        curve revolutions, offsets — whose second partials need them).
 
         Parameters
         ----------
@@ -122,11 +141,17 @@ class Surface(ABC):
         SurfaceEval
             Arrays of shape ``S + (3,)``; derivatives above ``order`` are None.
         """
-        if order not in (0, 1, 2):
-            raise ValueError("order must be 0, 1 or 2")
+        general = callable(getattr(self, "derivatives", None))
+        if order not in ((0, 1, 2, 3) if general else (0, 1, 2)):
+            raise ValueError("order must be 0, 1 or 2" + (" or 3" if general else
+                                                          f" for a {self.kind} surface"))
         u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
         shape = u.shape
-        out = self._evaluate(u.ravel(), v.ravel(), order)
+        if order == 3:
+            X = self.derivatives(u.ravel(), v.ravel(), 3)
+            out = [X[(a, t - a)] for t in range(4) for a in range(t, -1, -1)]
+        else:
+            out = self._evaluate(u.ravel(), v.ravel(), order)
         out = [o.reshape((*shape, 3)) for o in out]
         return SurfaceEval(*out)
 
