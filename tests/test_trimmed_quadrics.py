@@ -134,15 +134,20 @@ QUADRICS = ("plane", "cylinder", "sphere")
 
 
 def surface_gap(pe: PosedEntity, x: np.ndarray) -> np.ndarray:
-    """Distance of world points to the entity's untrimmed plane, sphere or cylinder."""
+    """Distance of world points to the surface point at their own parameters
+    (the parametrization's inverse: angle and height, latitude, or the plane's
+    coordinates), evaluated through the surface itself."""
     w = pe.world
     q = (x - w.translation) @ w.matrix3
     kind = pe.entity.surface.kind
+    ang = np.arctan2(q[:, 1], q[:, 0])
     if kind == "plane":
-        return np.abs(q[:, 2])
-    if kind == "sphere":
-        return np.abs(np.linalg.norm(q, axis=1) - pe.entity.surface.radius)
-    return np.abs(np.hypot(q[:, 0], q[:, 1]) - pe.entity.surface.radius)
+        u, v = q[:, 0], q[:, 1]
+    elif kind == "sphere":
+        u, v = ang, np.arctan2(q[:, 2], np.hypot(q[:, 0], q[:, 1]))
+    else:
+        u, v = ang, q[:, 2]
+    return np.linalg.norm(q - pe.entity.surface.points(u, v), axis=1)
 
 
 @pytest.mark.parametrize("core_kind", ["sphere", "cylinder"])
