@@ -41,6 +41,8 @@ __all__ = ["Basis", "Nurbs", "NurbsCurve"]
 _ROUND = 64.0 * np.finfo(float).eps
 _CHUNK = 8192
 _CLOSED = 1e-9
+# Pieces of a curve at most held at once while tightening its box.
+_MAX_PIECES = 512
 _CACHED = 1 << 17      # largest net array (floats, 1 MiB) kept by Nurbs._nets, two sets
 
 
@@ -522,6 +524,8 @@ class NurbsCurve:
         eps = rel * max(float(np.ptp(P, axis=0).max()), float(np.abs(P).max()), 1e-300)
         box_lo, box_hi = seen_lo.copy(), seen_hi.copy()
         for _ in range(64):
+            if len(t0) > _MAX_PIECES:   # the hulls do not close in (rounding): stop here
+                break
             mid = 0.5 * (t0 + t1)
             P = self.points(np.concatenate([t0, mid, t1]))
             seen_lo = np.minimum(seen_lo, P.min(axis=0))
@@ -536,7 +540,9 @@ class NurbsCurve:
                 break
             t0, t1, mid = t0[loose], t1[loose], mid[loose]
             t0, t1 = np.concatenate([t0, mid]), np.concatenate([mid, t1])
-        else:   # never reached at sane sizes: the pieces' boxes are certified anyway
+        else:
+            b = None
+        if b is None or loose.any():    # the pieces left: their boxes are certified anyway
             b = self.box(t0, t1).reshape(len(t0), self.dim, 2)
             box_lo = np.minimum(box_lo, b[..., 0].min(axis=0))
             box_hi = np.maximum(box_hi, b[..., 1].max(axis=0))
