@@ -83,16 +83,6 @@ def _restrict(lo: np.ndarray, hi: np.ndarray, p: int) -> np.ndarray:
 
 
 @cache
-def _power_tables(p: int, order: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(order+1, p+1)`` factors ``k! / (k-r)!`` (0 for k < r) and exponents
-    ``max(k - r, 0)`` of ``d^r/ds^r s^k``."""
-    i = np.arange(p + 1)
-    c = np.array([[factorial(k) / factorial(k - r) if k >= r else 0.0 for k in i]
-                  for r in range(order + 1)])
-    return c, np.maximum(i[None, :] - np.arange(order + 1)[:, None], 0)
-
-
-@cache
 def _binomials(d: int) -> np.ndarray:
     return np.array([float(comb(d, k)) for k in range(d + 1)])
 
@@ -313,19 +303,6 @@ class Basis:
         h = self.breaks[j + 1] - self.breaks[j]
         return j, (t - self.breaks[j]) / h, h
 
-    def power_table(self, s: np.ndarray, order: int) -> np.ndarray:
-        """``d^r/ds^r [1 s ... s^p]`` for r = 0..order as one ``(order+1, n, p+1)``
-        array (each power of s computed once; a parameter far outside the
-        domain overflows to inf, which callers see as non-finite values)."""
-        c, e = _power_tables(self.degree, order)
-        with np.errstate(over="ignore", invalid="ignore"):
-            S = np.asarray(s, dtype=float)[:, None] ** np.arange(self.degree + 1)
-            return c[:, None, :] * S[:, e].transpose(1, 0, 2)
-
-    def powers(self, s: np.ndarray, order: int) -> list[np.ndarray]:
-        """``d^r/ds^r [1 s ... s^p]`` for r = 0..order, each ``(n, p+1)``."""
-        return list(self.power_table(s, order))
-
     def pieces(self, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The spans covered by intervals ``[lo_k, hi_k]``: rows ``(k, span,
         s0, s1)`` in the spans' local parameters, sorted by k. A periodic
@@ -523,29 +500,21 @@ class NurbsCurve:
         seen_lo, seen_hi = P.min(axis=0), P.max(axis=0)
         eps = rel * max(float(np.ptp(P, axis=0).max()), float(np.abs(P).max()), 1e-300)
         box_lo, box_hi = seen_lo.copy(), seen_hi.copy()
-        for _ in range(64):
-            if len(t0) > _MAX_PIECES:   # the hulls do not close in (rounding): stop here
-                break
+        for level in range(64):
             mid = 0.5 * (t0 + t1)
             P = self.points(np.concatenate([t0, mid, t1]))
             seen_lo = np.minimum(seen_lo, P.min(axis=0))
             seen_hi = np.maximum(seen_hi, P.max(axis=0))
             b = self.box(t0, t1).reshape(len(t0), self.dim, 2)
             loose = np.any((b[..., 0] < seen_lo - eps) | (b[..., 1] > seen_hi + eps), axis=1)
-            done = ~loose
-            if done.any():
-                box_lo = np.minimum(box_lo, b[done, :, 0].min(axis=0))
-                box_hi = np.maximum(box_hi, b[done, :, 1].max(axis=0))
+            if level == 63 or 2 * loose.sum() > _MAX_PIECES:
+                loose[:] = False    # the hulls do not close in (rounding): take them
+            box_lo = np.minimum(box_lo, b[~loose, :, 0].min(axis=0, initial=np.inf))
+            box_hi = np.maximum(box_hi, b[~loose, :, 1].max(axis=0, initial=-np.inf))
             if not loose.any():
                 break
             t0, t1, mid = t0[loose], t1[loose], mid[loose]
             t0, t1 = np.concatenate([t0, mid]), np.concatenate([mid, t1])
-        else:
-            b = None
-        if b is None or loose.any():    # the pieces left: their boxes are certified anyway
-            b = self.box(t0, t1).reshape(len(t0), self.dim, 2)
-            box_lo = np.minimum(box_lo, b[..., 0].min(axis=0))
-            box_hi = np.maximum(box_hi, b[..., 1].max(axis=0))
         return np.minimum(box_lo, seen_lo), np.maximum(box_hi, seen_hi)
 
     def __eq__(self, other: object) -> bool:
