@@ -47,11 +47,14 @@ import threading
 import time
 import tomllib
 import unicodedata
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import uuid
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from pxr import Ar
@@ -69,8 +72,8 @@ from .program import Program, load_program
 from .scene import Scene, load_scene
 from .schema import ReportError, report_kind, validate_report
 
-__all__ = ["Job", "JobResult", "batch_report", "check_configurations", "load_manifest",
-           "provenance", "run_batch"]
+__all__ = ["MIN_CHUNK", "Job", "JobResult", "batch_report", "check_configurations", "chunk_tasks",
+           "load_manifest", "provenance", "run_batch"]
 
 
 @dataclass(frozen=True)
@@ -324,12 +327,19 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-_LOADED: dict = {}          # per process: the jobs' scenes and programs, loaded once
+#: per process: the programs and scenes loaded for the jobs of one batch, under the batch's
+#: token (a long-lived Dask worker serves many batches: a new token drops what an earlier one
+#: loaded, so a scene edited between batches is read again)
+_LOADED: dict = {}
 
 
-def _load(job: Job) -> Program:
+def _load(job: Job, token: str | None = None) -> Program:
     """The job's program, on its scene loaded once for every job of that
-    scene (so the parent tessellates its display meshes once)."""
+    scene (so a process tessellates its display meshes once), cached for
+    the batch ``token`` (default: the one this process holds)."""
+    if token is not None and _LOADED.get("token") != token:
+        _LOADED.clear()
+        _LOADED["token"] = token
     key = (job.scene, job.trajectory, job.dt, job.allow_incomplete)
     if key not in _LOADED:
         where = ("scene", job.scene, job.allow_incomplete)
@@ -339,51 +349,238 @@ def _load(job: Job) -> Program:
     return _LOADED[key]
 
 
-def _chunk(job: Job, start: int, stop: int, kill: str | None = None):
-    """Steps ``start .. stop - 1`` of a job (runs on a worker)."""
+class _Written(NamedTuple):
+    """What the batch summary says of a job whose outputs were written."""
+
+    incomplete: int
+    first_collision_time: float | None
+    colliding_pairs: list[tuple[str, str]]
+
+
+def _chunk(token: str, job: Job, start: int, stop: int, kill: str | None = None,
+           write: tuple[str, dict] | None = None):
+    """Steps ``start .. stop - 1`` of a job (runs on a worker): their pair
+    results, or, with ``write`` (the output folder and the job's
+    provenance) for a chunk that is the whole job, its outputs written
+    here (:func:`_write_job`) and their summary."""
     if kill is not None and not os.path.exists(kill):
         # fault injection for tests: this worker dies once, mid-batch
         Path(kill).write_text("killed")
         os._exit(1)
-    prog = _load(job)
-    return step_results(prog, start, stop, _request(job, prog.scene))
+    prog = _load(job, token)
+    results = step_results(prog, start, stop, _request(job, prog.scene))
+    if write is None:
+        return results
+    return _write_job(job, prog, [results], *write)
+
+
+def _write(token: str, job: Job, folder: str, record: dict, *parts: list) -> _Written:
+    """A job's outputs from its chunks' results, in step order (runs on a worker)."""
+    return _write_job(job, _load(job, token), parts, folder, record)
+
+
+def _write_job(job: Job, prog: Program, parts: Sequence[list], folder: str,
+               record: dict) -> _Written:
+    """Write a job's layer and report (both or neither: :class:`Outputs`
+    stages them in temporaries renamed into place at the end) from its
+    chunks' results (``parts``, in step order)."""
+    frames = [res for part in parts for res in part]
+    run = plan(prog, _request(job, prog.scene), progress=False, results=frames)
+    out = Path(folder)
+    rep, lay = out / f"{job.name}.json", out / f"{job.name}.usda"
+    report = {**plan_report(run, job.trajectory), "provenance": record}
+    with Outputs() as written:
+        stage_layer(written, lay, annotated_layer(prog.scene, run, lay, run.link_transforms),
+                    prog.scene)
+        report["layer"] = {"file": lay.name, "sha256": _sha256(written.staged(lay))}
+        written.text(rep, json.dumps(report, indent=2, allow_nan=False) + "\n")
+    return _Written(len(prog.scene.incomplete), run.first_collision_time,
+                    list(run.colliding_pairs()))
+
+
+# ---------------------------------------------------------------------------
+# chunks
+# ---------------------------------------------------------------------------
+Task = tuple[int, int, int]          # job index, start, stop
+
+#: the fewest steps of a chunk when the batch cuts them (``chunk=None``), but for a job's
+#: last one when the job is shorter
+MIN_CHUNK = 50
+
+
+def chunk_tasks(steps: Mapping[int, int], workers: int, chunk: int | None = None
+                ) -> list[Task]:
+    """The chunks of a batch, ``(job, start, stop)`` in the order they are
+    handed out, for jobs of ``steps`` (job index -> steps, in manifest
+    order): every job cut into runs of ``chunk`` steps, or (``None``) by
+    guided self-scheduling — each chunk takes ``1 / (2 x workers)`` of the
+    steps not handed out yet, at least :data:`MIN_CHUNK`, at most the rest of
+    its job (and the rest when less than :data:`MIN_CHUNK` would be left) —
+    so the first jobs go whole to one worker each (one load, its outputs
+    written there, nothing sent back) and the chunks shrink toward the end,
+    where they even out the workers' finish. A job of no step is one
+    empty chunk (its outputs are still written)."""
+    tasks: list[Task] = []
+    left = sum(steps.values())
+    for j, n in steps.items():
+        if n == 0:
+            tasks.append((j, 0, 0))
+            continue
+        a = 0
+        while a < n:
+            if chunk is not None:
+                b = min(a + chunk, n)
+            elif workers <= 1:
+                b = n
+            else:
+                b = a + max(MIN_CHUNK, -(-left // (2 * workers)))
+                b = n if n - b < MIN_CHUNK else b
+            tasks.append((j, a, b))
+            left -= b - a
+            a = b
+    return tasks
+
+
+class _Chunks:
+    """The parent's side of a batch's chunks: which are in, per job, and the
+    write of a job whose chunks are all in (on a worker). ``value`` of a
+    chunk is its results (or, on Dask, their future: they stay on the
+    cluster)."""
+
+    def __init__(self, jobs: Sequence[Job], results: list[JobResult], steps: dict[int, int],
+                 records: dict[int, dict], out: Path, token: str, bar) -> None:
+        self.jobs, self.results, self.steps, self.records = jobs, results, steps, records
+        # workers write in the folder by its absolute path (a worker's working folder may be
+        # another); the results name the outputs in the folder as the caller named it
+        self.out, self.folder = out, os.path.abspath(out)
+        self.token, self.bar = token, bar
+        self.parts: dict[int, dict[int, object]] = {j: {} for j in steps}
+        self.left: dict[int, int] = {}
+        self.errors: dict[int, str] = {}
+
+    def plan(self, tasks: list[Task]) -> None:
+        """Count each job's chunks."""
+        for j, _, _ in tasks:
+            self.left[j] = self.left.get(j, 0) + 1
+
+    def whole(self, task: Task) -> bool:
+        """Whether a chunk is its whole job (its worker writes the outputs)."""
+        j, a, b = task
+        return a == 0 and b == self.steps[j]
+
+    def chunk_args(self, task: Task, kill: str | None) -> tuple:
+        """The arguments of :func:`_chunk` for a task."""
+        j, a, b = task
+        write = (self.folder, self.records[j]) if self.whole(task) else None
+        return self.token, self.jobs[j], a, b, kill, write
+
+    def write_args(self, j: int) -> tuple:
+        """The arguments of :func:`_write` for a job whose chunks are all in."""
+        parts = self.parts.pop(j)
+        return (self.token, self.jobs[j], self.folder, self.records[j],
+                *[parts[a] for a in sorted(parts)])
+
+    def chunk_done(self, task: Task, value) -> bool:
+        """Record a chunk's outcome (its results, a summary when it wrote its
+        job, or a :class:`CadlinkError`); True when its job's chunks are
+        all in and its outputs are to be written now."""
+        j, a, b = task
+        if self.bar is not None:
+            self.bar.update(b - a)
+        if isinstance(value, Exception):
+            self.errors[j] = str(value)
+        elif self.whole(task):
+            self.written(j, value)
+            return False
+        else:
+            self.parts[j][a] = value
+        self.left[j] -= 1
+        if self.left[j] > 0:
+            return False
+        if j in self.errors:
+            self.written(j, CadlinkError(self.errors[j]))
+            return False
+        return True
+
+    def written(self, j: int, value: _Written | Exception) -> None:
+        """A job's outputs written (so that a batch killed later keeps them
+        for ``resume``), or its error."""
+        r = self.results[j]
+        self.left.pop(j, None)
+        self.parts.pop(j, None)
+        if isinstance(value, Exception):
+            r.status, r.error = "error", str(value)
+            return
+        r.incomplete, r.first_collision_time = value.incomplete, value.first_collision_time
+        r.colliding_pairs = list(value.colliding_pairs)
+        r.report = str(self.out / f"{r.job.name}.json")
+        r.layer = str(self.out / f"{r.job.name}.usda")
 
 
 # ---------------------------------------------------------------------------
 # executors
 # ---------------------------------------------------------------------------
-Task = tuple[int, int, int]          # job index, start, stop
-
-
 # forked workers inherit the scenes the batch loaded; elsewhere fork is unsafe. Either way
 # a worker's parent is the batch (which _die_with checks)
 _POOL_START = "fork" if sys.platform == "linux" else "spawn"
 
 
-def _run_local(jobs, tasks: list[Task], workers: int, on_done, retries: int, kill):
-    todo = list(tasks)
+def _hand_out(pool: ProcessPoolExecutor, todo: deque, out: dict, state: _Chunks,
+              limit: int, kill: str | None) -> None:
+    """Submit the next tasks of ``todo`` until ``limit`` are out."""
+    while todo and len(out) < limit:
+        item = todo.popleft()
+        kind, what = item
+        fut = (pool.submit(_chunk, *state.chunk_args(what, kill)) if kind == "chunk"
+               else pool.submit(_write, *what[1]))
+        out[fut] = item
+
+
+def _run_local(state: _Chunks, tasks: list[Task], workers: int, retries: int,
+               kill: str | None) -> None:
+    """The chunks on a process pool, handed out as workers free up (one
+    task more than the workers is out, so none waits for the parent), a
+    job's write before any further chunk; when a worker dies the tasks that
+    were out go to a fresh pool, up to ``retries`` times."""
+    todo: deque = deque(("chunk", t) for t in tasks)
     context = multiprocessing.get_context(_POOL_START)
     for _attempt in range(retries + 1):
-        failed = []
+        failed: list = []
+        out: dict = {}
         with ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                  initializer=_die_with, initargs=(os.getpid(),)) as pool:
-            futures = {pool.submit(_chunk, jobs[j], a, b, kill): (j, a, b) for j, a, b in todo}
-            for fut in as_completed(futures):
-                task = futures[fut]
-                try:
-                    on_done(task, fut.result())
-                except BrokenProcessPool:
-                    failed.append(task)          # its worker died: retry on a new pool
-                except CadlinkError as exc:
-                    on_done(task, exc)
+            _hand_out(pool, todo, out, state, workers + 1, kill)
+            while out:
+                finished, _ = wait(out, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    item = out.pop(fut)
+                    kind, what = item
+                    try:
+                        value = fut.result()
+                    except BrokenProcessPool:
+                        failed.append(item)          # its worker died: retry on a new pool
+                        continue
+                    except CadlinkError as exc:
+                        value = exc
+                    if kind == "write":
+                        state.written(what[0], value)
+                    elif state.chunk_done(what, value):
+                        todo.appendleft(("write", (what[0], state.write_args(what[0]))))
+                if not failed:
+                    _hand_out(pool, todo, out, state, workers + 1, kill)
         if not failed:
             return
-        todo, kill = failed, None
+        todo.extendleft(reversed(failed))
+        kill = None
     raise CadlinkError(f"{len(todo)} chunks failed after {retries} retries (workers died)")
 
 
-def _run_dask(jobs, tasks: list[Task], workers: int, scheduler: str | None, on_done,
-              retries: int, kill):
+def _run_dask(state: _Chunks, workers: int, chunk: int | None, scheduler: str | None,
+              retries: int, kill: str | None) -> None:
+    """The chunks on a Dask cluster (cut for its workers' threads): all
+    submitted at once, in order; a job whose chunks are all in is written by
+    a worker from their results, which stay on the cluster (its priority
+    puts it before further chunks)."""
     try:
         from dask.distributed import Client, LocalCluster
         from dask.distributed import as_completed as dask_completed
@@ -396,14 +593,32 @@ def _run_dask(jobs, tasks: list[Task], workers: int, scheduler: str | None, on_d
                                dashboard_address=None, silence_logs=40)
     client = Client(scheduler if scheduler is not None else cluster)
     try:
-        futures = {client.submit(_chunk, jobs[j], a, b, kill, pure=False, retries=retries):
-                   (j, a, b) for j, a, b in tasks}
-        for fut in dask_completed(list(futures)):
-            task = futures[fut]
-            try:
-                on_done(task, fut.result())
-            except CadlinkError as exc:
-                on_done(task, exc)
+        if scheduler is not None:
+            workers = sum(client.nthreads().values()) or workers
+        tasks = chunk_tasks(state.steps, workers, chunk)
+        state.plan(tasks)
+        futures = {client.submit(_chunk, *state.chunk_args(t, kill), pure=False,
+                                 retries=retries): ("chunk", t) for t in tasks}
+        running = dask_completed(list(futures))
+        for fut in running:
+            kind, what = futures.pop(fut)
+            if fut.status == "error":
+                exc = fut.exception()
+                if not isinstance(exc, CadlinkError):
+                    raise exc
+                value = exc
+            elif kind == "chunk" and not state.whole(what):
+                value = fut                     # its results stay on the cluster
+            else:
+                value = fut.result()
+            if kind == "write":
+                state.written(what, value)
+            elif state.chunk_done(what, value):
+                j = what[0]
+                w = client.submit(_write, *state.write_args(j), pure=False, retries=retries,
+                                  priority=1)
+                futures[w] = ("write", j)
+                running.add(w)
     finally:
         client.close()
         if cluster is not None:
@@ -419,20 +634,22 @@ def _steps(job: Job) -> int:
 
 
 def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "local",
-              workers: int | None = None, chunk: int = 50, scheduler: str | None = None,
-              resume: bool = False, progress: Callable | None = None, retries: int = 2,
+              workers: int | None = None, chunk: int | None = None,
+              scheduler: str | None = None, resume: bool = False,
+              progress: Callable | None = None, retries: int = 2,
               kill: str | None = None) -> list[JobResult]:
     """Run every job; each job's report (``<name>.json``) and layer
-    (``<name>.usda``) go to ``out_dir``. Returns one :class:`JobResult` per
-    job, in manifest order.
+    (``<name>.usda``) go to ``out_dir``, written by the worker that
+    finishes the job. Returns one :class:`JobResult` per job, in manifest
+    order.
 
     Parameters
     ----------
     executor : {"local", "dask"}
     workers : int, optional
         Processes (default: all cores).
-    chunk : int
-        Steps per task.
+    chunk : int, optional
+        Steps per task (default: cut by the batch, :func:`chunk_tasks`).
     resume : bool
         Keep the jobs whose report is already in ``out_dir`` and records
         the job's :func:`provenance` as it is now (else run them again:
@@ -451,19 +668,22 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
         raise SceneError(f"cannot be the output folder: {exc.strerror}", str(out)) from None
     if not is_dir:
         raise SceneError("no such folder", str(out))
-    if chunk < 1:
+    if chunk is not None and chunk < 1:
         raise CadlinkError(f"--chunk must be >= 1 (got {chunk})")
     if workers is not None and workers < 1:
         raise CadlinkError(f"--workers must be >= 1 (got {workers})")
     workers = workers or os.cpu_count() or 1
     remove_stale_temporaries(out)
-    _LOADED.clear()                 # the inputs as they are now, not as an earlier batch read them
+    # the inputs as they are now, not as an earlier batch read them (a worker of an earlier
+    # batch drops its programs when it sees another token)
+    token = uuid.uuid4().hex
+    _LOADED.clear()
+    _LOADED["token"] = token
     # never write over an input: a job's outputs must not be any job's scene
     inputs = {Path(p).resolve() for j in jobs for p in (j.scene, j.trajectory)}
     folder = out.resolve()
     results: list[JobResult] = []
     records: dict[int, dict] = {}
-    tasks: list[Task] = []
     steps: dict[int, int] = {}
     for i, job in enumerate(jobs):
         rep, lay = out / f"{job.name}.json", out / f"{job.name}.usda"
@@ -492,68 +712,21 @@ def run_batch(jobs: Sequence[Job], out_dir: str | os.PathLike, executor: str = "
             continue
         results.append(JobResult(job, "ok", n, rerun=rerun))
         steps[i] = n
-        tasks += [(i, a, min(a + chunk, n)) for a in range(0, n, chunk)]
-    parts: dict[int, dict[int, list]] = {i: {} for i in steps}
-    left = {i: len(range(0, n, chunk)) for i, n in steps.items()}
-    errors: dict[int, str] = {}
     bar = progress(sum(steps.values())) if progress is not None else None
-
-    def finish(j: int) -> None:
-        """A job whose chunks are all in: its outputs written now (so that a
-        batch killed later keeps them for ``resume``), or its error."""
-        r = results[j]
-        left.pop(j)
-        try:
-            if j in errors:
-                raise CadlinkError(errors[j])
-            _write_job(r, parts.pop(j), out, records[j])
-        except CadlinkError as exc:
-            r.status, r.error = "error", str(exc)
-
-    def done(task: Task, value) -> None:
-        j, a, b = task
-        if isinstance(value, Exception):
-            errors[j] = str(value)
-        else:
-            parts[j][a] = value
-        left[j] -= 1
-        if left[j] == 0:
-            finish(j)
-        if bar is not None:
-            bar.update(b - a)
-
+    state = _Chunks(jobs, results, steps, records, out, token, bar)
     try:
         if executor == "local":
-            _run_local(jobs, tasks, workers, done, retries, kill)
+            tasks = chunk_tasks(steps, workers, chunk)
+            state.plan(tasks)
+            _run_local(state, tasks, workers, retries, kill)
         elif executor == "dask":
-            _run_dask(jobs, tasks, workers, scheduler, done, retries, kill)
+            _run_dask(state, workers, chunk, scheduler, retries, kill)
         else:
             raise CadlinkError(f"unknown executor {executor!r} (local or dask)")
     finally:
         if bar is not None:
             bar.close()
-    for j in [j for j, n in left.items() if n == 0]:       # jobs of no step
-        finish(j)
     return results
-
-
-def _write_job(r: JobResult, parts: dict[int, list], out: Path, record: dict) -> None:
-    """Write a job's layer and report (both or neither) from its chunks'
-    results (``parts``: first step -> results) and fill in ``r``."""
-    prog = _load(r.job)
-    frames = [res for a in sorted(parts) for res in parts[a]]
-    run = plan(prog, _request(r.job, prog.scene), progress=False, results=frames)
-    rep, lay = out / f"{r.job.name}.json", out / f"{r.job.name}.usda"
-    report = {**plan_report(run, r.job.trajectory), "provenance": record}
-    with Outputs() as written:
-        stage_layer(written, lay, annotated_layer(prog.scene, run, lay, run.link_transforms),
-                    prog.scene)
-        report["layer"] = {"file": lay.name, "sha256": _sha256(written.staged(lay))}
-        written.text(rep, json.dumps(report, indent=2, allow_nan=False) + "\n")
-    r.incomplete = len(prog.scene.incomplete)
-    r.first_collision_time = run.first_collision_time
-    r.colliding_pairs = list(run.colliding_pairs())
-    r.report, r.layer = str(rep), str(lay)
 
 
 def batch_report(manifest: str, executor: str, results: Sequence[JobResult]) -> dict:

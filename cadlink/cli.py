@@ -845,8 +845,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a Dask scheduler (default: a LocalCluster started and stopped here)")
     b.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes (default: all cores)")
-    b.add_argument("--chunk", type=int, default=50, metavar="FRAMES",
-                   help="frames per task (default 50)")
+    b.add_argument("--chunk", type=int, default=None, metavar="FRAMES",
+                   help="frames per task (default: cut by the batch: whole jobs first, "
+                        "smaller chunks toward the end, at least 50 frames)")
     b.add_argument("--out-dir", metavar="DIR", help="where the reports and layers go (default .)")
     b.add_argument("--json", metavar="FILE", help="the batch summary as JSON ('-': stdout)")
     b.add_argument("--resume", action="store_true",
