@@ -3,18 +3,27 @@ or a Dask cluster, with the same answers wherever they run.
 
 A manifest lists jobs — a scene, a trajectory, optionally ``dt`` and
 ``margin`` (metres, as ``--margin``; CSV with those columns, or TOML with
-``[[job]]`` tables; paths relative to the manifest). Each job is split into chunks of steps
-(``chunk`` frames) so that one long program does not leave workers idle;
-a worker loads a job's scene once and keeps it for all the chunks of that
-job it gets (:func:`_chunk`). Chunks are decided exactly as ``cadlink
-plan`` decides steps (:func:`cadlink.planning.step_results`), so the per-frame
-results are identical for any executor and chunk size; the parent puts
-each job's chunks back in order and, as soon as its last chunk is in,
-writes its report and layer (:func:`cadlink.planning.plan_report`,
-:func:`cadlink.layer.write_layer`), both whole or neither.
+``[[job]]`` tables; paths relative to the manifest). The jobs' steps are
+cut into chunks (:func:`chunk_tasks`: ``chunk`` steps each, or by default
+whole jobs first and smaller chunks toward the end, so that one long
+program does not leave workers idle and short ones cost one task each),
+handed out in manifest order as workers free up. A worker loads a job's
+scene once and keeps it for all the chunks of that job it gets
+(:func:`_chunk`; for the batch only: a long-lived Dask worker drops what an
+earlier batch loaded). Chunks are decided exactly as ``cadlink plan``
+decides steps (:func:`cadlink.planning.step_results`), so the per-frame
+results are identical for any executor and chunk size. A chunk that is its
+whole job writes the job's report and layer on its worker; otherwise, as
+soon as a job's last chunk is in, a worker is given its chunks' results
+in order (on Dask they go worker to worker, never through the batch) and
+writes them (:func:`cadlink.planning.plan_report`,
+:func:`cadlink.layer.annotated_layer`), both whole or neither (temporaries
+renamed into place). So the workers must reach the output folder by its
+absolute path, as they reach the inputs.
 
-Executors: ``local`` (a ``concurrent.futures`` process pool; a chunk whose
-worker dies is retried on a fresh pool, up to ``retries`` times) and
+Executors: ``local`` (a ``concurrent.futures`` process pool; when a worker
+dies the tasks that were out are retried on a fresh pool, up to
+``retries`` times) and
 ``dask`` (``dask.distributed``: the cluster at ``scheduler``, or a
 LocalCluster of processes started and stopped here; Dask itself retries a
 task whose worker dies). Workers end with the batch: a pool worker is

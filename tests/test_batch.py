@@ -18,7 +18,14 @@ import numpy as np
 import psutil
 import pytest
 
-from cadlink.batch import Job, check_configurations, load_manifest, run_batch
+from cadlink.batch import (
+    MIN_CHUNK,
+    Job,
+    check_configurations,
+    chunk_tasks,
+    load_manifest,
+    run_batch,
+)
 from cadlink.cli import main
 from cadlink.detector import CollisionRequest
 from cadlink.planning import plan, plan_report
@@ -148,6 +155,71 @@ def test_dask_local_cluster_equals_serial_plan(cell, tmp_path):
     out = _out(tmp_path, "out")
     results = run_batch(jobs, out, executor="dask", workers=2, chunk=3)
     _assert_same(results, jobs, refs, out)
+
+
+def _covers(tasks, steps: dict[int, int]) -> None:
+    """Each job's chunks run from 0 to its steps, contiguous, in order; jobs in
+    manifest order, each once."""
+    ends: dict[int, int] = {}
+    for j, a, b in tasks:
+        assert ends.get(j, 0) == a and (b > a or steps[j] == 0)
+        assert j not in ends or list(ends)[-1] == j             # a job's chunks together
+        ends[j] = b
+    assert list(ends) == list(steps) and ends == steps
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3, 8])
+def test_chunk_tasks_cut_every_job_once(workers):
+    rng = np.random.default_rng(workers)
+    for _ in range(20):
+        jobs = np.sort(rng.choice(40, 6, replace=False))
+        steps = {int(j): int(n) for j, n in zip(jobs, rng.integers(0, 700, 6), strict=True)}
+        steps[int(jobs[0])] = 0                                  # a job of no step
+        for chunk in (None, 1, 7, MIN_CHUNK, 10_000):
+            tasks = chunk_tasks(steps, workers, chunk)
+            _covers(tasks, steps)
+            for j, a, b in tasks:
+                if chunk is not None:
+                    assert b - a == min(chunk, steps[j] - a)
+                else:
+                    assert b - a >= min(MIN_CHUNK, steps[j])
+        if workers == 1:
+            assert chunk_tasks(steps, 1) == [(j, 0, n) for j, n in steps.items()]
+
+
+def test_chunk_tasks_whole_jobs_first_small_chunks_last():
+    """8 programs of 1001 steps on 2 workers: the first half of the steps go as whole
+    jobs, the chunks shrink to MIN_CHUNK at the end (not 168 chunks of 50)."""
+    steps = dict.fromkeys(range(8), 1001)
+    tasks = chunk_tasks(steps, 2)
+    _covers(tasks, steps)
+    assert [j for j, a, b in tasks if (a, b) == (0, 1001)] == [0, 1, 2, 3, 4]
+    sizes = [b - a for _, a, b in tasks]
+    assert sizes[-1] < 2 * MIN_CHUNK and min(sizes) >= MIN_CHUNK and len(tasks) < 30
+    assert chunk_tasks(steps, 1) == [(j, 0, 1001) for j in range(8)]
+
+
+def test_default_chunks_split_a_long_job_and_equal_plan(cell, tmp_path):
+    """The batch's own cut (a long job split over the workers, a short one whole):
+    reports as the serial plan's; each layer byte for byte ``cadlink plan --out``'s."""
+    _, jobs, refs = cell
+    long = Job("long", jobs[0].scene, jobs[0].trajectory, 0.05)
+    run, ref = _reference(long)
+    assert len(run.times) == 201
+    assert len(chunk_tasks({0: 201, 1: 21}, 2)) == 4            # 3 chunks, then a whole job
+    out = _out(tmp_path, "out")
+    results = run_batch([long, jobs[0]], out, workers=2)
+    _assert_same(results, [long, jobs[0]], {**refs, "long": (run, ref)}, out)
+    plans = _out(tmp_path, "plans")          # as deep as out: the same relative sublayer
+    for job in (long, jobs[0]):
+        code = main(["plan", job.scene, "--trajectory", job.trajectory, "--dt", str(job.dt),
+                     "--out", str(plans / f"{job.name}.usda"), "--json",
+                     str(plans / f"{job.name}.json"), "--no-progress", "-q"])
+        assert code == 1
+        assert (plans / f"{job.name}.usda").read_bytes() == (out / f"{job.name}.usda").read_bytes()
+        got = json.loads((out / f"{job.name}.json").read_text())
+        assert {k: v for k, v in got.items() if k not in ("provenance", "layer")} == \
+            json.loads((plans / f"{job.name}.json").read_text())
 
 
 def test_progress_counts_every_frame(cell, tmp_path):
