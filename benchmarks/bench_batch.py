@@ -3,13 +3,15 @@ cell's program, on the local process pool and on Dask, against the serial
 baseline (``cadlink plan`` of each job one after the other: load, plan,
 report and layer written, as the batch does).
 
-Rows: serial; the local pool with 1 and 2 workers; Dask with a LocalCluster
-of 2 workers started and stopped by the batch (inside the timing, as
-``--executor dask`` alone has it); Dask on a LocalCluster of 2 worker
-processes started beforehand in another process, its workers having
-imported cadlink (outside the timing, as a ``--scheduler ADDRESS`` user's
-running cluster has it after its first batch; that first batch pays the
-workers' imports, a few seconds).
+Rows: serial; ``ideal2`` (``--rows``): the serial work split over 2 forked
+processes, nothing shared (what 2 cores give this work at the time: the
+yardstick of the 2-worker rows on a shared machine); the local pool with
+1 and 2 workers; Dask with a LocalCluster of 2 workers started and stopped
+by the batch (inside the timing, as ``--executor dask`` alone has it);
+Dask on a LocalCluster of 2 worker processes started beforehand in another
+process, its workers having imported cadlink (outside the timing, as a
+``--scheduler ADDRESS`` user's running cluster has it after its first
+batch; that first batch pays the workers' imports, a few seconds).
 
 Columns: wall clock (the whole batch: manifest jobs loaded, chunks run,
 reports and layers written), frames/s, the speedup over serial (best wall
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import resource
 import shutil
@@ -115,6 +118,29 @@ def serial(jobs, out: Path) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - c0
 
 
+def _half(jobs, out: Path, k: int, workers: int) -> None:
+    serial(jobs[k::workers], out)
+
+
+def ideal(jobs, out: Path, workers: int) -> tuple[float, float]:
+    """Wall and CPU seconds of the serial work split over ``workers`` forked
+    processes (each plans every ``workers``-th job, nothing shared): what
+    ``workers`` cores give this work now, the batch's yardstick when the machine
+    is shared (the load slows both alike)."""
+    context = multiprocessing.get_context("fork")
+    k0 = _children_cpu()
+    t0 = time.perf_counter()
+    procs = [context.Process(target=_half, args=(jobs, out, k, workers))
+             for k in range(workers)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+        if p.exitcode != 0:
+            raise SystemExit(f"ideal: a process exited {p.exitcode}")
+    return time.perf_counter() - t0, _children_cpu() - k0
+
+
 def batched(jobs, out: Path, executor: str, workers: int, chunk: int | None,
             scheduler: str | None = None, cluster: psutil.Process | None = None
             ) -> tuple[float, float]:
@@ -178,6 +204,8 @@ def main() -> None:
                         ref = {j.name: json.loads((out / f"{j.name}.json").read_text())
                                ["frames"] for j in jobs}
                         frames = sum(len(f) for f in ref.values())
+                    elif row.startswith("ideal"):
+                        wall, cpu = ideal(jobs, out, int(row[5:]))
                     elif row.startswith("scheduler"):
                         wall, cpu = batched(jobs, out, "dask", int(row[9:]), chunk, address,
                                             psutil.Process(cluster.pid))
@@ -205,7 +233,7 @@ def main() -> None:
           f"{'overhead [ms/frame]':>21}{'cpu [s]':>9}{'load':>6}")
     base = best["serial"][0]
     names = {"serial": "serial plan", "local": "batch local", "dask": "batch dask",
-             "scheduler": "dask --scheduler"}
+             "scheduler": "dask --scheduler", "ideal": "serial split"}
     for row in rows:
         wall, cpu, load = best[row]
         kind = row.rstrip("0123456789")
