@@ -40,8 +40,8 @@ from cadlink.io import export_layer
 from cadlink.report import report
 from cadlink.scene import load_scene
 from cadlink.step import import_step
-from cadlink.usd import author_solid, new_stage
 from cadlink.usd import _matrix as usd_matrix
+from cadlink.usd import author_solid, new_stage
 
 # profile (r, z) in millimetres, revolved about z: every segment one face
 PROFILE = [(0.0, 0.0), (0.6, 0.0), (1.5, 1.2), (1.5, 10.0), "fillet", (2.0, 10.5), (3.5, 10.5),
@@ -51,8 +51,11 @@ PROFILE = [(0.0, 0.0), (0.6, 0.0), (1.5, 1.2), (1.5, 10.0), "fillet", (2.0, 10.5
 def screw():
     """The revolved screw as an OCCT solid (7 faces: 2 planes + 1 cone +
     2 cylinders + 2 tori + the top plane)."""
-    from OCP.BRepBuilderAPI import (BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeFace,
-                                    BRepBuilderAPI_MakeWire)
+    from OCP.BRepBuilderAPI import (
+        BRepBuilderAPI_MakeEdge,
+        BRepBuilderAPI_MakeFace,
+        BRepBuilderAPI_MakeWire,
+    )
     from OCP.BRepPrimAPI import BRepPrimAPI_MakeRevol
     from OCP.GC import GC_MakeArcOfCircle
     from OCP.gp import gp_Ax1, gp_Dir, gp_Pnt
@@ -71,7 +74,7 @@ def screw():
         if i + 1 in arcs:
             b = PROFILE[i + 2]
             # quarter arcs: the fillet's centre outside the material, the round's inside
-            c = (b[0], a[1]) if PROFILE[i + 1] == "fillet" else (b[0], a[1])
+            c = (b[0], a[1])
             rr = math.hypot(a[0] - c[0], a[1] - c[1])
             ang = math.atan2(b[1] - c[1], b[0] - c[0]) + (math.atan2(a[1] - c[1], a[0] - c[0])
                                                          - math.atan2(b[1] - c[1],
@@ -133,7 +136,7 @@ def occt_section(a, b) -> int:
     return n
 
 
-def placements(shape, k: int, size: float) -> list[tuple[str, float, Transform]]:
+def placements(shape, k: int, size: float, only=None) -> list[tuple[str, float, Transform]]:
     """``k`` poses of the second copy (OCCT units): random orientation and
     direction, moved until OCCT's distance is 1e-3 or 1e-5 of the size (free)
     or 1e-7 (grazing), or from 1e-7 pushed on by 1e-4, 1e-3, 1e-2 of it."""
@@ -141,6 +144,9 @@ def placements(shape, k: int, size: float) -> list[tuple[str, float, Transform]]
              ("in", -1e-2)]
     out = []
     for i in range(k):
+        if only and i not in only:
+            out.append(("skipped", 0.0, Transform.identity()))
+            continue
         R = Rotation.random(random_state=200 + i).as_matrix()
         rng = np.random.default_rng(200 + i)
         d = rng.normal(size=3)
@@ -164,7 +170,7 @@ def scene_file(part, poses: list[Transform], unit: float, path: str) -> None:
     """A USD scene of the part at the identity and a second copy whose
     transform is time-sampled: placement ``i`` at time code ``i``."""
     stage = new_stage(None, 1.0)
-    from pxr import Gf, UsdGeom
+    from pxr import UsdGeom
 
     UsdGeom.Xform.Define(stage, "/World")
     stage.SetDefaultPrim(stage.GetPrimAtPath("/World"))
@@ -214,7 +220,7 @@ def main() -> None:
         lo, hi = part.solid.bounds()
         unit = float((hi[2] - lo[2]) / 13.0)        # OCCT writes mm, cadlink reads metres
         size = 13.0
-        poses = placements(shape, args.placements, size)
+        poses = placements(shape, args.placements, size, args.only)
         usd = str(Path(tmp) / "screws.usda")
         scene_file(part, [tf for *_, tf in poses], unit, usd)
         scene = load_scene(usd)
