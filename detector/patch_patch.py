@@ -51,6 +51,18 @@ def _inside(y, ra, rb, slack):
             & np.all(y[:, 2:4] <= rb[:, 1::2] + slack[2:4], axis=1))
 
 
+def _holds_root(roots: np.ndarray, ra: np.ndarray, rb: np.ndarray,
+                slack: np.ndarray) -> np.ndarray:
+    """Whether each pair of rects ``ra, rb (n, 4)`` holds one of ``roots (k, 4)``."""
+    lo = np.hstack([ra[:, 0::2], rb[:, 0::2]]) - slack              # (n, 4)
+    hi = np.hstack([ra[:, 1::2], rb[:, 1::2]]) + slack
+    held = np.zeros(len(ra), dtype=bool)
+    for c in range(0, len(roots), 256):                            # (n, 256, 4) at most
+        r = roots[None, c:c + 256]
+        held |= np.any(np.all((r >= lo[:, None]) & (r <= hi[:, None]), axis=2), axis=1)
+    return held
+
+
 def surface_roots(a: PosedEntity, b: PosedEntity, ctx: Context, stop_early: bool = False):
     """Points where the untrimmed patches meet, found by exhaustive subdivision.
 
@@ -94,6 +106,9 @@ def surface_roots(a: PosedEntity, b: PosedEntity, ctx: Context, stop_early: bool
             if level >= _RESOLVE_LEVEL:
                 slack = 1e-9 * size
                 resolved = ok & _inside(y, pra, prb, slack)
+                if roots:
+                    # a root found from another pair's seed resolves this one too
+                    resolved |= _holds_root(np.vstack(roots), pra, prb, slack)
                 PI, PJ = PI[~resolved], PJ[~resolved]
                 if not len(PI):
                     break

@@ -49,6 +49,16 @@ class _Side:
         return np.all(self.full | ((uv >= self.lo) & (uv <= self.hi)), axis=1)
 
 
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of ``(m, 3)`` stacks (``np.cross`` costs more
+    in its axis handling than in the products, at a marcher's sizes)."""
+    out = np.empty_like(x)
+    out[:, 0] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+    out[:, 1] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+    out[:, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
+    return out
+
+
 def _solve(M: np.ndarray, g: np.ndarray) -> np.ndarray:
     """``M x = g`` for stacks ``(m, k, k)``, ``(m, k)``; singular rows by the
     pseudo-inverse (a tangency: the corrector then fails there, not the batch)."""
@@ -110,7 +120,7 @@ def _march(a: _Side, b: _Side, y0: np.ndarray, direction: np.ndarray, h: float, 
         yk = y[k]
         _, au, av = a.frame(yk[:, :2])
         _, bs, bt = b.frame(yk[:, 2:])
-        t = np.cross(np.cross(au, av), np.cross(bs, bt))
+        t = _cross(_cross(au, av), _cross(bs, bt))
         nt = np.linalg.norm(t, axis=1)
         scale = (np.linalg.norm(au, axis=1) * np.linalg.norm(bs, axis=1) + 1e-300) ** 2
         tangent = ~(nt >= 1e-14 * scale)               # tangency (or NaN): the curve ends here

@@ -21,8 +21,13 @@ __all__ = ["Catenoid", "Cone", "Cylinder", "Plane", "Sphere", "Torus"]
 
 
 def _stack(*cols) -> np.ndarray:
+    """Columns (arrays of one length, or scalars) side by side, ``(n, k)``
+    (filled in place: the hot path of every small evaluation)."""
     n = max(np.size(c) for c in cols)
-    return np.column_stack([np.broadcast_to(c, (n,)) for c in cols])
+    out = np.empty((n, len(cols)))
+    for k, c in enumerate(cols):
+        out[:, k] = c
+    return out
 
 
 def _zeros(n: int) -> np.ndarray:

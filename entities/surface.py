@@ -171,7 +171,11 @@ class Surface(ABC):
         still have a tangent plane (sphere poles) override this.
         """
         ev = self.evaluate(u, v, 1)
-        n = np.cross(ev.du, ev.dv)
+        a, b = ev.du, ev.dv             # np.cross's products, without its axis handling
+        n = np.empty_like(a)
+        n[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+        n[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+        n[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
         norm = np.linalg.norm(n, axis=-1, keepdims=True)
         scale = np.maximum(np.linalg.norm(ev.du, axis=-1), np.linalg.norm(ev.dv, axis=-1))
         singular = norm <= 1e-12 * scale[..., None] ** 2
