@@ -70,21 +70,21 @@ def _solve(M: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 def _correct(a: _Side, b: _Side, y: np.ndarray, tol: float):
     """Newton (minimum-norm, Eq. 21) from ``y (m, 4)`` onto both surfaces:
-    the corrected points, whether each converged, and its world point."""
-    done = np.zeros(len(y), dtype=bool)
+    the corrected points, whether each converged, its world point and the
+    world partials there ``(au, av, bs, bt)`` (the next step's tangent)."""
     for _ in range(_NEWTON):
         pa, au, av = a.frame(y[:, :2])
         pb, bs, bt = b.frame(y[:, 2:])
         g = pa - pb
         done = np.linalg.norm(g, axis=1) < tol
         if done.all():
-            return y, done, pa
+            return y, done, pa, (au, av, bs, bt)
         J = np.stack([au, av, -bs, -bt], axis=2)                      # (m, 3, 4)
         dy = np.einsum("mij,mi->mj", J, _solve(J @ J.transpose(0, 2, 1), g))
         y = np.where(done[:, None] | ~np.isfinite(dy), y, y - dy)
-    pa = a.frame(y[:, :2])[0]
-    gap = np.linalg.norm(pa - b.frame(y[:, 2:])[0], axis=1)
-    return y, gap < 10 * tol, pa
+    pa, au, av = a.frame(y[:, :2])
+    pb, bs, bt = b.frame(y[:, 2:])
+    return y, np.linalg.norm(pa - pb, axis=1) < 10 * tol, pa, (au, av, bs, bt)
 
 
 def _tangent_step(au, av, bs, bt, step):
@@ -106,7 +106,9 @@ def _march(a: _Side, b: _Side, y0: np.ndarray, direction: np.ndarray, h: float, 
     the start)."""
     m = len(y0)
     y = y0.copy()
-    start = a.frame(y0[:, :2])[0]
+    start, au, av = a.frame(y0[:, :2])
+    _, bs, bt = b.frame(y0[:, 2:])
+    partials = np.stack([au, av, bs, bt], axis=1)                     # (m, 4, 3) at y
     here = start.copy()
     step = np.full(m, h)
     alive = np.ones(m, dtype=bool)
@@ -118,17 +120,17 @@ def _march(a: _Side, b: _Side, y0: np.ndarray, direction: np.ndarray, h: float, 
         if not len(k):
             break
         yk = y[k]
-        _, au, av = a.frame(yk[:, :2])
-        _, bs, bt = b.frame(yk[:, 2:])
+        au, av, bs, bt = partials[k].transpose(1, 0, 2)
         t = _cross(_cross(au, av), _cross(bs, bt))
         nt = np.linalg.norm(t, axis=1)
         scale = (np.linalg.norm(au, axis=1) * np.linalg.norm(bs, axis=1) + 1e-300) ** 2
         tangent = ~(nt >= 1e-14 * scale)               # tangency (or NaN): the curve ends here
         hk = step[k]
         d = (direction[k] * hk / np.where(tangent, 1.0, nt))[:, None] * t
-        ynew, ok, pnew = _correct(a, b, yk + _tangent_step(au, av, bs, bt, d), tol)
+        ynew, ok, pnew, fnew = _correct(a, b, yk + _tangent_step(au, av, bs, bt, d), tol)
         ok &= a.in_rect(ynew[:, :2]) & b.in_rect(ynew[:, 2:]) & ~tangent
         bent = np.linalg.norm(pnew - (here[k] + d), axis=1) / hk
+        ok &= bent <= 1.0                  # moved farther than the step: another branch
         coarse = hk > h * (1 + 1e-9)
         # a failed or bent step longer than h is retried at half the length
         retry = coarse & (~ok | (bent > _BEND)) & ~tangent
@@ -152,6 +154,7 @@ def _march(a: _Side, b: _Side, y0: np.ndarray, direction: np.ndarray, h: float, 
         for i, row in zip(ka[on], ya[on], strict=True):
             trail[i].append(row)
         y[ka], here[ka] = ya, pa
+        partials[ka] = np.stack(fnew, axis=1)[accept]
         travelled[ka] += ha_
         # grow where the corrector barely moved the point
         step[ka] = np.where(bent[accept] < 0.25 * _BEND, np.minimum(h_max, 2 * ha_), ha_)
