@@ -43,6 +43,7 @@ from .program import Program, load_program
 from .report import report
 from .scene import Scene, load_scene
 from .step import import_step, write_usd
+from .timeline import plot_clearance
 from .trajectory import ANGLES, MAX_STEPS, count_text, step_count
 from .usd import EXACT_VOLUME
 
@@ -282,6 +283,13 @@ def _near_summary(run, out) -> None:
               f"frame{'s' if n != 1 else ''}", file=out)
 
 
+def _png(plot: str | None) -> None:
+    """A ``--plot`` destination must be a PNG (matplotlib picks the format
+    from the suffix)."""
+    if plot is not None and Path(plot).suffix.lower() != ".png":
+        raise SceneError("the plot is a PNG: give a FILE.png", file=plot)
+
+
 def _outputs(args: argparse.Namespace, sources, plot: str | None = None) -> None:
     """Validate every output destination of a command, before any work
     (``sources``: the scene first, whose copy a layer over a bundled sample
@@ -423,7 +431,11 @@ def _robot_input(args: argparse.Namespace, doing: str) -> tuple[str, str | None,
 def _plan(args: argparse.Namespace) -> int:
     """Check a robot program step by step; exit 0 free, 1 colliding, 2 bad input."""
     path, traj, label = _robot_input(args, "planning")
-    _outputs(args, [path, traj, Path(path).with_suffix(".csv")])
+    _png(args.plot)
+    if args.plot is not None and args.margin is None:
+        raise SceneError("--plot draws the certified distances of a safety margin: give "
+                         "--margin M too", file=args.plot)
+    _outputs(args, [path, traj, Path(path).with_suffix(".csv")], plot=args.plot)
     prog = load_program(load_scene(path, allow_incomplete=args.allow_incomplete), traj,
                         args.dt, args.angles, max_steps=args.max_steps)
     json_file = args.json if args.json != "-" else None
@@ -442,6 +454,8 @@ def _plan(args: argparse.Namespace) -> int:
             if args.out is not None:
                 stage_layer(written, args.out, annotated_layer(prog.scene, run, args.out,
                                                                run.link_transforms), prog.scene)
+            if args.plot is not None:
+                written.file(args.plot, lambda tmp: plot_clearance(run, tmp), "plot")
         return _finish(args, written, spool, lambda out: _plan_summary(run, label, prog, out),
                        1 if run.colliding else 0)
 
@@ -537,8 +551,7 @@ def _crossval(args: argparse.Namespace) -> int:
     if traj is not None and (args.time is not None or args.all_times):
         raise SceneError("--trajectory sets the frames; do not combine it with --time or "
                          "--all-times", file=path)
-    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
-        raise SceneError("the plot is a PNG: give a FILE.png", file=args.plot)
+    _png(args.plot)
     _outputs(args, [path, traj, args.baseline], plot=args.plot)
     baseline = None
     if args.baseline is not None:
@@ -784,6 +797,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "each segment is proven free or gets its first collision time")
     p.add_argument("--resolution", type=_positive, default=None, metavar="T",
                    help="time resolution of --continuous (default: the shortest step / 16)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="with --margin: write a PNG of the clearance timeline (the closest "
+                        "pairs' certified distance against time, the margin, collisions "
+                        "and uncertified motion shaded, first contacts marked)")
     p.set_defaults(func=_plan)
     x = sub.add_parser(
         "crossval", parents=[g["common"], g["progress"], g["reads"], g["outputs"],

@@ -61,8 +61,8 @@ from .checking import CheckRun, FrameResult, progress_bar, seconds_to_time_codes
 from .program import Program
 from .report import frame_dict, report
 
-__all__ = ["KEEP", "ClosestCall", "PairSpan", "PlanRun", "PlanTally", "ReportStream", "plan",
-           "plan_document", "plan_frame", "plan_report", "step_results"]
+__all__ = ["KEEP", "ClosestCall", "PairClearance", "PairSpan", "PlanRun", "PlanTally",
+           "ReportStream", "plan", "plan_document", "plan_frame", "plan_report", "step_results"]
 
 #: what :func:`plan` keeps of each step: every frame, the colliding and near
 #: pairs only (what the annotated layer needs), or nothing (the tally only)
@@ -80,6 +80,31 @@ class PairSpan:
     steps: int
     kinds: list[str]
     touching: bool
+
+
+@dataclass
+class PairClearance:
+    """A pair's certified distance against time (``--margin``): at each step
+    where the broad phase listed it, ``lower <= distance <= upper`` (both 0
+    when colliding). At the other steps its bounds were separated by more
+    than the margin, so the distance exceeded it there."""
+
+    a: str
+    b: str
+    times: list[float] = field(default_factory=list)
+    lower: list[float] = field(default_factory=list)
+    upper: list[float] = field(default_factory=list)
+
+    @property
+    def least(self) -> float:
+        """The least certified upper bound over the steps (the closest the
+        pair is known to come)."""
+        return min(self.upper, default=float("inf"))
+
+    def as_list(self) -> list[dict]:
+        """``[{time, lower, upper}]`` (JSON: an unbounded ``upper`` is null)."""
+        return [{"time": t, "lower": lo, "upper": up if np.isfinite(up) else None}
+                for t, lo, up in zip(self.times, self.lower, self.upper, strict=True)]
 
 
 @dataclass
@@ -127,6 +152,7 @@ class PlanTally:
         self._spans: dict[tuple[str, str], PairSpan] = {}
         self._near: dict[tuple[str, str], list] = {}       # [count, time, result]
         self._calls: dict[tuple[str, str], ClosestCall] = {}
+        self._series: dict[tuple[str, str], PairClearance] = {}
 
     def add(self, frame: FrameResult, pose: Callable[[str], Transform]) -> None:
         """Count one step: its frame and the world pose of each solid there."""
@@ -141,6 +167,8 @@ class PlanTally:
                 near[0] += 1
                 if p.distance < near[2].distance:
                     near[1:] = [t, p]
+            if self._margin is not None and (p.a in self._moving or p.b in self._moving):
+                self._sample(key, t, p)
             if p.colliding:
                 self._collide(key, t, p)
             elif self._closest and key not in self._spans and (
@@ -159,6 +187,14 @@ class PlanTally:
         if p.kind not in span.kinds:
             span.kinds = sorted([*span.kinds, p.kind])
         span.touching = span.touching and bool(p.touching)
+
+    def _sample(self, key, t, p: CollisionResult) -> None:
+        """One step of a pair's clearance timeline (its distance query)."""
+        series = self._series.setdefault(key, PairClearance(*key))
+        d = p.clearance
+        series.times.append(t)
+        series.lower.append(0.0 if d is None else float(d.lower))
+        series.upper.append(0.0 if d is None else float(d.upper))
 
     def _listed(self, key, t, p: CollisionResult, pose) -> None:
         call = self._calls.setdefault(key, ClosestCall(*key, None, None, None, None, 0))
@@ -183,6 +219,11 @@ class PlanTally:
     def nearest(self) -> dict[tuple[str, str], tuple[int, float | None, CollisionResult]]:
         """As :meth:`cadlink.checking.CheckRun.nearest`."""
         return {k: tuple(self._near[k]) for k in sorted(self._near)}
+
+    def clearances(self) -> list[PairClearance]:
+        """With a margin: the timeline of every pair with a moving link listed
+        at some step, closest first (least upper bound, then names)."""
+        return sorted(self._series.values(), key=lambda c: (c.least, c.a, c.b))
 
     def closest_calls(self) -> list[ClosestCall]:
         """The pairs with a moving link listed and never colliding: convex
@@ -449,6 +490,9 @@ def plan_document(run: PlanRun, trajectory_file: str | None = None) -> dict:
             "not a distance (use --margin for exact distances)"),
         "moving_links": sorted(run.moving),
     }
+    if run.margin is not None:
+        out["plan"]["clearances"] = [{"a": c.a, "b": c.b, "clearance": c.as_list()}
+                                     for c in run.tally.clearances()]
     if run.segments is not None:
         segs = run.segments
         out["plan"]["continuous"] = {
