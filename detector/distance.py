@@ -42,16 +42,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from cadlink.entities import Solid
+from cadlink.entities.convex import (
+    BoxSupport,
+    CapsuleSupport,
+    ConeSupport,
+    CylinderSupport,
+    PlacedSupport,
+    SphereSupport,
+)
 
 from .boundary_curves import boundary_curves
+from .closed_forms.convex_distance import core_distances
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
-from .gjk import clearance
+from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
 from .meshes import mesh_distance, mesh_shells, mesh_triangle_entity, tree_box, triangle_name
 from .newton import closest_pair
 from .subdivision import paired_extent, split
 
-__all__ = ["entity_distance", "free_distance"]
+__all__ = ["ConvexBatch", "convex_distances", "entity_distance", "free_distance",
+           "primitive_of"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -571,3 +581,122 @@ def _with_meshes(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
     res.certified = bool(res.upper - res.lower <= eps + ctx.tol.geometric) if exact else \
         res.decided
     return res
+
+
+# ---------------------------------------------------------------------------
+# convex primitives, batched over poses
+# ---------------------------------------------------------------------------
+_KINDS = {SphereSupport: "sphere", CapsuleSupport: "capsule", CylinderSupport: "cylinder",
+          BoxSupport: "box", ConeSupport: "cone"}
+_CORE_KIND = {"sphere": POINT, "capsule": SEGMENT, "cylinder": CYLINDER, "box": BOX,
+              "cone": CONE}
+_PRIMITIVES: dict = {}          # id(convex support) -> (support, primitive)
+
+
+def primitive_of(solid: Solid):
+    """``(kind, params, R0, t0)`` of a solid that is one convex primitive
+    (sphere, capsule, cylinder, box, cone; possibly placed by ``(R0, t0)`` in
+    its frame) with no mesh shell, else None. ``params``: ``radius``,
+    ``half`` (half-height, or the box's half-extents), ``axis``."""
+    cvx = solid.convex
+    if cvx is None:
+        return None
+    hit = _PRIMITIVES.get(id(cvx))
+    if hit is not None and hit[0] is cvx:
+        return hit[1]
+    R0, t0 = np.eye(3), np.zeros(3)
+    inner = cvx
+    while isinstance(inner, PlacedSupport):
+        R0, t0 = R0 @ inner.R, R0 @ inner.t + t0
+        inner = inner.inner
+    kind = _KINDS.get(type(inner))
+    out = None
+    if kind is not None and all(m is None for m in solid.meshes):
+        if kind == "box":
+            params = {"radius": 0.0, "half": np.array(inner.half, float), "axis": np.zeros(3)}
+        elif kind == "sphere":
+            params = {"radius": inner.radius, "half": 0.0, "axis": np.array([0.0, 0.0, 1.0])}
+        else:
+            params = {"radius": inner.radius, "half": inner.half,
+                      "axis": np.array(inner.axis, float)}
+        out = (kind, params, R0, t0)
+    _PRIMITIVES[id(cvx)] = (cvx, out)
+    return out
+
+
+def _kernel_params(kind: str, p: dict) -> tuple[int, np.ndarray, float]:
+    """GJK core kind, kernel parameters and rounding radius of a primitive."""
+    v = np.zeros(8)
+    if kind == "box":
+        v[:3] = p["half"]
+        return BOX, v, 0.0
+    v[3], v[4], v[5:] = p["radius"], p["half"], p["axis"]
+    rho = float(p["radius"]) if kind in ("sphere", "capsule") else 0.0
+    return _CORE_KIND[kind], v, rho
+
+
+@dataclass
+class ConvexBatch:
+    """Distances of ``n`` pose pairs of two convex primitives: certified
+    bounds ``lower <= d <= upper`` (``upper = |xa - xb|``), witness points
+    ``xa``, ``xb (n, 3)`` on the solids (world), and ``method`` per row
+    (0 closed form, 1 GJK)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    xa: np.ndarray
+    xb: np.ndarray
+    method: np.ndarray
+
+
+def convex_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                     tb: np.ndarray, rel: float = 1e-6,
+                     threshold: float | None = None) -> ConvexBatch | None:
+    """Distances of two convex primitive solids (:func:`primitive_of`) at
+    ``n`` pose pairs (solid poses ``Ra, Rb (n, 3, 3)``, ``ta, tb (n, 3)``),
+    or None when either is not one.
+
+    Spheres, capsules and boxes (not two boxes), and cylinders wherever the
+    closest points fall on their sides, by the closed forms of
+    :mod:`detector.closed_forms.convex_distance` (exact to rounding); the
+    other rows (cones, two boxes, cylinder rims and caps) by GJK on the exact
+    cores (:func:`detector.gjk.gjk_batch`), narrowed to ``rel`` of the size at
+    least, or only until it decides ``threshold`` when given. Rows where the
+    solids come within rounding of each other have ``lower = 0`` (the caller
+    decides contact)."""
+    pa, pb = primitive_of(a), primitive_of(b)
+    if pa is None or pb is None:
+        return None
+    n = len(ta)
+    ka, par_a, R0a, t0a = pa
+    kb, par_b, R0b, t0b = pb
+    Ra, Rb = np.asarray(Ra, float).reshape(n, 3, 3), np.asarray(Rb, float).reshape(n, 3, 3)
+    ta, tb = np.asarray(ta, float).reshape(n, 3), np.asarray(tb, float).reshape(n, 3)
+    Wa, Wb = Ra @ R0a, Rb @ R0b
+    ca, cb = Ra @ t0a + ta, Rb @ t0b + tb
+    size = max(a.size, b.size)
+    slack = 4e-16 * (4.0 * size + np.max(np.abs(ca - cb), axis=1, initial=0.0))
+    lower, upper = np.zeros(n), np.zeros(n)
+    xa, xb = np.zeros((n, 3)), np.zeros((n, 3))
+    method = np.ones(n, dtype=np.int8)
+    todo = np.ones(n, dtype=bool)
+    if "cone" not in (ka, kb) and (ka, kb) != ("box", "box"):
+        d, wa, wb, ok = core_distances(ka, Wa, ca, par_a, kb, Wb, cb, par_b)
+        upper[ok], xa[ok], xb[ok], method[ok] = d[ok], wa[ok], wb[ok], 0
+        lower[ok] = np.maximum(d[ok] - slack[ok], 0.0)
+        todo = ~ok
+    if todo.any():
+        i = np.flatnonzero(todo)
+        kka, va, rho_a = _kernel_params(ka, par_a)
+        kkb, vb, rho_b = _kernel_params(kb, par_b)
+        rho = rho_a + rho_b
+        stop = np.full(len(i), np.nan if threshold is None else threshold + rho)
+        lo, up, wa, wb = gjk_batch(kka, va, Wa[i], ca[i], kkb, vb, Wb[i], cb[i], stop,
+                                   rel=min(1e-13, rel), size=size)
+        g = wb - wa
+        u = g / np.where(up > 0, up, 1.0)[:, None]
+        lower[i] = np.maximum(lo - rho - slack[i], 0.0)
+        upper[i] = np.maximum(up - rho, 0.0)
+        xa[i], xb[i] = wa + rho_a * u, wb - rho_b * u
+    upper = np.maximum(upper, lower)
+    return ConvexBatch(lower, upper, xa, xb, method)

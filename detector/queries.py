@@ -30,7 +30,7 @@ from cadlink.entities import Solid, Transform
 from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
-from .distance import free_distance
+from .distance import ConvexBatch, convex_distances, free_distance
 from .solids import context_for, decide
 
 __all__ = ["broad_phase", "check_poses", "check_scene", "check_solids", "decide_pairs",
@@ -63,15 +63,100 @@ def check_poses(a: Solid, b: Solid, poses_a: Sequence[Transform],
 
 def pair_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) -> DistanceResult:
     """The distance query of two posed solids under a resolved context: 0
-    when they collide, else :func:`detector.distance.free_distance`. A lower
-    bound only (``witness=False``) that the hulls already prove costs one
-    hull test."""
+    when they collide, else :func:`detector.distance.free_distance`. Two
+    convex primitives are answered by closed forms or GJK
+    (:func:`detector.distance.convex_distances`) unless they come within
+    the tolerance. A lower bound only (``witness=False``) that the hulls
+    already prove costs one hull test."""
+    fast = _convex_results(a, b, ctx, request, [a.pose], [b.pose])
+    if fast is not None and fast[0] is not None:
+        return fast[0]
+    return _general_distance(a, b, ctx, request)
+
+
+def _general_distance(a: Solid, b: Solid, ctx: Context,
+                      request: DistanceRequest) -> DistanceResult:
     if not request.witness and a.world_hull().gap(b.world_hull()) >= request.threshold:
         return free_distance(a, b, ctx, request)
     hit = decide(a, b, ctx, first_only=True)
     if hit.colliding:
         return DistanceResult.contact(hit, request.threshold)
     return free_distance(a, b, ctx, request)
+
+
+def _pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations ``(n, 3, 3)`` and translations ``(n, 3)`` of a sequence of
+    transforms or of an array of 4 x 4 matrices."""
+    if isinstance(poses, np.ndarray):
+        M = np.asarray(poses, float).reshape(-1, 4, 4)
+        return M[:, :3, :3], M[:, :3, 3]
+    poses = list(poses)
+    if not poses:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3))
+    return (np.stack([p.matrix3 for p in poses]), np.stack([p.translation for p in poses]))
+
+
+_NAMES: dict = {}               # id(convex support) -> (support, names, lo, hi) of its solid
+
+
+def _entity_boxes(s: Solid):
+    key = (id(s.convex), s.name)
+    hit = _NAMES.get(key)
+    if hit is None or hit[0] is not s.convex:
+        ents = s.positives
+        boxes = [e.bounds(Transform()) for e in ents]
+        hit = (s.convex, [e.name for e in ents], np.array([b[0] for b in boxes]),
+               np.array([b[1] for b in boxes]))
+        _NAMES[key] = hit
+    return hit[1:]
+
+
+def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float) -> list:
+    """The name of an entity of ``s`` whose box (solid frame) holds each
+    world witness point ``x (n, 3)`` (at solid poses ``R, t``)."""
+    names, lo, hi = _entity_boxes(s)
+    local = np.einsum("nji,nj->ni", R, x - t)
+    inside = np.all((local[:, None] >= lo - pad) & (local[:, None] <= hi + pad), axis=2)
+    k = np.argmax(inside, axis=1)
+    return [names[j] if ok else None for j, ok in zip(k, inside.any(axis=1), strict=True)]
+
+
+def _convex_results(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
+                    poses_a, poses_b) -> list[DistanceResult | None] | None:
+    """:class:`DistanceResult` per pose pair of two convex primitives (None
+    where they come within two tolerances: contact is decided by the general
+    query), or None when they are not both primitives."""
+    Ra, ta = _pose_arrays(poses_a)
+    Rb, tb = _pose_arrays(poses_b)
+    if len(Ra) != len(Rb):
+        raise ValueError("poses_a and poses_b differ in length")
+    batch: ConvexBatch | None = convex_distances(
+        a, b, Ra, ta, Rb, tb, request.rel,
+        None if request.witness else request.threshold)
+    if batch is None:
+        return None
+    pair = ctx.pair(a, b)
+    tol = pair.tol.geometric
+    free = batch.lower > 2.0 * tol
+    t = request.threshold
+    eps = request.rel * max(a.size, b.size) + tol
+    if request.witness:
+        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol)
+        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol)
+    n = len(Ra)
+    points = np.stack([batch.xa, batch.xb], axis=1) if request.witness else \
+        np.full((n, 2, 3), np.nan)
+    if not request.witness:
+        na = nb = [None] * n
+    lower, upper = batch.lower.tolist(), batch.upper.tolist()
+    if t is None:
+        certified = (batch.upper - batch.lower <= eps).tolist()
+    else:
+        certified = ((batch.upper < t) | (batch.lower >= t)).tolist()
+    return [DistanceResult(a.name, b.name, lower[k], upper[k], t, points[k], False, False,
+                           (na[k], nb[k]) if na[k] is not None and nb[k] is not None else None,
+                           certified[k]) if free[k] else None
+            for k in range(n)]
 
 
 def _distance_context(a: Solid, b: Solid, request: DistanceRequest) -> Context:
@@ -90,14 +175,29 @@ def distance(a: Solid, b: Solid, request: DistanceRequest | None = None,
     return pair_distance(a, b, _distance_context(a, b, request), request)
 
 
-def distances(a: Solid, b: Solid, poses_a: Sequence[Transform], poses_b: Sequence[Transform],
+def distances(a: Solid, b: Solid, poses_a: Sequence[Transform] | np.ndarray,
+              poses_b: Sequence[Transform] | np.ndarray,
               request: DistanceRequest | None = None) -> list[DistanceResult]:
-    """:func:`distance` for many pose pairs of the same two solids;
-    ``[r.distance for r in ...]`` is the array of distances."""
+    """:func:`distance` for many pose pairs of the same two solids (poses as
+    transforms, or arrays of 4 x 4 matrices); ``[r.distance for r in ...]``
+    is the array of distances. Two convex primitives are answered for all
+    poses at once (closed forms, batched GJK: microseconds a pose); the
+    poses where they come within the tolerance, and other solids, pose by
+    pose."""
     request = request or DistanceRequest()
     ctx = _distance_context(a, b, request)
-    return [pair_distance(a.posed(pa), b.posed(pb), ctx, request)
-            for pa, pb in zip(poses_a, poses_b, strict=True)]
+    fast = _convex_results(a, b, ctx, request, poses_a, poses_b)
+    if fast is not None and all(r is not None for r in fast):
+        return fast
+    Ra, ta = _pose_arrays(poses_a)
+    Rb, tb = _pose_arrays(poses_b)
+    if len(Ra) != len(Rb):
+        raise ValueError("poses_a and poses_b differ in length")
+    fast = fast or [None] * len(Ra)
+    return [r if r is not None else
+            _general_distance(a.posed(Transform(Ra[k], ta[k])), b.posed(Transform(Rb[k], tb[k])),
+                              ctx, request)
+            for k, r in enumerate(fast)]
 
 
 def unfiltered_pairs(names: Sequence[str], filtered: Iterable[Iterable[str]] = (),
