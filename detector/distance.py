@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cadlink.entities import Solid
+from cadlink.entities import Solid, Transform
 from cadlink.entities.convex import (
     BoxSupport,
     CapsuleSupport,
@@ -52,16 +52,18 @@ from cadlink.entities.convex import (
 )
 
 from .boundary_curves import boundary_curves
+from .closed_forms.ball_distance import point_entity_distance, ray_parity
 from .closed_forms.convex_distance import core_distances
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
 from .meshes import mesh_distance, mesh_shells, mesh_triangle_entity, tree_box, triangle_name
 from .newton import closest_pair
+from .rays import point_in_solid
 from .subdivision import paired_extent, split
 
-__all__ = ["ConvexBatch", "convex_distances", "entity_distance", "free_distance",
-           "primitive_of"]
+__all__ = ["ConvexBatch", "ball_distances", "convex_distances", "entity_distance",
+           "free_distance", "primitive_of"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -640,13 +642,15 @@ class ConvexBatch:
     """Distances of ``n`` pose pairs of two convex primitives: certified
     bounds ``lower <= d <= upper`` (``upper = |xa - xb|``), witness points
     ``xa``, ``xb (n, 3)`` on the solids (world), and ``method`` per row
-    (0 closed form, 1 GJK)."""
+    (0 closed form, 1 GJK, 2 ball against a solid's entities); ``entity_b``:
+    the index of b's positive entity holding ``xb`` when known."""
 
     lower: np.ndarray
     upper: np.ndarray
     xa: np.ndarray
     xb: np.ndarray
     method: np.ndarray
+    entity_b: np.ndarray | None = None
 
 
 def convex_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
@@ -700,3 +704,64 @@ def convex_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.
         xa[i], xb[i] = wa + rho_a * u, wb - rho_b * u
     upper = np.maximum(upper, lower)
     return ConvexBatch(lower, upper, xa, xb, method)
+
+
+#: The parity ray of :func:`ball_distances` (skew to every axis and diagonal).
+_RAY = np.array([0.5773502, 0.6123724, 0.5400617]) / np.linalg.norm([0.5773502, 0.6123724,
+                                                                      0.5400617])
+
+
+def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                   tb: np.ndarray, ctx: Context) -> ConvexBatch | None:
+    """Distances of a sphere primitive ``ball`` and any solid ``other`` with a
+    single shell of closed-form entities (planes trimmed by lines and arcs,
+    full spheres and tori, whole-turn cylinders: see
+    :mod:`detector.closed_forms.ball_distance`) at ``n`` pose pairs, or None.
+
+    The centre's distance ``D`` to the nearest entity, less the radius, is
+    the distance whenever the centre is outside ``other`` (its hull, else the
+    parity of a ray's closed-form crossings, else :func:`point_in_solid`)
+    and ``D`` exceeds the radius by two tolerances; the other rows get
+    ``lower = 0`` (the caller decides contact). ``ctx``: the pair's."""
+    pa = primitive_of(ball)
+    if pa is None or pa[0] != "sphere" or other.convex is not None \
+            or any(m is not None for m in other.meshes) or len(other.shells) != 1:
+        return None
+    n = len(ta)
+    r = float(pa[1]["radius"])
+    Ra, Rb = np.asarray(Ra, float).reshape(n, 3, 3), np.asarray(Rb, float).reshape(n, 3, 3)
+    ta, tb = np.asarray(ta, float).reshape(n, 3), np.asarray(tb, float).reshape(n, 3)
+    c = Ra @ pa[3] + ta                                       # world centres
+    local = np.einsum("nji,nj->ni", Rb, c - tb)               # in other's frame
+    ident = Transform()
+    pes = [PosedEntity(e, ident, other.holes(e)) for e in other.positives]
+    tol = ctx.tol.geometric
+    best, foot = np.full(n, np.inf), np.zeros((n, 3))
+    which = np.zeros(n, dtype=int)
+    for j, pe in enumerate(pes):
+        out = point_entity_distance(pe, local, band=tol)
+        if out is None:
+            return None
+        d, x = out
+        closer = d < best
+        best[closer], foot[closer], which[closer] = d[closer], x[closer], j
+    size = max(ball.size, other.size)
+    slack = 4e-16 * (8.0 * size + np.max(np.abs(local), axis=1, initial=0.0))
+    clear = best - r > 2.0 * tol + slack
+    # inside the other solid? outside its hull is outside; else ray parity
+    hull = other.hull
+    outside = np.any(local @ hull.directions.T > hull.offsets, axis=1)
+    ask = np.flatnonzero(clear & ~outside)
+    if len(ask):
+        par = ray_parity(pes, local[ask], _RAY, tol, size)
+        inside, ok = (np.zeros(len(ask), bool), np.zeros(len(ask), bool)) if par is None else par
+        outside[ask] = ~inside & ok
+        for k in ask[~ok]:
+            outside[k] = not point_in_solid(local[k], other, ctx, ident)
+    free = clear & outside
+    lower = np.where(free, np.maximum(best - r - slack, 0.0), 0.0)
+    upper = np.where(free, best - r, 0.0)
+    xb = np.einsum("nij,nj->ni", Rb, foot) + tb
+    g = xb - c
+    u = g / np.maximum(np.linalg.norm(g, axis=1), 1e-300)[:, None]
+    return ConvexBatch(lower, upper, c + r * u, xb, np.full(n, 2, dtype=np.int8), which)

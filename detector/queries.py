@@ -30,7 +30,7 @@ from cadlink.entities import Solid, Transform
 from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
-from .distance import ConvexBatch, convex_distances, free_distance
+from .distance import ConvexBatch, ball_distances, convex_distances, free_distance
 from .solids import context_for, decide
 
 __all__ = ["broad_phase", "check_poses", "check_scene", "check_solids", "decide_pairs",
@@ -96,25 +96,29 @@ def _pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
     return (np.stack([p.matrix3 for p in poses]), np.stack([p.translation for p in poses]))
 
 
-_NAMES: dict = {}               # id(convex support) -> (support, names, lo, hi) of its solid
+_NAMES: dict = {}               # (id(hull), name) -> (hull, names, lo, hi) of a solid
 
 
 def _entity_boxes(s: Solid):
-    key = (id(s.convex), s.name)
+    key = (id(s.hull), s.name)
     hit = _NAMES.get(key)
-    if hit is None or hit[0] is not s.convex:
+    if hit is None or hit[0] is not s.hull:
         ents = s.positives
         boxes = [e.bounds(Transform()) for e in ents]
-        hit = (s.convex, [e.name for e in ents], np.array([b[0] for b in boxes]),
+        hit = (s.hull, [e.name for e in ents], np.array([b[0] for b in boxes]),
                np.array([b[1] for b in boxes]))
         _NAMES[key] = hit
     return hit[1:]
 
 
-def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float) -> list:
+def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float,
+                  index: np.ndarray | None = None) -> list:
     """The name of an entity of ``s`` whose box (solid frame) holds each
-    world witness point ``x (n, 3)`` (at solid poses ``R, t``)."""
+    world witness point ``x (n, 3)`` (at solid poses ``R, t``), or of the
+    positive entities ``index`` when known."""
     names, lo, hi = _entity_boxes(s)
+    if index is not None:
+        return [names[j] for j in index]
     local = np.einsum("nji,nj->ni", R, x - t)
     inside = np.all((local[:, None] >= lo - pad) & (local[:, None] <= hi + pad), axis=2)
     k = np.argmax(inside, axis=1)
@@ -123,9 +127,10 @@ def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: fl
 
 def _convex_results(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
                     poses_a, poses_b) -> list[DistanceResult | None] | None:
-    """:class:`DistanceResult` per pose pair of two convex primitives (None
-    where they come within two tolerances: contact is decided by the general
-    query), or None when they are not both primitives."""
+    """:class:`DistanceResult` per pose pair of two convex primitives, or of
+    a ball and a solid of closed-form entities (None where they come within
+    two tolerances: contact is decided by the general query), or None when
+    neither applies."""
     Ra, ta = _pose_arrays(poses_a)
     Rb, tb = _pose_arrays(poses_b)
     if len(Ra) != len(Rb):
@@ -133,16 +138,25 @@ def _convex_results(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
     batch: ConvexBatch | None = convex_distances(
         a, b, Ra, ta, Rb, tb, request.rel,
         None if request.witness else request.threshold)
+    pair = ctx.pair(a, b)
+    if batch is None:
+        batch = ball_distances(a, b, Ra, ta, Rb, tb, pair)
+    index_a = None
+    if batch is None:
+        swapped = ball_distances(b, a, Rb, tb, Ra, ta, pair)
+        if swapped is not None:
+            batch = ConvexBatch(swapped.lower, swapped.upper, swapped.xb, swapped.xa,
+                                swapped.method)
+            index_a = swapped.entity_b
     if batch is None:
         return None
-    pair = ctx.pair(a, b)
     tol = pair.tol.geometric
     free = batch.lower > 2.0 * tol
     t = request.threshold
     eps = request.rel * max(a.size, b.size) + tol
     if request.witness:
-        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol)
-        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol)
+        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol, index_a)
+        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol, batch.entity_b)
     n = len(Ra)
     points = np.stack([batch.xa, batch.xb], axis=1) if request.witness else \
         np.full((n, 2, 3), np.nan)
