@@ -40,7 +40,6 @@ from cadlink.io import export_layer
 from cadlink.report import report
 from cadlink.scene import load_scene
 from cadlink.step import import_step
-from cadlink.usd import _matrix as usd_matrix
 from cadlink.usd import author_solid, new_stage
 
 # profile (r, z) in millimetres, revolved about z: every segment one face
@@ -170,7 +169,7 @@ def scene_file(part, poses: list[Transform], unit: float, path: str) -> None:
     """A USD scene of the part at the identity and a second copy whose
     transform is time-sampled: placement ``i`` at time code ``i``."""
     stage = new_stage(None, 1.0)
-    from pxr import UsdGeom
+    from pxr import Gf, UsdGeom
 
     UsdGeom.Xform.Define(stage, "/World")
     stage.SetDefaultPrim(stage.GetPrimAtPath("/World"))
@@ -179,7 +178,7 @@ def scene_file(part, poses: list[Transform], unit: float, path: str) -> None:
     op = UsdGeom.Xformable(prim).GetOrderedXformOps()[0]
     for i, tf in enumerate(poses):
         world = Transform(tf.matrix3, unit * tf.translation) @ part.solid.pose
-        op.Set(usd_matrix(world), float(i))
+        op.Set(Gf.Matrix4d(world.as_matrix().T.tolist()), float(i))   # USD: row vectors
     export_layer(stage, path)
 
 
