@@ -62,8 +62,8 @@ from .newton import closest_pair
 from .rays import point_in_solid
 from .subdivision import paired_extent, split
 
-__all__ = ["ConvexBatch", "ball_distances", "convex_distances", "entity_distance",
-           "free_distance", "primitive_of"]
+__all__ = ["ConvexBatch", "ball_distances", "batch_distances", "convex_distances",
+           "entity_distance", "free_distance", "primitive_of"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -452,7 +452,16 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
     - a threshold without witnesses: the cheapest certified lower bound
       reaching the threshold — the hulls' gap, GJK for two convex solids,
       then branch and bound aimed at it.
+
+    Two convex primitives, and a ball against a solid of closed-form
+    entities, are answered by closed forms (or GJK on exact cores) first
+    (:func:`batch_distances`), in the same terms; the general search runs
+    only where those decline or the pair comes within two tolerances.
     """
+    fast = batch_distances(a, b, a.pose.matrix3[None], a.pose.translation[None],
+                           b.pose.matrix3[None], b.pose.translation[None], ctx, request)
+    if fast is not None and fast[0] is not None:
+        return fast[0]
     ctx = ctx.pair(a, b)
     wa, wb = a.world_hull(), b.world_hull()
     size = float(max(np.max(wa.hi - wa.lo), np.max(wb.hi - wb.lo)))
@@ -765,3 +774,83 @@ def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb
     g = xb - c
     u = g / np.maximum(np.linalg.norm(g, axis=1), 1e-300)[:, None]
     return ConvexBatch(lower, upper, c + r * u, xb, np.full(n, 2, dtype=np.int8), which)
+
+
+# ---------------------------------------------------------------------------
+# results of the batched forms
+# ---------------------------------------------------------------------------
+_NAMES: dict = {}               # (id(hull), name) -> (hull, names, lo, hi) of a solid
+
+
+def _entity_boxes(s: Solid):
+    key = (id(s.hull), s.name)
+    hit = _NAMES.get(key)
+    if hit is None or hit[0] is not s.hull:
+        ents = s.positives
+        boxes = [e.bounds(Transform()) for e in ents]
+        hit = (s.hull, [e.name for e in ents], np.array([b[0] for b in boxes]),
+               np.array([b[1] for b in boxes]))
+        _NAMES[key] = hit
+    return hit[1:]
+
+
+def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float,
+                  index: np.ndarray | None = None) -> list:
+    """The name of an entity of ``s`` whose box (solid frame) holds each
+    world witness point ``x (n, 3)`` (at solid poses ``R, t``), or of the
+    positive entities ``index`` when known."""
+    names, lo, hi = _entity_boxes(s)
+    if index is not None:
+        return [names[j] for j in index]
+    local = np.einsum("nji,nj->ni", R, x - t)
+    inside = np.all((local[:, None] >= lo - pad) & (local[:, None] <= hi + pad), axis=2)
+    k = np.argmax(inside, axis=1)
+    return [names[j] if ok else None for j, ok in zip(k, inside.any(axis=1), strict=True)]
+
+
+def batch_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                    tb: np.ndarray, ctx: Context,
+                    request: DistanceRequest) -> list[DistanceResult | None] | None:
+    """The distance query (as :func:`free_distance` answers it) of two convex
+    primitives (:func:`convex_distances`) or of a ball and a solid of
+    closed-form entities (:func:`ball_distances`) at ``n`` pose pairs
+    (rotations ``(n, 3, 3)``, translations ``(n, 3)``), all at once: one
+    :class:`DistanceResult` per pose pair, None where the pair comes within
+    two tolerances (contact is for the general query to decide); None when
+    neither form applies."""
+    batch: ConvexBatch | None = convex_distances(
+        a, b, Ra, ta, Rb, tb, request.rel,
+        None if request.witness else request.threshold)
+    pair = ctx.pair(a, b)
+    if batch is None:
+        batch = ball_distances(a, b, Ra, ta, Rb, tb, pair)
+    index_a = None
+    if batch is None:
+        swapped = ball_distances(b, a, Rb, tb, Ra, ta, pair)
+        if swapped is not None:
+            batch = ConvexBatch(swapped.lower, swapped.upper, swapped.xb, swapped.xa,
+                                swapped.method)
+            index_a = swapped.entity_b
+    if batch is None:
+        return None
+    tol = pair.tol.geometric
+    free = batch.lower > 2.0 * tol
+    t = request.threshold
+    eps = request.rel * max(a.size, b.size) + tol
+    if request.witness:
+        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol, index_a)
+        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol, batch.entity_b)
+    n = len(Ra)
+    points = np.stack([batch.xa, batch.xb], axis=1) if request.witness else \
+        np.full((n, 2, 3), np.nan)
+    if not request.witness:
+        na = nb = [None] * n
+    lower, upper = batch.lower.tolist(), batch.upper.tolist()
+    if t is None:
+        certified = (batch.upper - batch.lower <= eps).tolist()
+    else:
+        certified = ((batch.upper < t) | (batch.lower >= t)).tolist()
+    return [DistanceResult(a.name, b.name, lower[k], upper[k], t, points[k], False, False,
+                           (na[k], nb[k]) if na[k] is not None and nb[k] is not None else None,
+                           certified[k]) if free[k] else None
+            for k in range(n)]

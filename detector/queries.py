@@ -26,11 +26,11 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from cadlink.entities import Solid, Transform
+from cadlink.entities import GeometryError, Solid, Transform
 from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
-from .distance import ConvexBatch, ball_distances, convex_distances, free_distance
+from .distance import batch_distances, free_distance
 from .solids import context_for, decide
 
 __all__ = ["broad_phase", "check_poses", "check_scene", "check_solids", "decide_pairs",
@@ -68,7 +68,8 @@ def pair_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
     (:func:`detector.distance.convex_distances`) unless they come within
     the tolerance. A lower bound only (``witness=False``) that the hulls
     already prove costs one hull test."""
-    fast = _convex_results(a, b, ctx, request, [a.pose], [b.pose])
+    fast = batch_distances(a, b, a.pose.matrix3[None], a.pose.translation[None],
+                           b.pose.matrix3[None], b.pose.translation[None], ctx, request)
     if fast is not None and fast[0] is not None:
         return fast[0]
     return _general_distance(a, b, ctx, request)
@@ -94,83 +95,6 @@ def _pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
     if not poses:
         return np.zeros((0, 3, 3)), np.zeros((0, 3))
     return (np.stack([p.matrix3 for p in poses]), np.stack([p.translation for p in poses]))
-
-
-_NAMES: dict = {}               # (id(hull), name) -> (hull, names, lo, hi) of a solid
-
-
-def _entity_boxes(s: Solid):
-    key = (id(s.hull), s.name)
-    hit = _NAMES.get(key)
-    if hit is None or hit[0] is not s.hull:
-        ents = s.positives
-        boxes = [e.bounds(Transform()) for e in ents]
-        hit = (s.hull, [e.name for e in ents], np.array([b[0] for b in boxes]),
-               np.array([b[1] for b in boxes]))
-        _NAMES[key] = hit
-    return hit[1:]
-
-
-def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float,
-                  index: np.ndarray | None = None) -> list:
-    """The name of an entity of ``s`` whose box (solid frame) holds each
-    world witness point ``x (n, 3)`` (at solid poses ``R, t``), or of the
-    positive entities ``index`` when known."""
-    names, lo, hi = _entity_boxes(s)
-    if index is not None:
-        return [names[j] for j in index]
-    local = np.einsum("nji,nj->ni", R, x - t)
-    inside = np.all((local[:, None] >= lo - pad) & (local[:, None] <= hi + pad), axis=2)
-    k = np.argmax(inside, axis=1)
-    return [names[j] if ok else None for j, ok in zip(k, inside.any(axis=1), strict=True)]
-
-
-def _convex_results(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
-                    poses_a, poses_b) -> list[DistanceResult | None] | None:
-    """:class:`DistanceResult` per pose pair of two convex primitives, or of
-    a ball and a solid of closed-form entities (None where they come within
-    two tolerances: contact is decided by the general query), or None when
-    neither applies."""
-    Ra, ta = _pose_arrays(poses_a)
-    Rb, tb = _pose_arrays(poses_b)
-    if len(Ra) != len(Rb):
-        raise ValueError("poses_a and poses_b differ in length")
-    batch: ConvexBatch | None = convex_distances(
-        a, b, Ra, ta, Rb, tb, request.rel,
-        None if request.witness else request.threshold)
-    pair = ctx.pair(a, b)
-    if batch is None:
-        batch = ball_distances(a, b, Ra, ta, Rb, tb, pair)
-    index_a = None
-    if batch is None:
-        swapped = ball_distances(b, a, Rb, tb, Ra, ta, pair)
-        if swapped is not None:
-            batch = ConvexBatch(swapped.lower, swapped.upper, swapped.xb, swapped.xa,
-                                swapped.method)
-            index_a = swapped.entity_b
-    if batch is None:
-        return None
-    tol = pair.tol.geometric
-    free = batch.lower > 2.0 * tol
-    t = request.threshold
-    eps = request.rel * max(a.size, b.size) + tol
-    if request.witness:
-        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol, index_a)
-        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol, batch.entity_b)
-    n = len(Ra)
-    points = np.stack([batch.xa, batch.xb], axis=1) if request.witness else \
-        np.full((n, 2, 3), np.nan)
-    if not request.witness:
-        na = nb = [None] * n
-    lower, upper = batch.lower.tolist(), batch.upper.tolist()
-    if t is None:
-        certified = (batch.upper - batch.lower <= eps).tolist()
-    else:
-        certified = ((batch.upper < t) | (batch.lower >= t)).tolist()
-    return [DistanceResult(a.name, b.name, lower[k], upper[k], t, points[k], False, False,
-                           (na[k], nb[k]) if na[k] is not None and nb[k] is not None else None,
-                           certified[k]) if free[k] else None
-            for k in range(n)]
 
 
 def _distance_context(a: Solid, b: Solid, request: DistanceRequest) -> Context:
@@ -200,13 +124,13 @@ def distances(a: Solid, b: Solid, poses_a: Sequence[Transform] | np.ndarray,
     pose."""
     request = request or DistanceRequest()
     ctx = _distance_context(a, b, request)
-    fast = _convex_results(a, b, ctx, request, poses_a, poses_b)
-    if fast is not None and all(r is not None for r in fast):
-        return fast
     Ra, ta = _pose_arrays(poses_a)
     Rb, tb = _pose_arrays(poses_b)
     if len(Ra) != len(Rb):
-        raise ValueError("poses_a and poses_b differ in length")
+        raise GeometryError("poses_a and poses_b differ in length", "poses")
+    fast = batch_distances(a, b, Ra, ta, Rb, tb, ctx, request)
+    if fast is not None and all(r is not None for r in fast):
+        return fast
     fast = fast or [None] * len(Ra)
     return [r if r is not None else
             _general_distance(a.posed(Transform(Ra[k], ta[k])), b.posed(Transform(Rb[k], tb[k])),
