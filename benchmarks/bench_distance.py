@@ -9,7 +9,16 @@ meshes (cadlink's own ``solid.tessellate(1e-3)`` in the solid frame as an
 the same with coal (the successor of hpp-fcl) when it is installed. Each
 distance is compared with the pair's closed form.
 
-Run: python benchmarks/bench_distance.py [--repeat N]
+Batched (``--batch N``, default 1,000): every pair at N random rigid
+motions of the whole pair (so the closed form holds at each), answered by
+one :func:`cadlink.detector.distances` call over the N pose pairs, against
+fcl and coal called once per pose pair (their transforms built outside the
+timing; meshes on fewer poses, ``--mesh-poses``); in microseconds per pose
+pair, the worst error against the closed form and whether every interval is
+certified; and a margin decision (``DistanceRequest(threshold=m,
+witness=False)``: ``lower > m`` or ``upper <= m``) at ``m = --margin``.
+
+Run: python benchmarks/bench_distance.py [--repeat N] [--batch N]
 (cadlink is timed N times, fcl and coal 50 N times; python-fcl and coal
 are optional: pip install python-fcl coal)
 """
@@ -22,7 +31,7 @@ import time
 
 import numpy as np
 
-from cadlink.detector import distance
+from cadlink.detector import DistanceRequest, distance, distances
 from cadlink.entities import (
     Transform,
     box_solid,
@@ -170,10 +179,113 @@ def coal_timer(ga, gb, a, b):
     return run
 
 
+# ------------------------------------------------------------------ batched
+def motions(n: int, seed: int = 0) -> np.ndarray:
+    """``n`` random rigid motions of the whole scene (4 x 4)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    M = np.tile(np.eye(4), (n, 1, 1))
+    M[:, :3, :3] = Rotation.random(n, random_state=rng).as_matrix()
+    M[:, :3, 3] = rng.uniform(-2.0, 2.0, (n, 3))
+    return M
+
+
+def best_us(fn, n: int, repeat: int) -> float:
+    fn()
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return 1e6 * min(ts) / n
+
+
+def _fcl_objects(ga, gb, Pa, Pb):
+    return [(fcl.CollisionObject(ga, fcl.Transform(A[:3, :3], A[:3, 3])),
+             fcl.CollisionObject(gb, fcl.Transform(B[:3, :3], B[:3, 3])))
+            for A, B in zip(Pa, Pb, strict=True)]
+
+
+def _fcl_batch(objs):
+    def run():
+        return [fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult())
+                for oa, ob in objs]
+    return run
+
+
+def _coal_batch(ga, gb, Pa, Pb):
+    ts = [(coal.Transform3s(np.array(A[:3, :3]), np.array(A[:3, 3])),
+           coal.Transform3s(np.array(B[:3, :3]), np.array(B[:3, 3])))
+          for A, B in zip(Pa, Pb, strict=True)]
+    req = coal.DistanceRequest()
+
+    def run():
+        return [coal.distance(ga, ta, gb, tb, req, coal.DistanceResult()) for ta, tb in ts]
+    return run
+
+
+def batched(n: int, mesh_poses: int, margin: float, repeat: int) -> None:
+    """The batch table (see the module docs)."""
+    M = motions(n)
+    print(f"\n# batched: {n} random rigid motions of each pair, microseconds per pose pair "
+          f"(best of {repeat}); fcl/coal meshes on the first {mesh_poses}; "
+          f"margin decision at m = {margin:g}")
+    print(f"{'pair':26s} {'method':26s} {'us/pair':>9s} {'max error':>10s}  notes")
+    for label, a, b, sa, sb, exact in pairs():
+        Pa, Pb = M @ a.pose.as_matrix(), M @ b.pose.as_matrix()
+        rows = []
+        res = distances(a, b, Pa, Pb)
+        us = best_us(lambda a=a, b=b, Pa=Pa, Pb=Pb: distances(a, b, Pa, Pb), n, repeat)
+        d = np.array([r.distance for r in res])
+        gap = max(r.distance - r.lower for r in res)
+        rows.append(("cadlink distances (exact)", us, np.max(np.abs(d - exact)),
+                     f"certified {all(r.certified for r in res)}, max distance - lower "
+                     f"{gap:.1e}"))
+        req = DistanceRequest(threshold=margin, witness=False)
+        dec = distances(a, b, Pa, Pb, req)
+        us = best_us(lambda a=a, b=b, Pa=Pa, Pb=Pb, req=req: distances(a, b, Pa, Pb, req), n,
+                     repeat)
+        right = all((r.lower >= margin) == (exact >= margin) and r.decided for r in dec)
+        rows.append(("cadlink margin decision", us, float("nan"),
+                     f"decided and right {right}"))
+        k = mesh_poses
+        meshes = (_mesh(a), _mesh(b))
+        if fcl is not None:
+            if sa is not None and sb is not None:
+                objs = _fcl_objects(_fcl_shape(sa), _fcl_shape(sb), Pa, Pb)
+                out = _fcl_batch(objs)()
+                rows.append(("fcl primitives", best_us(_fcl_batch(objs), n, repeat),
+                             np.max(np.abs(np.array(out) - exact)), ""))
+            objs = _fcl_objects(_fcl_mesh(meshes[0]), _fcl_mesh(meshes[1]), Pa[:k], Pb[:k])
+            out = _fcl_batch(objs)()
+            rows.append(("fcl meshes 1e-3", best_us(_fcl_batch(objs), k, repeat),
+                         np.max(np.abs(np.array(out) - exact)), f"{k} poses"))
+        if coal is not None:
+            if sa is not None and sb is not None:
+                run = _coal_batch(_coal_shape(sa), _coal_shape(sb), Pa, Pb)
+                out = [r for r in run()]
+                rows.append(("coal primitives", best_us(run, n, repeat),
+                             np.max(np.abs(np.array(out) - exact)), ""))
+            run = _coal_batch(_coal_mesh(meshes[0]), _coal_mesh(meshes[1]), Pa[:k], Pb[:k])
+            out = run()
+            rows.append(("coal meshes 1e-3", best_us(run, k, repeat),
+                         np.max(np.abs(np.array(out) - exact)), f"{k} poses"))
+        for j, (method, us, err, note) in enumerate(rows):
+            head = label if j == 0 else ""
+            print(f"{head:26s} {method:26s} {us:9.2f} {err:10.1e}  {note}")
+
+
 # ---------------------------------------------------------------------- main
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="cadlink runs per pair (fcl: 50x)")
+    ap.add_argument("--batch", type=int, default=1000, help="pose pairs of the batched table "
+                    "(0: leave it out)")
+    ap.add_argument("--mesh-poses", type=int, default=100, help="poses of the mesh rows there")
+    ap.add_argument("--margin", type=float, default=0.005, help="margin of the decision row")
+    ap.add_argument("--single", action=argparse.BooleanOptionalAction, default=True,
+                    help="the one-pair table")
     args = ap.parse_args(argv)
     n, nf = args.repeat, 50 * args.repeat
 
@@ -188,6 +300,14 @@ def main(argv=None) -> None:
           f"at {MESH_TOL:g} (built outside the timing); {', '.join(libs)}")
     if coal is None:
         print("# coal not installed: its rows are left out")
+    if args.single:
+        single(n, nf)
+    if args.batch:
+        batched(args.batch, args.mesh_poses, args.margin, max(3, args.repeat))
+
+
+def single(n: int, nf: int) -> None:
+    """The one-pair table: one distance query per call."""
     print(f"{'pair':26s} {'method':22s} {'ms':>9s} {'distance':>17s} {'error':>9s}  notes")
     for label, a, b, sa, sb, exact in pairs():
         rows = []

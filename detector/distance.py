@@ -747,16 +747,18 @@ def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb
     tol = ctx.tol.geometric
     best, foot = np.full(n, np.inf), np.zeros((n, 3))
     which = np.zeros(n, dtype=int)
+    exact = np.ones(n, dtype=bool)
     for j, pe in enumerate(pes):
         out = point_entity_distance(pe, local, band=tol)
         if out is None:
             return None
-        d, x = out
+        d, x, ok = out
         closer = d < best
-        best[closer], foot[closer], which[closer] = d[closer], x[closer], j
+        best[closer], foot[closer], which[closer], exact[closer] = d[closer], x[closer], j, \
+            ok[closer]
     size = max(ball.size, other.size)
     slack = 4e-16 * (8.0 * size + np.max(np.abs(local), axis=1, initial=0.0))
-    clear = best - r > 2.0 * tol + slack
+    clear = (best - r > 2.0 * tol + slack) & exact
     # inside the other solid? outside its hull is outside; else ray parity
     hull = other.hull
     outside = np.any(local @ hull.directions.T > hull.offsets, axis=1)

@@ -59,8 +59,9 @@ def _arcs_2d(p: np.ndarray, P) -> tuple[np.ndarray, np.ndarray]:
     the nearer end)."""
     g = p[:, None, :] - P.cc[None]
     n = np.linalg.norm(g, axis=2)
-    on_circle = P.cc[None] + P.cr[None, :, None] * np.where(
-        (n > 0)[..., None], g / np.where(n > 0, n, 1.0)[..., None], P.ca[None] - P.cc[None])
+    # at a centre every circle point is as near: take the arc's first end
+    on_circle = np.where((n > 0)[..., None], P.cc[None] + P.cr[None, :, None] * g
+                         / np.where(n > 0, n, 1.0)[..., None], P.ca[None])
     on_arc = np.einsum("mkj,kj->mk", on_circle - P.ca[None], P.cn) >= 0.0
     da = np.linalg.norm(p[:, None, :] - P.ca[None], axis=2)
     db = np.linalg.norm(p[:, None, :] - P.cb[None], axis=2)
@@ -95,18 +96,21 @@ def _plane(pe: PosedEntity, p: np.ndarray, band: float):
         k = np.argmin(D, axis=1)
         best[out] = D[np.arange(len(k)), k]
         foot[out] = Q[np.arange(len(k)), k]
-        # the nearest boundary point must be material (padded range sides)
-        if not pe.entity.material(foot[out], pe.holes, tol=band).astype(bool).all():
-            return None
+    # the nearest boundary point must be material (the range sides are
+    # padded): where it is not, the value is only a lower bound
+    exact = np.ones(len(p), dtype=bool)
+    exact[out] = pe.entity.material(foot[out], pe.holes, tol=band).astype(bool)
     x = F.apply(np.column_stack([foot, np.zeros(len(p))]))
-    return np.hypot(h, best), x
+    return np.hypot(h, best), x, exact
 
 
 def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9):
     """Distances ``(m,)`` of points ``p (m, 3)`` to a positive entity's
     material, with the nearest material points ``(m, 3)`` — in the frame of
     ``pe.pose`` (give ``pe`` at the identity pose and points in the solid's
-    frame) — or None when the entity has no closed form here."""
+    frame) — and where the value is exact ``(m,)`` (elsewhere a lower bound
+    whose point may lie off the material: a trimmed plane's corner within
+    rounding); None when the entity has no closed form here."""
     e = pe.entity
     kind = e.surface.kind
     p = np.asarray(p, float).reshape(-1, 3)
@@ -130,7 +134,7 @@ def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9):
         foot = radial + np.outer(np.clip(x[:, 2], v0, v1), [0.0, 0.0, 1.0])
     else:
         return None
-    return _norm(x - foot), F.apply(foot)
+    return _norm(x - foot), F.apply(foot), np.ones(len(p), dtype=bool)
 
 
 def _quadric_hits(o: np.ndarray, w: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray,
