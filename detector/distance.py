@@ -52,8 +52,9 @@ from cadlink.entities.convex import (
 )
 
 from .boundary_curves import boundary_curves
-from .closed_forms.ball_distance import point_entity_distance, ray_parity
+from .closed_forms.ball_distance import plane_height, point_entity_distance, ray_parity
 from .closed_forms.convex_distance import core_distances
+from .closed_forms.cores import core_gap
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
@@ -393,11 +394,16 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
 def _bound(pairs, target: float, eps: float) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
     the least branch-and-bound bound over the entity pairs whose hulls come
-    closer than it (it is ``target`` when every pair is proven that far)."""
+    closer than it and whose cores' bound (:func:`core_gap`) does not prove
+    them that far (it is ``target`` when every pair is proven that far)."""
     lower = target
     for gap, pa, pb in pairs:
         if gap >= lower:
             break
+        # the cores' bound (spheres, cylinders, and planes against them) first
+        core = core_gap(pa, pb)
+        if core is not None and core[0] - 1e-12 * core[1] >= target:
+            continue
         lower = min(lower, _lower(pa, pb, target, eps))
     return lower
 
@@ -748,7 +754,15 @@ def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb
     best, foot = np.full(n, np.inf), np.zeros((n, 3))
     which = np.zeros(n, dtype=int)
     exact = np.ones(n, dtype=bool)
-    for j, pe in enumerate(pes):
+    # closed forms of curved entities first, then planes by their heights:
+    # a plane whose height already exceeds the best found is not measured
+    heights = [plane_height(pe, local) for pe in pes]
+    order = sorted(range(len(pes)), key=lambda j: -1.0 if heights[j] is None else
+                   float(heights[j].min()))
+    for j in order:
+        pe = pes[j]
+        if heights[j] is not None and np.all(heights[j] >= best):
+            continue
         out = point_entity_distance(pe, local, band=tol)
         if out is None:
             return None

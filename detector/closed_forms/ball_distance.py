@@ -31,7 +31,7 @@ from ..core import PosedEntity
 from .common import full_sphere, ranged_cylinder, untrimmed
 from .planar_material import plane_ok, plane_pieces
 
-__all__ = ["point_entity_distance"]
+__all__ = ["plane_height", "point_entity_distance", "ray_parity"]
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -102,6 +102,15 @@ def _plane(pe: PosedEntity, p: np.ndarray, band: float):
     exact[out] = pe.entity.material(foot[out], pe.holes, tol=band).astype(bool)
     x = F.apply(np.column_stack([foot, np.zeros(len(p))]))
     return np.hypot(h, best), x, exact
+
+
+def plane_height(pe: PosedEntity, p: np.ndarray) -> np.ndarray | None:
+    """``|height|`` of points over a plane entity's plane (a lower bound on
+    their distance to its material), or None for another kind."""
+    if pe.entity.surface.kind != "plane":
+        return None
+    F = pe.entity.frame
+    return np.abs((np.asarray(p, float).reshape(-1, 3) - F.translation) @ F.matrix3[:, 2])
 
 
 def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9):
@@ -175,14 +184,21 @@ def ray_parity(pes: list[PosedEntity], p: np.ndarray, direction: np.ndarray, ban
                 ok &= np.abs(o[:, 2]) > band
                 continue
             t = -o[:, 2] / w[2]
-            fwd = t > 0
             uv = o[:, :2] + t[:, None] * w[:2]
-            closed = pe.entity.material(uv, pe.holes, tol=band).astype(bool)
-            inner = pe.entity.contains(uv, boundary="open", tol=band)
+            u0, u1, v0, v1 = e.rect
+            # material tests only where the crossing falls in the rect
+            fwd = np.flatnonzero((t > 0) & (uv[:, 0] >= u0 - band) & (uv[:, 0] <= u1 + band)
+                                 & (uv[:, 1] >= v0 - band) & (uv[:, 1] <= v1 + band))
+            ok &= np.abs(t) > band
+            if not len(fwd):
+                continue
+            q = uv[fwd]
+            closed = pe.entity.material(q, pe.holes, tol=band).astype(bool)
+            inner = pe.entity.contains(q, boundary="open", tol=band)
             for h in pe.holes:
-                inner &= ~h.contains(uv, boundary="closed", tol=band)
-            count += fwd & inner
-            ok &= ~(fwd & closed & ~inner) & (np.abs(t) > band)
+                inner &= ~h.contains(q, boundary="closed", tol=band)
+            count[fwd] += inner
+            ok[fwd] &= ~(closed & ~inner)
             continue
         if kind == "sphere" and full_sphere(pe):
             R = float(e.surface.radius)

@@ -37,7 +37,8 @@ from ..core import Context, EntityPairResult, PosedEntity
 from ..subdivision import paired_extent, split
 from .common import free
 
-__all__ = ["core_clearance", "core_distance", "cores_apart", "plane_rect_distance"]
+__all__ = ["core_clearance", "core_distance", "core_gap", "cores_apart",
+           "plane_rect_distance"]
 
 #: Subdivision levels and live sub-rects before the test gives up.
 _LEVELS = 5
@@ -163,12 +164,12 @@ def plane_rect_distance(core, plane: PosedEntity) -> float:
     return min(to_rect(p0), to_rect(p1), *sides)
 
 
-def cores_apart(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
-    """Free when both entities are spheres or v-ranged cylinders (any trim)
-    whose cores are farther apart than the two radii plus ``tol``, or one is
-    and the other a plane whose rect is farther than its radius plus ``tol``
-    from its core; None otherwise (the closed-form half of
-    :func:`core_clearance`)."""
+def core_gap(a: PosedEntity, b: PosedEntity) -> tuple[float, float] | None:
+    """A lower bound on the distance of two entities from their cores, with
+    the coordinates' scale (for rounding): both spheres or v-ranged
+    cylinders (any trim), the cores' distance less the two radii; one of
+    them and a plane, the distance of its core to the plane's rect less the
+    radius; None otherwise."""
     ca, cb = _core(a), _core(b)
     if ca is None and cb is None:
         return None
@@ -179,12 +180,20 @@ def cores_apart(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResul
         scale = max(float(np.abs(core[0]).max()), abs(core[2]), abs(core[3]),
                     float(np.abs(pl.world.translation).max()),
                     float(np.abs(pl.entity.rect).max()), 1.0)
-        gap = plane_rect_distance(core, pl) - core[4]
-    else:
-        scale = max(float(np.abs(np.concatenate([ca[0], cb[0]])).max()), abs(ca[2]),
-                    abs(ca[3]), abs(cb[2]), abs(cb[3]), 1.0)
-        gap = core_distance(ca, cb) - ca[4] - cb[4]
-    if gap > ctx.tol.geometric + 1e-12 * scale:
+        return plane_rect_distance(core, pl) - core[4], scale
+    scale = max(float(np.abs(np.concatenate([ca[0], cb[0]])).max()), abs(ca[2]),
+                abs(ca[3]), abs(cb[2]), abs(cb[3]), 1.0)
+    return core_distance(ca, cb) - ca[4] - cb[4], scale
+
+
+def cores_apart(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
+    """Free when both entities are spheres or v-ranged cylinders (any trim)
+    whose cores are farther apart than the two radii plus ``tol``, or one is
+    and the other a plane whose rect is farther than its radius plus ``tol``
+    from its core; None otherwise (the closed-form half of
+    :func:`core_clearance`)."""
+    g = core_gap(a, b)
+    if g is not None and g[0] > ctx.tol.geometric + 1e-12 * g[1]:
         return free("core_clearance")
     return None
 
