@@ -28,6 +28,14 @@ per entity pair and certified by bounds:
    ``rel`` of the solids' size (the true distance always lies in
    ``[lower, distance]``).
 
+Closed forms first (:func:`batch_distances`, batched over poses): two convex
+primitives by their cores (:func:`convex_distances`: points, segments and
+boxes in closed form, other pairs by GJK on the exact cores) and a ball
+against a solid of closed-form entities (:func:`ball_distances`), exact to
+rounding and certified, answer without any of the above unless the pair
+comes within two tolerances. In the branch and bound, entity pairs whose
+cores' bound already proves them far enough are skipped.
+
 Two convex solids (native primitives) also get GJK's certified bounds on
 their exact support mappings (:func:`detector.gjk.clearance`),
 which tighten ``lower``. (GJK alone would be faster, but its witness points
