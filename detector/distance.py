@@ -239,13 +239,69 @@ def _candidates(A: _Samples, B: _Samples) -> list[tuple[float, np.ndarray, np.nd
             if not len(ia) or not len(ib):
                 continue
             d, j = cKDTree(pb[ib]).query(pa[ia])
-            for k in np.argsort(d)[:_CANDIDATES]:
-                i, jj = int(ia[k]), int(ib[j[k]])
+            top = [(int(k), int(ia[k]), int(ib[j[k]])) for k in np.argsort(d)[:_CANDIDATES]]
+            # a boundary curve against the other's interior: the candidates'
+            # zooms run together (one projection call per round)
+            curve_a, curve_b = ia[0] >= na, ib[0] >= nb
+            if curve_a != curve_b:
+                refined = _curve_surface_many(A, B, [(i, jj) for _, i, jj in top], curve_a)
+            else:
+                refined = [_refine(A, i, B, jj) for _, i, jj in top]
+            for (k, i, jj), r in zip(top, refined, strict=True):
                 out.append((float(d[k]), pa[i], pb[jj], ("sample",)))
-                r = _refine(A, i, B, jj)
                 if r is not None:
                     out.append(r)
     return out
+
+
+def _curve_surface_many(A: _Samples, B: _Samples, pairs: list[tuple[int, int]], on_a: bool):
+    """:func:`_refine` of sample pairs ``(i, j)`` that are all a boundary
+    sample of A against an interior one of B (``on_a``) or the reverse, their
+    golden-section zooms vectorized over the pairs (:func:`_zoom_many`): the
+    same results as one :func:`_curve_surface` call each."""
+    if not pairs:
+        return []
+    h = 1.0 / _CURVE_SAMPLES
+    if on_a:
+        jobs = [(A.curves[w[1]], w[2], B.uv[j]) for i, j in pairs for w in [_where(A, i)]]
+        pe = B.pe
+    else:
+        jobs = [(B.curves[w[1]], w[2], A.uv[i]) for i, j in pairs for w in [_where(B, j)]]
+        pe = A.pe
+    st = np.array([job[2] for job in jobs], float)
+
+    def f(ts):                                   # ts (m, k) -> distances (m, k)
+        m, k = ts.shape
+        P = np.vstack([c.points(t) for (c, _, _), t in zip(jobs, ts, strict=True)])
+        _, _, d = _project(pe, P, np.repeat(st, k, axis=0))
+        return d.reshape(m, k)
+
+    t = _zoom_many(f, np.array([job[1] for job in jobs], float), h)
+    out = []
+    for (curve, _, st0), tk in zip(jobs, t, strict=True):
+        c = curve.points(np.array([tk]))
+        y, x, d = _project(pe, c, np.asarray(st0, float)[None])
+        if not pe.material(y)[0]:
+            out.append(None)
+            continue
+        c, x = c[0], x[0]
+        out.append((float(d[0]), c, x, ("curve", "surface")) if on_a else
+                   (float(d[0]), x, c, ("surface", "curve")))
+    return out
+
+
+def _zoom_many(f, t0: np.ndarray, h: float, rounds: int = 5, n: int = 33) -> np.ndarray:
+    """:func:`_zoom` for ``m`` functions at once: ``f(ts (m, k)) -> (m, k)``,
+    starting points ``t0 (m,)``; the same samples row by row."""
+    m = len(t0)
+    rows = np.arange(m)
+    ts = np.column_stack([np.tile(np.linspace(0.0, 1.0, 2 * n + 1), (m, 1)), t0])
+    t = ts[rows, np.argmin(f(ts), axis=1)]
+    for _ in range(rounds):
+        ts = np.clip(np.linspace(t - h, t + h, n, axis=1), 0.0, 1.0)
+        t = ts[rows, np.argmin(f(ts), axis=1)]
+        h *= 2.0 / (n - 1)
+    return t
 
 
 def _where(S: _Samples, k: int):
