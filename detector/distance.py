@@ -28,6 +28,14 @@ per entity pair and certified by bounds:
    ``rel`` of the solids' size (the true distance always lies in
    ``[lower, distance]``).
 
+Closed forms first (:func:`batch_distances`, batched over poses): two convex
+primitives by their cores (:func:`convex_distances`: points, segments and
+boxes in closed form, other pairs by GJK on the exact cores) and a ball
+against a solid of closed-form entities (:func:`ball_distances`), exact to
+rounding and certified, answer without any of the above unless the pair
+comes within two tolerances. In the branch and bound, entity pairs whose
+cores' bound already proves them far enough are skipped.
+
 Two convex solids (native primitives) also get GJK's certified bounds on
 their exact support mappings (:func:`detector.gjk.clearance`),
 which tighten ``lower``. (GJK alone would be faster, but its witness points
@@ -52,8 +60,9 @@ from cadlink.entities.convex import (
 )
 
 from .boundary_curves import boundary_curves
-from .closed_forms.ball_distance import point_entity_distance, ray_parity
+from .closed_forms.ball_distance import plane_height, point_entity_distance, ray_parity
 from .closed_forms.convex_distance import core_distances
+from .closed_forms.cores import core_gap
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
@@ -62,8 +71,8 @@ from .newton import closest_pair
 from .rays import point_in_solid
 from .subdivision import paired_extent, split
 
-__all__ = ["ConvexBatch", "ball_distances", "convex_distances", "entity_distance",
-           "free_distance", "primitive_of"]
+__all__ = ["ConvexBatch", "ball_distances", "batch_distances", "convex_distances",
+           "entity_distance", "free_distance", "primitive_of"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -230,13 +239,69 @@ def _candidates(A: _Samples, B: _Samples) -> list[tuple[float, np.ndarray, np.nd
             if not len(ia) or not len(ib):
                 continue
             d, j = cKDTree(pb[ib]).query(pa[ia])
-            for k in np.argsort(d)[:_CANDIDATES]:
-                i, jj = int(ia[k]), int(ib[j[k]])
+            top = [(int(k), int(ia[k]), int(ib[j[k]])) for k in np.argsort(d)[:_CANDIDATES]]
+            # a boundary curve against the other's interior: the candidates'
+            # zooms run together (one projection call per round)
+            curve_a, curve_b = ia[0] >= na, ib[0] >= nb
+            if curve_a != curve_b:
+                refined = _curve_surface_many(A, B, [(i, jj) for _, i, jj in top], curve_a)
+            else:
+                refined = [_refine(A, i, B, jj) for _, i, jj in top]
+            for (k, i, jj), r in zip(top, refined, strict=True):
                 out.append((float(d[k]), pa[i], pb[jj], ("sample",)))
-                r = _refine(A, i, B, jj)
                 if r is not None:
                     out.append(r)
     return out
+
+
+def _curve_surface_many(A: _Samples, B: _Samples, pairs: list[tuple[int, int]], on_a: bool):
+    """:func:`_refine` of sample pairs ``(i, j)`` that are all a boundary
+    sample of A against an interior one of B (``on_a``) or the reverse, their
+    golden-section zooms vectorized over the pairs (:func:`_zoom_many`): the
+    same results as one :func:`_curve_surface` call each."""
+    if not pairs:
+        return []
+    h = 1.0 / _CURVE_SAMPLES
+    if on_a:
+        jobs = [(A.curves[w[1]], w[2], B.uv[j]) for i, j in pairs for w in [_where(A, i)]]
+        pe = B.pe
+    else:
+        jobs = [(B.curves[w[1]], w[2], A.uv[i]) for i, j in pairs for w in [_where(B, j)]]
+        pe = A.pe
+    st = np.array([job[2] for job in jobs], float)
+
+    def f(ts):                                   # ts (m, k) -> distances (m, k)
+        m, k = ts.shape
+        P = np.vstack([c.points(t) for (c, _, _), t in zip(jobs, ts, strict=True)])
+        _, _, d = _project(pe, P, np.repeat(st, k, axis=0))
+        return d.reshape(m, k)
+
+    t = _zoom_many(f, np.array([job[1] for job in jobs], float), h)
+    out = []
+    for (curve, _, st0), tk in zip(jobs, t, strict=True):
+        c = curve.points(np.array([tk]))
+        y, x, d = _project(pe, c, np.asarray(st0, float)[None])
+        if not pe.material(y)[0]:
+            out.append(None)
+            continue
+        c, x = c[0], x[0]
+        out.append((float(d[0]), c, x, ("curve", "surface")) if on_a else
+                   (float(d[0]), x, c, ("surface", "curve")))
+    return out
+
+
+def _zoom_many(f, t0: np.ndarray, h: float, rounds: int = 5, n: int = 33) -> np.ndarray:
+    """:func:`_zoom` for ``m`` functions at once: ``f(ts (m, k)) -> (m, k)``,
+    starting points ``t0 (m,)``; the same samples row by row."""
+    m = len(t0)
+    rows = np.arange(m)
+    ts = np.column_stack([np.tile(np.linspace(0.0, 1.0, 2 * n + 1), (m, 1)), t0])
+    t = ts[rows, np.argmin(f(ts), axis=1)]
+    for _ in range(rounds):
+        ts = np.clip(np.linspace(t - h, t + h, n, axis=1), 0.0, 1.0)
+        t = ts[rows, np.argmin(f(ts), axis=1)]
+        h *= 2.0 / (n - 1)
+    return t
 
 
 def _where(S: _Samples, k: int):
@@ -393,11 +458,16 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
 def _bound(pairs, target: float, eps: float) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
     the least branch-and-bound bound over the entity pairs whose hulls come
-    closer than it (it is ``target`` when every pair is proven that far)."""
+    closer than it and whose cores' bound (:func:`core_gap`) does not prove
+    them that far (it is ``target`` when every pair is proven that far)."""
     lower = target
     for gap, pa, pb in pairs:
         if gap >= lower:
             break
+        # the cores' bound (spheres, cylinders, and planes against them) first
+        core = core_gap(pa, pb)
+        if core is not None and core[0] - 1e-12 * core[1] >= target:
+            continue
         lower = min(lower, _lower(pa, pb, target, eps))
     return lower
 
@@ -452,7 +522,16 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
     - a threshold without witnesses: the cheapest certified lower bound
       reaching the threshold — the hulls' gap, GJK for two convex solids,
       then branch and bound aimed at it.
+
+    Two convex primitives, and a ball against a solid of closed-form
+    entities, are answered by closed forms (or GJK on exact cores) first
+    (:func:`batch_distances`), in the same terms; the general search runs
+    only where those decline or the pair comes within two tolerances.
     """
+    fast = batch_distances(a, b, a.pose.matrix3[None], a.pose.translation[None],
+                           b.pose.matrix3[None], b.pose.translation[None], ctx, request)
+    if fast is not None and fast[0] is not None:
+        return fast[0]
     ctx = ctx.pair(a, b)
     wa, wb = a.world_hull(), b.world_hull()
     size = float(max(np.max(wa.hi - wa.lo), np.max(wb.hi - wb.lo)))
@@ -738,16 +817,26 @@ def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb
     tol = ctx.tol.geometric
     best, foot = np.full(n, np.inf), np.zeros((n, 3))
     which = np.zeros(n, dtype=int)
-    for j, pe in enumerate(pes):
+    exact = np.ones(n, dtype=bool)
+    # closed forms of curved entities first, then planes by their heights:
+    # a plane whose height already exceeds the best found is not measured
+    heights = [plane_height(pe, local) for pe in pes]
+    order = sorted(range(len(pes)), key=lambda j: -1.0 if heights[j] is None else
+                   float(heights[j].min()))
+    for j in order:
+        pe = pes[j]
+        if heights[j] is not None and np.all(heights[j] >= best):
+            continue
         out = point_entity_distance(pe, local, band=tol)
         if out is None:
             return None
-        d, x = out
+        d, x, ok = out
         closer = d < best
-        best[closer], foot[closer], which[closer] = d[closer], x[closer], j
+        best[closer], foot[closer], which[closer], exact[closer] = d[closer], x[closer], j, \
+            ok[closer]
     size = max(ball.size, other.size)
     slack = 4e-16 * (8.0 * size + np.max(np.abs(local), axis=1, initial=0.0))
-    clear = best - r > 2.0 * tol + slack
+    clear = (best - r > 2.0 * tol + slack) & exact
     # inside the other solid? outside its hull is outside; else ray parity
     hull = other.hull
     outside = np.any(local @ hull.directions.T > hull.offsets, axis=1)
@@ -765,3 +854,83 @@ def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb
     g = xb - c
     u = g / np.maximum(np.linalg.norm(g, axis=1), 1e-300)[:, None]
     return ConvexBatch(lower, upper, c + r * u, xb, np.full(n, 2, dtype=np.int8), which)
+
+
+# ---------------------------------------------------------------------------
+# results of the batched forms
+# ---------------------------------------------------------------------------
+_NAMES: dict = {}               # (id(hull), name) -> (hull, names, lo, hi) of a solid
+
+
+def _entity_boxes(s: Solid):
+    key = (id(s.hull), s.name)
+    hit = _NAMES.get(key)
+    if hit is None or hit[0] is not s.hull:
+        ents = s.positives
+        boxes = [e.bounds(Transform()) for e in ents]
+        hit = (s.hull, [e.name for e in ents], np.array([b[0] for b in boxes]),
+               np.array([b[1] for b in boxes]))
+        _NAMES[key] = hit
+    return hit[1:]
+
+
+def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float,
+                  index: np.ndarray | None = None) -> list:
+    """The name of an entity of ``s`` whose box (solid frame) holds each
+    world witness point ``x (n, 3)`` (at solid poses ``R, t``), or of the
+    positive entities ``index`` when known."""
+    names, lo, hi = _entity_boxes(s)
+    if index is not None:
+        return [names[j] for j in index]
+    local = np.einsum("nji,nj->ni", R, x - t)
+    inside = np.all((local[:, None] >= lo - pad) & (local[:, None] <= hi + pad), axis=2)
+    k = np.argmax(inside, axis=1)
+    return [names[j] if ok else None for j, ok in zip(k, inside.any(axis=1), strict=True)]
+
+
+def batch_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                    tb: np.ndarray, ctx: Context,
+                    request: DistanceRequest) -> list[DistanceResult | None] | None:
+    """The distance query (as :func:`free_distance` answers it) of two convex
+    primitives (:func:`convex_distances`) or of a ball and a solid of
+    closed-form entities (:func:`ball_distances`) at ``n`` pose pairs
+    (rotations ``(n, 3, 3)``, translations ``(n, 3)``), all at once: one
+    :class:`DistanceResult` per pose pair, None where the pair comes within
+    two tolerances (contact is for the general query to decide); None when
+    neither form applies."""
+    batch: ConvexBatch | None = convex_distances(
+        a, b, Ra, ta, Rb, tb, request.rel,
+        None if request.witness else request.threshold)
+    pair = ctx.pair(a, b)
+    if batch is None:
+        batch = ball_distances(a, b, Ra, ta, Rb, tb, pair)
+    index_a = None
+    if batch is None:
+        swapped = ball_distances(b, a, Rb, tb, Ra, ta, pair)
+        if swapped is not None:
+            batch = ConvexBatch(swapped.lower, swapped.upper, swapped.xb, swapped.xa,
+                                swapped.method)
+            index_a = swapped.entity_b
+    if batch is None:
+        return None
+    tol = pair.tol.geometric
+    free = batch.lower > 2.0 * tol
+    t = request.threshold
+    eps = request.rel * max(a.size, b.size) + tol
+    if request.witness:
+        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol, index_a)
+        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol, batch.entity_b)
+    n = len(Ra)
+    points = np.stack([batch.xa, batch.xb], axis=1) if request.witness else \
+        np.full((n, 2, 3), np.nan)
+    if not request.witness:
+        na = nb = [None] * n
+    lower, upper = batch.lower.tolist(), batch.upper.tolist()
+    if t is None:
+        certified = (batch.upper - batch.lower <= eps).tolist()
+    else:
+        certified = ((batch.upper < t) | (batch.lower >= t)).tolist()
+    return [DistanceResult(a.name, b.name, lower[k], upper[k], t, points[k], False, False,
+                           (na[k], nb[k]) if na[k] is not None and nb[k] is not None else None,
+                           certified[k]) if free[k] else None
+            for k in range(n)]
