@@ -34,20 +34,22 @@ same queries.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from cadlink.entities import GeometryError, Solid, Transform
+from cadlink.entities.hull import hulls_separated, posed_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest
 from .kinematics import orthonormal
 from .queries import decide_pairs, pair_distance, unfiltered_pairs
 from .solids import decide
 
-__all__ = ["FK_CHUNK", "Segment", "certify_motion", "iter_plan_frames", "moving_bodies",
-           "moving_links", "plan_frames", "step_pose"]
+__all__ = ["FK_CHUNK", "REUSE", "FramePoses", "Segment", "certify_motion", "iter_plan_frames",
+           "moving_bodies", "moving_links", "plan_frames", "step_pose"]
 
 Progress = Callable[[Iterable[int]], Iterable[int]]
 
@@ -87,14 +89,123 @@ def moving_links(kin, q, bodies: Iterable[str], chunk: int = FK_CHUNK) -> list[s
     return [b for b in first if b in moving]
 
 
+def _rigid_rotations(R: np.ndarray) -> np.ndarray:
+    """``(f,)`` bools: rotations ``R (f, 3, 3)`` that :class:`Transform`
+    surely accepts as they are (half its tolerances, so that round-off of
+    this batched check cannot disagree with its own), i.e. for which
+    :func:`step_pose` keeps the matrix unchanged."""
+    if not len(R):
+        return np.zeros(0, dtype=bool)
+    err = np.abs(np.einsum("fij,fkj->fik", R, R) - np.eye(3))
+    return (np.all(np.isfinite(R), axis=(1, 2))
+            & np.all(err <= 0.5 * (1e-9 + 1e-5 * np.eye(3)), axis=(1, 2))
+            & (np.linalg.det(R) > 0.5))
+
+
+class _Chunk:
+    """The frames of one chunk of steps: every moving link's world matrices
+    (as :func:`step_pose` makes them), the (frame, live pair) rows that hull
+    culling over all frames at once could not separate, and the solids and
+    poses posed on demand for the rest."""
+
+    def __init__(self, f: int, world: Mapping[str, np.ndarray], names: Sequence[str],
+                 base: Sequence[Solid], live: np.ndarray, pad: float, slack: float,
+                 first: bool):
+        self.names, self.base = names, base
+        R = np.array([s.pose.matrix3 for s in base])[None].repeat(f, axis=0)
+        t = np.array([s.pose.translation for s in base])[None].repeat(f, axis=0)
+        index = {name: k for k, name in enumerate(names)}
+        self.rows: dict[int, np.ndarray] = {}       # solid index -> (f,) frames of step_pose
+        for name, W in world.items():
+            k = index[name]
+            M = np.array(W, dtype=float)
+            odd = np.flatnonzero(~_rigid_rotations(M[:, :3, :3]))
+            for r in odd:               # re-orthonormalized matrices: as step_pose makes them
+                pose = step_pose(M[r])
+                M[r, :3, :3], M[r, :3, 3] = pose.matrix3, pose.translation
+            R[:, k], t[:, k] = M[:, :3, :3], M[:, :3, 3]
+        if first:       # the first step is decided on the base solids' poses
+            R[0] = [s.pose.matrix3 for s in base]
+            t[0] = [s.pose.translation for s in base]
+        self.R, self.t, self.world = R, t, world
+        lo, hi = posed_boxes([s.hull for s in base], R, t)
+        i, j = live[:, 0], live[:, 1]
+        near = ~np.any((lo[:, i] > hi[:, j] + pad + slack) | (lo[:, j] > hi[:, i] + pad + slack),
+                       axis=2)                                      # (f, pairs)
+        for p in np.flatnonzero(near.any(axis=0)):
+            fr = np.flatnonzero(near[:, p])
+            a, b = base[live[p, 0]], base[live[p, 1]]
+            near[fr[hulls_separated(a.hull, b.hull, R[fr, live[p, 0]], t[fr, live[p, 0]],
+                                    R[fr, live[p, 1]], t[fr, live[p, 1]], pad + slack)], p] = False
+        self.near = near
+        self._poses: dict[tuple[int, int], Transform] = {}
+        self._solids: dict[tuple[int, int], Solid] = {}
+
+    def pose(self, f: int, k: int) -> Transform:
+        """The world pose of solid ``k`` at frame ``f`` (:func:`step_pose`)."""
+        name = self.names[k]
+        if name not in self.world:
+            return self.base[k].pose
+        if (f, k) not in self._poses:
+            self._poses[f, k] = step_pose(self.world[name][f])
+        return self._poses[f, k]
+
+    def solid(self, f: int, k: int, first: bool) -> Solid:
+        """Solid ``k`` posed at frame ``f`` (the base solids at the first step)."""
+        if first or self.names[k] not in self.world:
+            return self.base[k]
+        if (f, k) not in self._solids:
+            self._solids[f, k] = self.base[k].posed(self.pose(f, k))
+        return self._solids[f, k]
+
+    def key(self, f: int, k: int) -> bytes:
+        """Solid ``k``'s world matrix at frame ``f``, as bytes (verdict reuse)."""
+        return self.R[f, k].tobytes() + self.t[f, k].tobytes()
+
+
+class FramePoses(Mapping):
+    """The world pose of every solid at one step, by name, each made
+    (:func:`step_pose`) when first asked for."""
+
+    def __init__(self, chunk: _Chunk, f: int, first: bool):
+        self._chunk, self._f, self._first = chunk, f, first
+        self._index = {name: k for k, name in enumerate(chunk.names)}
+
+    def __getitem__(self, name: str) -> Transform:
+        k = self._index[name]
+        return self._chunk.base[k].pose if self._first else self._chunk.pose(self._f, k)
+
+    def __iter__(self):
+        return iter(self._chunk.names)
+
+    def __len__(self) -> int:
+        return len(self._chunk.names)
+
+
+#: verdicts kept for reuse by :func:`iter_plan_frames` (a pair at world poses
+#: it was already decided at, e.g. a program returning to a taught point)
+REUSE = 4096
+
+
 def iter_plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
                      filtered: Iterable[frozenset[str]], ctx: Context,
                      request: CollisionRequest | None = None,
                      progress: Progress | None = None, chunk: int = FK_CHUNK
-                     ) -> Iterator[tuple[list[CollisionResult], dict[str, Transform]]]:
+                     ) -> Iterator[tuple[list[CollisionResult], Mapping[str, Transform]]]:
     """:func:`plan_frames` one step at a time: yields per step its listed
-    pairs and the world pose of every solid at that step. Forward kinematics
-    runs ``chunk`` steps at a time, so memory does not grow with the steps."""
+    pairs and the world pose of every solid at that step (a mapping by
+    name). Forward kinematics runs ``chunk`` steps at a time, so memory does
+    not grow with the steps.
+
+    Per chunk, the hull culling of every (step, link pair) runs at once
+    (world boxes of the hulls from the fk matrices, then the k-DOP planes:
+    :func:`entities.hull.posed_boxes`, :func:`entities.hull.hulls_separated`,
+    padded by a few round-offs so that they separate only what the per-step
+    test separates too); only the pairs left are posed and decided
+    (:func:`detector.solids.decide`), and a pair at world poses it was
+    already decided at gets that verdict again (a copy). The listed pairs
+    are the same as deciding every step through
+    :func:`detector.queries.decide_pairs`."""
     n = len(times)
     if n == 0:
         return
@@ -109,19 +220,38 @@ def iter_plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q
     base = [solids[name].posed(step_pose(first[name])) if name in first else solids[name]
             for name in names]
     static_results = decide_pairs(base, ctx, request, pairs[~live])
+    live_pairs = pairs[live]
+    pad = ctx.tol.geometric + (request.margin or 0.0)
+    reach = max([float(np.max(np.abs(s.pose.translation))) + s.size for s in base] or [0.0])
+    slack = 1e-9 * reach            # far above the round-off of the batched culling
     steps: Iterable[int] = range(n)
     if progress is not None:
         steps = progress(steps)
-    world: dict[str, np.ndarray] = {}
+    frames: _Chunk | None = None
+    reuse: dict[tuple, CollisionResult] = {}
     for k in steps:
         if k % chunk == 0:
             world = {b: W for b, W in kin.fk(Q[k:k + chunk]).items() if b in moving}
-        posed = base if k == 0 else [
-            solids[name].posed(step_pose(world[name][k % chunk])) if name in moving else s
-            for name, s in zip(names, base, strict=True)]
-        listed = static_results + decide_pairs(posed, ctx, request, pairs[live])
+            frames = _Chunk(len(Q[k:k + chunk]), world, names, base, live_pairs, pad, slack, k == 0)
+        f = k % chunk
+        decided = []
+        for p in np.flatnonzero(frames.near[f]):
+            i, j = live_pairs[p]
+            key = (int(p), frames.key(f, i), frames.key(f, j))
+            r = reuse.get(key)
+            if r is None:
+                r = decide(frames.solid(f, i, k == 0), frames.solid(f, j, k == 0), ctx,
+                           request.first_only, request.margin)
+                if len(reuse) >= REUSE:
+                    reuse.clear()
+                reuse[key] = r
+            else:
+                r = copy.copy(r)
+            if not r.culled:
+                decided.append(r)
+        listed = static_results + decided
         listed.sort(key=lambda r: (r.a, r.b))
-        yield listed, {name: s.pose for name, s in zip(names, posed, strict=True)}
+        yield listed, FramePoses(frames, f, k == 0)
 
 
 def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,

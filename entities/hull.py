@@ -22,7 +22,8 @@ import numpy as np
 
 from .transform import Transform
 
-__all__ = ["Hull", "PosedHull", "hull_of", "hull_of_extents", "hull_of_points", "world_boxes"]
+__all__ = ["Hull", "PosedHull", "hull_of", "hull_of_extents", "hull_of_points", "hulls_separated",
+           "posed_boxes", "world_boxes"]
 
 
 def _canonical() -> np.ndarray:
@@ -192,3 +193,50 @@ def hull_of_points(points: np.ndarray) -> Hull:
 def _padded(D: np.ndarray, h: np.ndarray, inside: np.ndarray) -> Hull:
     # round-off slack, relative to the size and to the distance from the origin
     return Hull(D, h + 1e-12 * float(np.max(np.abs(h))), inside)
+
+
+def posed_boxes(hulls: Sequence[Hull], R: np.ndarray, t: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`world_boxes` batched over poses: boxes ``lo, hi (..., n, 3)``
+    holding each of the ``n`` hulls at the rotations ``R (..., n, 3, 3)``
+    and translations ``t (..., n, 3)`` (e.g. every frame of a trajectory at
+    once); the same arithmetic as :func:`world_boxes`."""
+    shape = R.shape[:-2]
+    if not hulls:
+        return np.zeros((*shape, 3)), np.zeros((*shape, 3))
+    m = np.array([len(h.directions) // 2 for h in hulls])
+    hi = np.array([h.offsets[:3] for h in hulls])
+    lo = -np.array([h.offsets[k:k + 3] for h, k in zip(hulls, m, strict=True)])
+    R = R.reshape(-1, len(hulls), 3, 3)
+    t = t.reshape(-1, len(hulls), 3)
+    c = np.broadcast_to((lo + hi) / 2, t.shape).reshape(-1, 3)
+    w = np.broadcast_to((hi - lo) / 2, t.shape).reshape(-1, 3)
+    Rf = R.reshape(-1, 3, 3)
+    centre = np.einsum("nij,nj->ni", Rf, c) + t.reshape(-1, 3)
+    half = np.einsum("nij,nj->ni", np.abs(Rf), w)
+    return (centre - half).reshape(*shape, 3), (centre + half).reshape(*shape, 3)
+
+
+def hulls_separated(a: Hull, b: Hull, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                    tb: np.ndarray, pad: float) -> np.ndarray:
+    """:meth:`PosedHull.separated` of two hulls batched over ``f`` pose
+    pairs ``Ra, Rb (f, 3, 3)``, ``ta, tb (f, 3)``: ``(f,)`` bools.
+
+    The tests are the same (world boxes of the vertices, then each hull's
+    planes against the other's vertices, in the plane owner's frame), but
+    the arithmetic is not in the same order as the per-pose test, so a
+    caller wanting the per-pose answer exactly pads ``pad`` by a few
+    round-offs of the coordinates: a pose pair found separated here then
+    is separated there too."""
+    Ra, Rb = np.asarray(Ra, float).reshape(-1, 3, 3), np.asarray(Rb, float).reshape(-1, 3, 3)
+    ta, tb = np.asarray(ta, float).reshape(-1, 3), np.asarray(tb, float).reshape(-1, 3)
+    Va = np.einsum("fij,nj->fni", Ra, a.vertices) + ta[:, None]
+    Vb = np.einsum("fij,nj->fni", Rb, b.vertices) + tb[:, None]
+    out = (np.any(Va.max(axis=1) < Vb.min(axis=1) - pad, axis=1)
+           | np.any(Vb.max(axis=1) < Va.min(axis=1) - pad, axis=1))
+    # the other's world vertices in a hull's own frame: x -> R^T (x - t)
+    for (own, R, t), V in (((a, Ra, ta), Vb), ((b, Rb, tb), Va)):
+        local = np.einsum("fji,fnj->fni", R, V - t[:, None])
+        low = (local @ own.directions.T).min(axis=1)
+        out |= np.any(low > own.offsets + pad, axis=1)
+    return out
