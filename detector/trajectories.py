@@ -24,10 +24,22 @@ Reuse across steps. The :class:`~entities.Solid` objects are built once by
 the caller and re-posed with :meth:`~entities.Solid.posed` (entities,
 regions, their hulls and cached edge data are shared by all steps); static
 solids are posed once, so their world hulls are computed once; a moving
-link's world hulls once per step, whatever the number of pairs it is in.
+link's world hulls at most once per step, whatever the number of pairs it
+is in, and only at the steps where it has a pair left to decide.
 
-Each step's pairs go through the detector's one pair pipeline
-(:func:`detector.queries.decide_pairs`); the continuous check
+Culling across steps. The steps are taken a chunk (:data:`FK_CHUNK`) at
+a time: the world boxes of every solid's hull at every step of the chunk
+come from the fk matrices at once, and the box and k-DOP tests of every
+(step, link pair) row are array operations
+(:func:`entities.hull.posed_boxes`, :func:`entities.hull.hulls_separated`,
+padded by round-off so that a row they separate is one the per-step test
+of :func:`detector.solids.decide` separates too). A link is posed
+(:meth:`~entities.Solid.posed`) only at the steps where one of its pairs
+survives, and only those pairs are decided; a pair at world poses it was
+already decided at (a program returning to a taught point) gets that
+verdict again, as a copy. What is listed is exactly what the detector's
+one pair pipeline (:func:`detector.queries.decide_pairs`) lists for each
+step's pairs; static pairs go through it once. The continuous check
 (:func:`certify_motion`) lists its pairs and proves them apart with the
 same queries.
 """
@@ -115,7 +127,6 @@ class _Chunk:
         R = np.array([s.pose.matrix3 for s in base])[None].repeat(f, axis=0)
         t = np.array([s.pose.translation for s in base])[None].repeat(f, axis=0)
         index = {name: k for k, name in enumerate(names)}
-        self.rows: dict[int, np.ndarray] = {}       # solid index -> (f,) frames of step_pose
         for name, W in world.items():
             k = index[name]
             M = np.array(W, dtype=float)
@@ -140,12 +151,21 @@ class _Chunk:
         self.near = near
         self._poses: dict[tuple[int, int], Transform] = {}
         self._solids: dict[tuple[int, int], Solid] = {}
+        self._frame = -1
+
+    def _at(self, f: int) -> None:
+        # poses and posed solids are kept for one frame at a time (memory)
+        if f != self._frame:
+            self._frame = f
+            self._poses.clear()
+            self._solids.clear()
 
     def pose(self, f: int, k: int) -> Transform:
         """The world pose of solid ``k`` at frame ``f`` (:func:`step_pose`)."""
         name = self.names[k]
         if name not in self.world:
             return self.base[k].pose
+        self._at(f)
         if (f, k) not in self._poses:
             self._poses[f, k] = step_pose(self.world[name][f])
         return self._poses[f, k]
@@ -154,6 +174,7 @@ class _Chunk:
         """Solid ``k`` posed at frame ``f`` (the base solids at the first step)."""
         if first or self.names[k] not in self.world:
             return self.base[k]
+        self._at(f)
         if (f, k) not in self._solids:
             self._solids[f, k] = self.base[k].posed(self.pose(f, k))
         return self._solids[f, k]
