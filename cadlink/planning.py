@@ -50,6 +50,7 @@ import numpy as np
 from cadlink.detector import CollisionRequest, CollisionResult
 from cadlink.detector.gjk import clearance
 from cadlink.detector.trajectories import (
+    RESOLUTION,
     certify_motion,
     iter_plan_frames,
     moving_links,
@@ -221,7 +222,8 @@ class PlanRun(CheckRun):
         With ``continuous``: the motion between consecutive steps, certified
         or with its first collision (:func:`detector.trajectories.certify_motion`).
     resolution : float or None
-        The time resolution of the continuous check.
+        The time resolution of the continuous check: a first contact (or
+        first time within the margin) is found to it.
     angles, units
         The program's :attr:`~cadlink.program.Program.angles` and
         :attr:`~cadlink.program.Program.units` (the values are in degrees
@@ -310,8 +312,13 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
     closest : bool
         Compute the closest calls' clearances.
     continuous : bool
-        Certify the motion between steps too (conservative advancement),
-        to the time ``resolution`` (default: the shortest step / 16).
+        Certify the motion between steps too (conservative advancement,
+        :func:`detector.trajectories.certify_motion`): each segment is
+        certified, or gets its first contact to the time ``resolution``
+        (seconds; default :data:`~detector.trajectories.RESOLUTION`, 1e-6),
+        or is reported uncertified where the bounds could not decide; with
+        a margin, the motion is certified farther apart than it and the
+        first time within it is found too.
     results : list, optional
         The per-step pair results already computed (:func:`step_results`
         on chunks of the steps, by ``cadlink batch``); the run is assembled
@@ -358,15 +365,14 @@ def plan(program: Program, request: CollisionRequest | None = None, progress: bo
                   units=dict(program.units), step_times=times, moving=moving,
                   tally=PlanTally(solids, moving, request.margin, closest))
     if continuous and len(times) > 1:
-        run.resolution = (float(resolution) if resolution is not None
-                          else float(np.min(np.diff(times))) / 16.0)
+        run.resolution = float(resolution) if resolution is not None else RESOLUTION
 
         def seg_wrap(it):
             return progress_bar(it, len(times) - 1, "cadlink plan --continuous", "segment",
                                 progress)
 
         run.segments = certify_motion(solids, kin, times, Q, skip, ctx, run.resolution,
-                                      progress=seg_wrap)
+                                      progress=seg_wrap, margin=request.margin)
     world = ({b: W for b, W in kin.fk(Q).items() if b in solids}
              if times and (keep != "none" or results is not None) else {})
     run.link_transforms = {b: world[b] for b in moving} if keep != "none" else {}
@@ -426,6 +432,8 @@ def plan_document(run: PlanRun, trajectory_file: str | None = None) -> dict:
     tally."""
     out = report(run, frames=False)
     out["command"] = "plan"
+    # the first contact along the motion: between steps too with --continuous
+    out["summary"]["first_collision_time"] = run.first_contact_time
     out["plan"] = {
         "trajectory": trajectory_file,
         "joints": list(run.joints),
@@ -456,8 +464,12 @@ def plan_document(run: PlanRun, trajectory_file: str | None = None) -> dict:
             "segments": len(segs),
             "certified": sum(s.certified for s in segs),
             "with_collision": sum(s.first_collision is not None for s in segs),
-            "uncertified": sum(not s.certified and s.first_collision is None for s in segs),
+            "uncertified": sum(s.status == "uncertified" for s in segs),
             "first_contact_time": run.first_contact_time,
+            "near": sum(s.first_near is not None for s in segs),
+            "first_near_time": min((s.first_near for s in segs if s.first_near is not None),
+                                   default=None),
+            "samples": sum(s.samples for s in segs),
         }
     return out
 
@@ -474,7 +486,11 @@ def plan_frame(run: PlanRun, k: int, frame: FrameResult) -> dict:
         out["segment"] = {"to": seg.t1, "certified": seg.certified,
                           "first_collision": seg.first_collision,
                           "pairs": [[a, b] for a, b in seg.pairs],
-                          "samples": seg.samples}
+                          "samples": seg.samples, "status": seg.status,
+                          "first_near": seg.first_near,
+                          "near_pairs": [[a, b] for a, b in seg.near_pairs],
+                          "uncertified": [{"a": a, "b": b, "from": t0, "to": t1}
+                                          for a, b, t0, t1 in seg.uncertified]}
     return out
 
 

@@ -43,11 +43,23 @@ from cadlink.entities import GeometryError, Solid, Transform
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest
 from .kinematics import orthonormal
-from .queries import decide_pairs, pair_distance, unfiltered_pairs
+from .queries import decide_pairs, distances, unfiltered_pairs
 from .solids import decide
 
-__all__ = ["FK_CHUNK", "Segment", "certify_motion", "iter_plan_frames", "moving_bodies",
-           "moving_links", "plan_frames", "step_pose"]
+__all__ = [
+    "FK_CHUNK",
+    "MAX_SAMPLES",
+    "RESOLUTION",
+    "Segment",
+    "certify_motion",
+    "covered_gaps",
+    "iter_plan_frames",
+    "motion_rates",
+    "moving_bodies",
+    "moving_links",
+    "plan_frames",
+    "step_pose",
+]
 
 Progress = Callable[[Iterable[int]], Iterable[int]]
 
@@ -163,6 +175,18 @@ def plan_frames(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
                                                      request, progress)]
 
 
+#: the default time accuracy (seconds) of a first contact found by
+#: :func:`certify_motion` (``cadlink plan --continuous --resolution``)
+RESOLUTION = 1e-6
+
+#: certified lower bounds evaluated per (pair, segment) before the rest of a
+#: segment is given up as uncertified: the search always finishes
+MAX_SAMPLES = 4000
+
+_FIRST = 9      # samples of a segment's first pass (its ends included)
+_GAP = 8        # samples inside a stretch the first bounds did not cover
+
+
 @dataclass
 class Segment:
     """The motion between two steps, certified by conservative advancement.
@@ -173,16 +197,28 @@ class Segment:
         The steps' times.
     certified : bool
         Every unfiltered pair is proven apart over the whole segment (from
-        certified lower bounds on the distance and bounds on the motion).
+        certified lower bounds on the distance and bounds on the motion); with
+        a margin, proven farther apart than the margin.
     first_collision : float or None
-        The first time found inside the segment at which a pair collides,
-        to the time resolution (an earlier sample was free, and the part of
-        the segment before it is certified or below the resolution).
+        The first contact inside the segment: a time at which a pair is
+        proven colliding while the motion before it is certified free down to
+        the resolution (the contact lies in ``(first_collision - resolution,
+        first_collision]``).
     pairs : list of (str, str)
-        The pairs that collide at ``first_collision``, or that could not be
-        proven apart down to the resolution.
+        The pairs that collide at ``first_collision``, or (no contact) those
+        not proven apart over some stretch (``uncertified``).
     samples : int
-        Intermediate configurations the search evaluated.
+        Configurations at which the search evaluated a certified bound.
+    first_near : float or None
+        With a margin: the first time a pair is proven within the margin (to
+        the resolution, as ``first_collision``), the motion before it proven
+        farther apart than the margin; ``first_collision`` is searched after it.
+    near_pairs : list of (str, str)
+        The pairs within the margin at ``first_near``.
+    uncertified : list of (str, str, float, float)
+        Stretches ``(a, b, from, to)`` no contact was proven in and that the
+        bounds could not certify (shorter than the resolution, or beyond the
+        search's budget of :data:`MAX_SAMPLES` bounds per pair).
     """
 
     t0: float
@@ -191,29 +227,273 @@ class Segment:
     first_collision: float | None = None
     pairs: list[tuple[str, str]] = field(default_factory=list)
     samples: int = 0
+    first_near: float | None = None
+    near_pairs: list[tuple[str, str]] = field(default_factory=list)
+    uncertified: list[tuple[str, str, float, float]] = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        """``"colliding"`` (a first contact), ``"uncertified"`` (a stretch not
+        proven either way), ``"near"`` (within the margin, proven free of
+        contact) or ``"certified"``."""
+        if self.first_collision is not None:
+            return "colliding"
+        if self.uncertified:
+            return "uncertified"
+        if self.first_near is not None:
+            return "near"
+        return "certified"
+
+
+def motion_rates(kin, solids: Mapping[str, Solid], moving: Iterable[str],
+                 pairs: Sequence[tuple[str, str]], dq: np.ndarray) -> np.ndarray:
+    """Per pair, a bound on how fast the two solids' points move relative to
+    each other along the joint-space step ``dq`` (stage units per unit of the
+    step, i.e. the whole step moves them at most this much): the
+    :meth:`Kinematics.reach` coefficients of each solid's hull vertices over
+    the joints on one chain but not the other's (joints on both chains move
+    the two together and do not count)."""
+    moving = set(moving)
+    coeffs = {b: dict(kin.reach(b, solids[b].hull.vertices)) for b in moving}
+    adq = np.abs(np.asarray(dq, dtype=float))
+    out = np.zeros(len(pairs))
+    for k, (a, b) in enumerate(pairs):
+        ca, cb = coeffs.get(a, {}), coeffs.get(b, {})
+        out[k] = (sum(c * adq[i] for i, c in ca.items() if i not in cb)
+                  + sum(c * adq[i] for i, c in cb.items() if i not in ca))
+    return out
+
+
+def covered_gaps(lo: float, hi: float, centres: np.ndarray, radii: np.ndarray
+                 ) -> list[tuple[float, float]]:
+    """The stretches of ``[lo, hi]`` outside every ball ``|t - centre| <=
+    radius`` (balls of negative radius cover nothing), in time order."""
+    keep = radii >= 0
+    a, b = (centres - radii)[keep], (centres + radii)[keep]
+    order = np.argsort(a, kind="stable")
+    a, b = a[order], b[order]
+    reach = np.maximum.accumulate(np.concatenate([[lo], b]))      # covered up to, before ball j
+    starts = np.concatenate([reach[:-1][a > reach[:-1]], [reach[-1]]])
+    ends = np.concatenate([a[a > reach[:-1]], [hi]])
+    ok = (ends > starts) & (starts < hi)
+    return [(float(s), float(min(e, hi))) for s, e in zip(starts[ok], ends[ok], strict=True)]
+
+
+class _PairMotion:
+    """One pair of solids along one segment of joint space, on a time grid
+    of ``2**levels`` steps: certified lower bounds at many grid times in one
+    batched distance query, and the search of the first grid time at which
+    the pair is within a level (0: contact, or the margin)."""
+
+    def __init__(self, solids, kin, a: str, b: str, moving: set[str], t0: float, t1: float,
+                 q0: np.ndarray, q1: np.ndarray, rate: float, levels: int, ctx: Context):
+        self.sa, self.sb, self.a, self.b = solids[a], solids[b], a, b
+        self.kin, self.moving, self.t0, self.t1 = kin, moving, t0, t1
+        self.q0, self.dq = q0, q1 - q0
+        self.n = 2 ** levels
+        self.h = (t1 - t0) / self.n
+        self.rate = rate / (t1 - t0)             # stage units per second
+        self.tol = ctx.tol.geometric
+        self.tolerance = ({"tolerance": ctx.relative.geometric} if ctx.relative is not None
+                          else {"tolerance_abs": ctx.tol.geometric})
+        self.samples = 0
+        self.uncertified: list[tuple[float, float]] = []
+
+    def time(self, i) -> np.ndarray:
+        return self.t0 + np.asarray(i, dtype=float) * self.h
+
+    def poses(self, i: np.ndarray) -> tuple[list[Transform], list[Transform]]:
+        s = np.asarray(i, dtype=float) / self.n
+        Q = self.q0[None, :] + s[:, None] * self.dq[None, :]
+        world = self.kin.fk(Q)
+        out = []
+        for name, solid in ((self.a, self.sa), (self.b, self.sb)):
+            if name in self.moving:
+                out.append([step_pose(M) for M in world[name]])
+            else:
+                out.append([solid.pose] * len(s))
+        return out[0], out[1]
+
+    def bounds(self, i: np.ndarray, level: float, spacing: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Certified lower bounds at grid indices ``i`` (aimed at covering
+        ``spacing`` seconds either side beyond ``level``) and whether each is
+        proven within ``level`` (colliding, or a distance ``<= level``)."""
+        self.samples += len(i)
+        pa, pb = self.poses(i)
+        target = level + self.rate * spacing * 1.05 + 2.0 * self.tol
+        res = distances(self.sa, self.sb, pa, pb,
+                        DistanceRequest(threshold=target, witness=False, **self.tolerance))
+        lower = np.array([r.lower for r in res], dtype=float)
+        hit = np.array([r.colliding for r in res], dtype=bool)
+        for _ in range(2):
+            # a bound aimed too high can come back weak (the search stops at
+            # its depth): ask again for less where it fell short
+            target = level + (target - level) / 8.0
+            ask = np.flatnonzero(~hit & (lower < target))
+            if not len(ask) or target <= level + 2.0 * self.tol:
+                break
+            self.samples += len(ask)
+            again = distances(self.sa, self.sb, [pa[k] for k in ask], [pb[k] for k in ask],
+                              DistanceRequest(threshold=target, witness=False,
+                                              **self.tolerance))
+            lower[ask] = np.maximum(lower[ask], [r.lower for r in again])
+        if level > 0:
+            ask = np.flatnonzero(~hit & (lower <= level))
+            if len(ask):
+                exact = distances(self.sa, self.sb, [pa[k] for k in ask], [pb[k] for k in ask],
+                                  DistanceRequest(threshold=level, **self.tolerance))
+                hit[ask] = [r.colliding or r.upper <= level for r in exact]
+                lower[ask] = np.maximum(lower[ask], [r.lower for r in exact])
+        return lower, hit
+
+    def radii(self, lower: np.ndarray, level: float) -> np.ndarray:
+        """Seconds either side of a sample that its bound certifies above
+        ``level`` (the pair's distance falls at most ``rate`` per second)."""
+        free = lower - level - self.tol
+        if self.rate <= 0:
+            return np.where(free > 0, np.inf, -1.0)
+        # a ball narrower than half the time grid is no progress: a stall
+        return np.where(free > 0.5 * self.h * self.rate, free / self.rate, -1.0)
+
+    def bisect(self, g0: float, hit: float, level: float) -> float:
+        """Where the bounds stall before a proven hit at grid index ``hit``
+        (certified up to ``g0``): the first contact bracketed by verdicts
+        alone, bisecting the grid between ``g0`` and the hit down to one
+        grid step; the stretch from ``g0`` to the last free verdict goes to
+        :attr:`uncertified` (a contact there is not excluded)."""
+        a = float(np.floor((g0 - self.t0) / self.h + 1e-9))
+        b = float(np.ceil(hit - 1e-9))
+        while b - a > 1:
+            m = float(np.floor(0.5 * (a + b)))
+            if self.bounds(np.array([m]), level, 0.0)[1][0]:
+                b = m
+            else:
+                a = m
+        if self.time(a) > g0:
+            self.uncertified.append((g0, float(self.time(a))))
+        elif self.time(b) - g0 > self.h:
+            self.uncertified.append((g0, float(self.time(b))))
+        return b
+
+    def first(self, i0: float, i1: float, level: float, budget: int = MAX_SAMPLES
+              ) -> float | None:
+        """The first grid index in ``[i0, i1]`` at which the pair is proven
+        within ``level`` with the motion before it (down to the previous
+        grid time) certified above it (a fractional index when the proof
+        came between two grid times); None when none is found. Stretches
+        that could neither be certified nor shown within ``level`` go to
+        :attr:`uncertified`."""
+        idx = np.unique(np.linspace(i0, i1, min(_FIRST, int(i1 - i0) + 1)).round())
+        known = [np.zeros(0), np.zeros(0)]     # (fractional) grid indices, their bounds
+        # work: (from, to, grid index of a proven hit at ``to`` or -1), earliest last
+        work: list[tuple[float, float, float]] = []
+        self._cover(float(self.time(i0)), float(self.time(i1)), idx, level, -1, work, known)
+        while work:
+            g0, g1, hit = work.pop()
+            lo = int(np.floor((g0 - self.t0) / self.h + 1e-9)) + 1     # grid strictly inside
+            end = float(self.time(hit)) if hit >= 0 else g1
+            up = int(np.ceil((end - self.t0) / self.h - 1e-9)) - 1
+            lo, up = max(lo, i0), min(up, i1)
+            if hit >= 0 and up < lo:
+                # certified up to g0 and no grid time in (g0, t[hit]): the first one
+                return hit
+            if up >= lo:
+                fresh = np.arange(lo, up + 1, dtype=float) if up - lo < 4 * _GAP else \
+                    np.unique(np.linspace(lo, up, _GAP + 2)[1:-1].round())
+            elif g1 - g0 > 1e-3 * self.h:
+                # a stretch between two grid times: bounds off the grid (a
+                # graze there would be missed otherwise)
+                fresh = (np.linspace(g0, g1, 5)[1:-1] - self.t0) / self.h
+            else:
+                fresh = np.zeros(0)
+            fresh = fresh[~np.isin(fresh, known[0])]
+            if not len(fresh) and up >= lo:
+                # the evenly spread times are known already: halve between them
+                ends = (np.array([g0, end]) - self.t0) / self.h
+                ki = known[0][(known[0] > ends[0]) & (known[0] < ends[1])]
+                pts = np.unique(np.concatenate([ends, ki]))
+                fresh = np.unique(np.clip((0.5 * (pts[1:] + pts[:-1])).round(), lo, up))
+                fresh = fresh[~np.isin(fresh, known[0])]
+            if not len(fresh) or self.samples >= budget:
+                if hit >= 0:
+                    return self.bisect(g0, hit, level)
+                self.uncertified.append((g0, g1))
+                continue
+            if len(fresh) > _GAP:
+                fresh = fresh[np.unique(np.linspace(0, len(fresh) - 1, _GAP).round()
+                                        .astype(np.int64))]
+            stalled = self._cover(g0, g1, fresh, level, hit, work, known)
+            if stalled is not None:
+                if stalled >= 0:
+                    return self.bisect(g0, stalled, level)
+                self.uncertified.append((g0, g1))
+        return None
+
+    def _cover(self, g0: float, g1: float, idx: np.ndarray, level: float, hit: float,
+               work: list, known: list[np.ndarray]) -> float | None:
+        """Bounds at the grid indices ``idx`` inside ``[g0, g1]`` (with those
+        already ``known`` there); pushes the stretches their balls leave
+        uncovered before the first proven hit onto ``work``, earliest last.
+        A stall (no new bound proves anything, even aimed low: sampling
+        finer would not either) pushes nothing and returns the hit index
+        ending the stretch (-1: none)."""
+        # the farthest any time of [g0, g1] lies from its nearest sample
+        t = np.concatenate([[g0], self.time(idx), [g1]])
+        steps = np.diff(t)
+        steps[1:-1] *= 0.5
+        spacing = float(steps.max()) if len(steps) else 0.0
+        lower, within = self.bounds(idx, level, spacing)
+        end, end_hit = g1, hit
+        if within.any():
+            k = int(np.argmax(within))
+            end, end_hit = float(self.time(idx[k])), float(idx[k])
+            idx, lower = idx[:k], lower[:k]
+        known[0], known[1] = np.concatenate([known[0], idx]), np.concatenate([known[1], lower])
+        if len(idx) and np.all(self.radii(lower, level) < 0):
+            return end_hit
+        tk = self.time(known[0])
+        inside = (tk > g0 - self.h) & (tk < end + self.h)
+        centres, bounds = tk[inside], known[1][inside]
+        gaps = covered_gaps(g0, end, centres, self.radii(bounds, level))
+        out = [(s, e, -1) for s, e in gaps]
+        if end_hit >= 0:
+            if out and out[-1][1] >= end:
+                out[-1] = (out[-1][0], end, end_hit)
+            else:
+                out.append((end, end, end_hit))      # covered up to the hit itself
+        work.extend(reversed(out))
+        return None
 
 
 def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
                    filtered: Iterable[frozenset[str]], ctx: Context,
                    resolution: float | None = None,
-                   progress: Progress | None = None) -> list[Segment]:
+                   progress: Progress | None = None,
+                   margin: float | None = None) -> list[Segment]:
     """Certify the motion between consecutive steps (``cadlink plan --continuous``).
 
-    For a pair of solids and a segment of joint space, the points of one
-    move relative to the other by at most ``M = sum(c_i |Δq_i|)`` over the
-    joints on one body's chain but not the other's (:meth:`Kinematics.reach`
-    of its hull's vertices); with certified lower bounds ``d0, d1`` on the
-    pair's distance at the two ends, the distance stays above
-    ``(d0 + d1 - M) / 2 > 0`` over the whole segment when ``d0 + d1 > M``
-    (the distance is 1-Lipschitz in the motion). Every bound is certified:
-    the solids' hulls first, GJK for two convex solids, then the least gap
-    between their entities' hulls (:mod:`entities.hull`), then the branch
-    and bound of :func:`detector.distance.free_distance`, aimed at the
-    bound needed. A segment not
-    proven so is split in two at its middle configuration (checked
-    exactly), recursively, down to
-    ``resolution`` in time (default: the shortest step / 16); the first
-    colliding sample found is the segment's first collision.
+    Conservative advancement, batched. Along a segment (joint values linear
+    in time) a pair's points move relative to each other at most ``rate``
+    per second (:func:`motion_rates`, from :meth:`Kinematics.reach`), so a
+    certified lower bound ``d_k`` on its distance at time ``t_k`` proves it
+    apart over ``|t - t_k| < (d_k - level) / rate`` (the distance is
+    1-Lipschitz in the motion). For each pair not already proven apart by
+    its hulls' gaps at the two ends, the segment is sampled and the pair's
+    lower bounds at all samples come from one batched
+    :func:`detector.queries.distances` call (hulls, GJK, branch and bound
+    aimed at the bound each sample needs); only the stretches their balls
+    leave uncovered are sampled again, earliest first. A sample proven
+    colliding brackets the first contact ``t_free < t* <= t_hit`` between
+    the certified stretch and it, shrunk the same way down to
+    ``resolution`` (default :data:`RESOLUTION`, 1e-6 s; the samples lie on
+    a grid of that spacing, so the contact found is the first grid time at
+    which the pair collides). With a ``margin``, the pairs are certified
+    farther apart than it, and the first time one comes within it is found
+    the same way (``first_near``), then the contact after it.
+    A stretch neither certified nor shown colliding down to the resolution
+    (a graze within the tolerance), or beyond :data:`MAX_SAMPLES` bounds per
+    pair and segment, is reported ``uncertified``.
     """
     n = len(times)
     if n < 2:
@@ -224,90 +504,72 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
     moving = set(moving_links(kin, Q, solids))
     skip = {frozenset(p) for p in filtered} | set(kin.adjacent_pairs())
     pairs = [(names[i], names[j]) for i, j in unfiltered_pairs(names, skip, moving)]
-    if resolution is None:
-        resolution = float(np.min(np.diff(T))) / 16.0
-    coeffs = {b: kin.reach(b, solids[b].hull.vertices) for b in moving}
+    resolution = RESOLUTION if resolution is None else float(resolution)
+    margin = float(margin) if margin else 0.0
     tol = ctx.tol.geometric
-    cache: dict[float, dict[str, Solid]] = {}
-    bounds: dict[tuple[float, str, str], float] = {}
+    world = {b: W for b, W in kin.fk(Q).items() if b in moving}
 
-    def posed(t: float, qt: np.ndarray) -> dict[str, Solid]:
-        if t not in cache:
-            world = kin.fk(qt)
-            cache[t] = {nm: solids[nm].posed(world[nm]) if nm in moving else solids[nm]
-                        for nm in names}
-        return cache[t]
-
-    def motion(a: str, b: str, dq: np.ndarray) -> float:
-        """How much the pair's relative placement can change: joints on both
-        bodies' chains move them together and do not count."""
-        ca, cb = dict(coeffs.get(a, ())), dict(coeffs.get(b, ()))
-        return float(sum(c * abs(dq[i]) for i, c in ca.items() if i not in cb)
-                     + sum(c * abs(dq[i]) for i, c in cb.items() if i not in ca))
-
-    def lower(t: float, qt: np.ndarray, a: str, b: str, target: float) -> float:
-        """A certified lower bound on the pair's distance at t (0 when
-        colliding), at least ``target`` when provable: the distance query
-        for a lower bound only (hulls, GJK, branch and bound aimed at it)."""
-        key = (t, a, b)
-        if bounds.get(key, -1.0) >= target:
-            return bounds[key]
-        p = posed(t, qt)
-        d = pair_distance(p[a], p[b], ctx, DistanceRequest(threshold=target, witness=False))
-        bounds[key] = max(d.lower, bounds.get(key, 0.0))
-        return bounds[key]
-
-    def hit(p: dict[str, Solid], a: str, b: str) -> bool:
-        return decide(p[a], p[b], ctx, first_only=True).colliding
-
-    def search(t0, t1, q0, q1, todo, seg: Segment):
-        """The first colliding time in (t0, t1] or None; updates ``seg``."""
-        dq = q1 - q0
-        pending = []
-        for a, b in todo:
-            need = motion(a, b, dq) + 2 * tol
-            # (d0 + d1 - need) / 2 > 0 bounds the distance over the segment
-            target = 0.5 * need + tol
-            d0 = lower(t0, q0, a, b, target)
-            d1 = lower(t1, q1, a, b, target) if d0 > tol else 0.0
-            if d0 + d1 > need and d0 > tol and d1 > tol:
-                continue
-            pending.append((a, b))
-        if not pending:
-            return None
-        if t1 - t0 <= resolution:
-            p1 = posed(t1, q1)
-            hits = [(a, b) for a, b in pending if hit(p1, a, b)]
-            if hits:
-                seg.pairs = sorted(set(hits))
-                return t1
-            seg.certified = False
-            seg.pairs.extend(p for p in pending if p not in seg.pairs)
-            return None
-        tm, qm = 0.5 * (t0 + t1), 0.5 * (q0 + q1)
-        seg.samples += 1
-        pm = posed(tm, qm)
-        hits = [(a, b) for a, b in pending if hit(pm, a, b)]
-        first = search(t0, tm, q0, qm, pending, seg)
-        if first is not None:
-            return first
-        if hits:
-            seg.pairs = sorted(set(hits))
-            return tm
-        return search(tm, t1, qm, q1, pending, seg)
+    def posed(k: int) -> dict[str, Solid]:
+        return {nm: solids[nm].posed(step_pose(world[nm][k])) if nm in moving else solids[nm]
+                for nm in names}
 
     out = []
     steps: Iterable[int] = range(n - 1)
     if progress is not None:
         steps = progress(steps)
+    ends = {}
     for k in steps:
         seg = Segment(float(T[k]), float(T[k + 1]), True)
-        p0 = posed(T[k], Q[k])
-        free = [(a, b) for a, b in pairs if not hit(p0, a, b)]
-        first = search(T[k], T[k + 1], Q[k], Q[k + 1], free, seg)
-        if first is not None:
-            seg.first_collision = float(first)
-            seg.certified = False
         out.append(seg)
-        cache.pop(T[k], None)
+        span = float(T[k + 1] - T[k])
+        if span <= 0 or not pairs:
+            continue
+        p0 = ends.pop(k, None) or posed(k)
+        p1 = ends[k + 1] = posed(k + 1)
+        rates = motion_rates(kin, solids, moving, pairs, Q[k + 1] - Q[k])
+        gap0 = np.array([p0[a].world_hull().gap(p0[b].world_hull()) for a, b in pairs])
+        gap1 = np.array([p1[a].world_hull().gap(p1[b].world_hull()) for a, b in pairs])
+        # the hulls alone: the distance stays above (g0 + g1 - rate) / 2
+        todo = np.flatnonzero(gap0 + gap1 - rates <= 2.0 * (margin + 2.0 * tol))
+        todo = todo[np.argsort(gap0[todo], kind="stable")]
+        levels = max(1, int(np.ceil(np.log2(span / resolution))))
+        contact: dict[tuple[str, str], float] = {}
+        near: dict[tuple[str, str], float] = {}
+
+        def grid(i: float, seg=seg, levels=levels) -> float:
+            return seg.t1 if i >= 2 ** levels else seg.t0 + i * (seg.t1 - seg.t0) / 2 ** levels
+        for j in todo:
+            a, b = pairs[j]
+            if decide(p0[a], p0[b], ctx, first_only=True).colliding:
+                continue                      # colliding at the step: the step reports it
+            pm = _PairMotion(solids, kin, a, b, moving, seg.t0, seg.t1, Q[k], Q[k + 1],
+                             float(rates[j]), levels, ctx)
+            stop = min(contact.values(), default=pm.n)
+            start = 0
+            if margin > 0:
+                stop_near = min([stop, *near.values()])
+                i = pm.first(0, stop_near, margin)
+                if i is not None:
+                    near[(a, b)] = i
+                start = stop_near if i is None else i
+            if start < stop or not contact:
+                i = pm.first(start, stop, 0.0)
+                if i is not None:
+                    contact[(a, b)] = i
+            seg.samples += pm.samples
+            seg.uncertified += [(a, b, s, e) for s, e in pm.uncertified]
+        if contact:
+            i = min(contact.values())
+            seg.first_collision = grid(i)
+            seg.pairs = sorted(p for p, v in contact.items() if v == i)
+        if near:
+            i = min(near.values())
+            seg.first_near = grid(i)
+            seg.near_pairs = sorted(p for p, v in near.items() if v == i)
+        if seg.first_collision is not None:
+            # stretches after the first contact do not matter
+            seg.uncertified = [u for u in seg.uncertified if u[2] < seg.first_collision]
+        if seg.uncertified and not seg.pairs:
+            seg.pairs = sorted({(a, b) for a, b, _, _ in seg.uncertified})
+        seg.certified = not (contact or near or seg.uncertified)
     return out
