@@ -393,21 +393,29 @@ def _plan_summary(run, scene_label: str, prog: Program, out) -> None:
     if run.segments is not None:
         segs = run.segments
         hits = [sg for sg in segs if sg.first_collision is not None]
-        unproven = [sg for sg in segs if not sg.certified and sg.first_collision is None]
-        print(f"continuous (resolution {run.resolution:g}): {sum(sg.certified for sg in segs)} "
+        unproven = [sg for sg in segs if sg.status == "uncertified"]
+        near = [sg for sg in segs if sg.first_near is not None]
+        print(f"continuous (resolution {run.resolution:g} s): {sum(sg.certified for sg in segs)} "
               f"of {len(segs)} segments certified free, {len(hits)} with a collision between "
-              f"steps, {len(unproven)} not proven", file=out)
+              f"steps, {len(unproven)} not proven"
+              + (f", {len(near)} within the margin" if run.margin is not None else ""),
+              file=out)
+        for sg in near[:5]:
+            print(f"  {_fmt_time(sg.t0)} .. {_fmt_time(sg.t1)}: within the margin at "
+                  f"{sg.first_near:.6f} (" + ", ".join(f"{a} {b}" for a, b in sg.near_pairs)
+                  + ")", file=out)
         for sg in hits[:5]:
             print(f"  {_fmt_time(sg.t0)} .. {_fmt_time(sg.t1)}: first collision at "
-                  f"{sg.first_collision:.6g} (" + ", ".join(f"{a} {b}" for a, b in sg.pairs)
-                  + ")", file=out)
+                  f"{sg.first_collision:.6f} (" + ", ".join(f"{a} {b}" for a, b in sg.pairs)
+                  + ")" + (f"; {len(sg.uncertified)} stretch(es) before it not proven free"
+                           if sg.uncertified else ""), file=out)
         for sg in unproven[:5]:
             print(f"  {_fmt_time(sg.t0)} .. {_fmt_time(sg.t1)}: not proven for "
                   + ", ".join(f"{a} {b}" for a, b in sg.pairs[:3])
                   + (" ..." if len(sg.pairs) > 3 else ""), file=out)
     first = run.first_contact_time
     if first is not None:
-        print(f"first collision at time {first:.6g}", file=out)
+        print(f"first collision at time {first:.6f}", file=out)
 
 
 def _robot_input(args: argparse.Namespace, doing: str) -> tuple[str, str | None, str]:
@@ -781,9 +789,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "samples/robot_cell.usda)")
     p.add_argument("--continuous", action="store_true",
                    help="certify the motion between steps too (conservative advancement): "
-                        "each segment is proven free or gets its first collision time")
+                        "each segment is proven free (farther apart than --margin with a "
+                        "margin) or gets its first contact time (and first time within the "
+                        "margin); what the bounds cannot decide is reported uncertified")
     p.add_argument("--resolution", type=_positive, default=None, metavar="T",
-                   help="time resolution of --continuous (default: the shortest step / 16)")
+                   help="seconds to which --continuous finds a first contact (default 1e-6)")
     p.set_defaults(func=_plan)
     x = sub.add_parser(
         "crossval", parents=[g["common"], g["progress"], g["reads"], g["outputs"],

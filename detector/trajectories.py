@@ -217,8 +217,14 @@ class Segment:
         The pairs within the margin at ``first_near``.
     uncertified : list of (str, str, float, float)
         Stretches ``(a, b, from, to)`` no contact was proven in and that the
-        bounds could not certify (shorter than the resolution, or beyond the
-        search's budget of :data:`MAX_SAMPLES` bounds per pair).
+        bounds could not certify free (where the certified lower bounds
+        stall: a distance query that cannot bound the pair there, or a
+        graze within the bounds' slack; or beyond the search's budget of
+        :data:`MAX_SAMPLES` bounds per pair).
+    margin_uncertified : list of (str, str, float, float)
+        The same against the margin (proven free of contact): the stretch
+        just before ``first_near`` where the bounds stall bounds how early
+        the pair may come within the margin.
     """
 
     t0: float
@@ -230,6 +236,7 @@ class Segment:
     first_near: float | None = None
     near_pairs: list[tuple[str, str]] = field(default_factory=list)
     uncertified: list[tuple[str, str, float, float]] = field(default_factory=list)
+    margin_uncertified: list[tuple[str, str, float, float]] = field(default_factory=list)
 
     @property
     def status(self) -> str:
@@ -238,7 +245,7 @@ class Segment:
         contact) or ``"certified"``."""
         if self.first_collision is not None:
             return "colliding"
-        if self.uncertified:
+        if self.uncertified or (self.margin_uncertified and self.first_near is None):
             return "uncertified"
         if self.first_near is not None:
             return "near"
@@ -425,19 +432,21 @@ class _PairMotion:
                                         .astype(np.int64))]
             stalled = self._cover(g0, g1, fresh, level, hit, work, known)
             if stalled is not None:
-                if stalled >= 0:
-                    return self.bisect(g0, stalled, level)
+                if stalled[1] >= 0:
+                    return self.bisect(stalled[0], stalled[1], level)
                 self.uncertified.append((g0, g1))
         return None
 
     def _cover(self, g0: float, g1: float, idx: np.ndarray, level: float, hit: float,
-               work: list, known: list[np.ndarray]) -> float | None:
+               work: list, known: list[np.ndarray]) -> tuple[float, float] | None:
         """Bounds at the grid indices ``idx`` inside ``[g0, g1]`` (with those
         already ``known`` there); pushes the stretches their balls leave
         uncovered before the first proven hit onto ``work``, earliest last.
-        A stall (no new bound proves anything, even aimed low: sampling
-        finer would not either) pushes nothing and returns the hit index
-        ending the stretch (-1: none)."""
+        A stall pushes nothing and returns where the certified part ends and
+        the hit index ending the stretch (-1: none): no new bound proves
+        anything, even aimed low (sampling finer would not either), or the
+        bracket before a hit shrank by less than half (the pair approaches
+        the level at a grazing angle: the advancement would crawl)."""
         # the farthest any time of [g0, g1] lies from its nearest sample
         t = np.concatenate([[g0], self.time(idx), [g1]])
         steps = np.diff(t)
@@ -451,7 +460,7 @@ class _PairMotion:
             idx, lower = idx[:k], lower[:k]
         known[0], known[1] = np.concatenate([known[0], idx]), np.concatenate([known[1], lower])
         if len(idx) and np.all(self.radii(lower, level) < 0):
-            return end_hit
+            return g0, end_hit
         tk = self.time(known[0])
         inside = (tk > g0 - self.h) & (tk < end + self.h)
         centres, bounds = tk[inside], known[1][inside]
@@ -462,6 +471,9 @@ class _PairMotion:
                 out[-1] = (out[-1][0], end, end_hit)
             else:
                 out.append((end, end, end_hit))      # covered up to the hit itself
+            s0, s1, _ = out[-1]
+            if hit >= 0 and s1 - s0 > 0.5 * (g1 - g0):
+                return s0, end_hit
         work.extend(reversed(out))
         return None
 
@@ -552,6 +564,8 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
                 if i is not None:
                     near[(a, b)] = i
                 start = stop_near if i is None else i
+                seg.margin_uncertified += [(a, b, s, e) for s, e in pm.uncertified]
+                pm.uncertified = []
             if start < stop or not contact:
                 i = pm.first(start, stop, 0.0)
                 if i is not None:
@@ -571,5 +585,5 @@ def certify_motion(solids: Mapping[str, Solid], kin, times: Sequence[float], q,
             seg.uncertified = [u for u in seg.uncertified if u[2] < seg.first_collision]
         if seg.uncertified and not seg.pairs:
             seg.pairs = sorted({(a, b) for a, b, _, _ in seg.uncertified})
-        seg.certified = not (contact or near or seg.uncertified)
+        seg.certified = not (contact or near or seg.uncertified or seg.margin_uncertified)
     return out

@@ -13,7 +13,10 @@ from scenes import hinge, nurbs_box
 
 from cadlink.cli import main
 from cadlink.detector import CollisionRequest
-from cadlink.entities import Transform, box_solid
+from cadlink.detector.kinematics import Joint, Kinematics
+from cadlink.detector.solids import context_for
+from cadlink.detector.trajectories import certify_motion, covered_gaps
+from cadlink.entities import Transform, box_solid, capsule_solid, cylinder_solid, sphere_solid
 from cadlink.planning import plan
 from cadlink.program import joint_specs, load_program
 from cadlink.scene import load_scene
@@ -154,3 +157,106 @@ def test_plan_margin_gives_exact_step_distances(cell):
     assert call.time == 9.0 and call.clearance == pytest.approx(want, abs=1e-9)
     (pair,) = [p for p in run.frames[1].pairs if p.b == "/World/Plate"]
     assert pair.near and pair.distance == pytest.approx(want, abs=1e-9)
+
+
+# --- closed-form first contacts of certify_motion (batched conservative advancement) ---------
+
+def _slider(body: str, axis: str = "X", frame0: Transform | None = None) -> Kinematics:
+    """One prismatic joint from the world to ``body`` (its value: the slide)."""
+    return Kinematics([Joint("slide", "prismatic", None, body, frame0 or Transform(),
+                             Transform(), axis, lower=-5.0, upper=5.0)])
+
+
+def _certify(solids, kin, q0, q1, margin=None, resolution=None):
+    ctx = context_for(solids.values())
+    (seg,) = certify_motion(solids, kin, [0.0, 1.0], [q0, q1], [], ctx,
+                            resolution=resolution, margin=margin)
+    return seg
+
+
+def test_sphere_passing_a_plate_first_contact_to_1e6():
+    """A ball slides along x through a thin plate at x = 0 between two free
+    steps: first contact when x + R = -w/2, i.e. t* = (1 - w/2 - R) / 2."""
+    R, w = 0.1, 0.004
+    solids = {"ball": sphere_solid("ball", R), "plate": box_solid("plate", [w, 1.0, 1.0])}
+    seg = _certify(solids, _slider("ball"), [-1.0], [1.0])
+    t_hit = (1.0 - w / 2 - R) / 2.0
+    assert seg.status == "colliding" and seg.pairs == [("ball", "plate")]
+    assert t_hit <= seg.first_collision <= t_hit + 1e-6
+    assert not seg.uncertified
+
+
+def test_rotating_bar_reaching_a_post_first_contact_to_1e6():
+    """A bar (half-width b) turning about z at 10°/s meets a post of radius
+    rp at polar (D, φ): its leading face is tangent to the post when
+    φ - θ = asin((b + rp) / D)."""
+    L, b, rp, D, phi = 1.2, 0.05, 0.04, 0.8, 60.0
+    bar = box_solid("bar", [L, 2 * b, 2 * b])
+    post = cylinder_solid("post", rp, 1.0, pose=Transform.from_translation(
+        [D * math.cos(math.radians(phi)), D * math.sin(math.radians(phi)), 0.0]))
+    kin = Kinematics([Joint("turn", "revolute", None, "bar", Transform(),
+                            Transform.from_translation([-L / 2, 0.0, 0.0]), "Z")])
+    seg = _certify({"bar": bar, "post": post}, kin, [0.0], [90.0])
+    theta = phi - math.degrees(math.asin((b + rp) / D))
+    t_hit = theta / 90.0
+    assert seg.status == "colliding" and seg.pairs == [("bar", "post")]
+    assert t_hit <= seg.first_collision <= t_hit + 1e-6
+
+
+def test_capsule_swept_past_a_box_first_contact_to_1e6():
+    """A capsule (radius r, axis segment H) slides diagonally down through a
+    thin slab, its axis tilted 45° with the slide: its lowest point is the
+    lower end's cap, at height -q/√2 - (H/2)/√2 - r; first contact when that
+    reaches the slab's top w/2."""
+    r, w, H, q0, q1 = 0.05, 0.01, 0.3, -1.2, 1.2
+    frame = Transform.from_rotvec([0.0, math.pi / 4, 0.0])     # slide along (1, 0, -1)/√2
+    solids = {"cap": capsule_solid("cap", r, H, axis="X"),
+              "slab": box_solid("slab", [4.0, 1.0, w])}
+    seg = _certify(solids, _slider("cap", frame0=frame), [q0], [q1])
+    q_hit = -math.sqrt(2.0) * (w / 2 + r) - H / 2
+    t_hit = (q_hit - q0) / (q1 - q0)
+    assert seg.status == "colliding"
+    assert t_hit <= seg.first_collision <= t_hit + 1e-6
+
+
+def test_a_graze_1e5_below_the_margin_is_found():
+    """A ball slides along y past a plate's face at a clearance 1e-5 below
+    the margin M: within M first where the ball reaches the plate's edge
+    line (closed form), and proven free of contact."""
+    R, w, M = 0.002, 0.02, 0.005       # a small ball: the graze is less flat in time
+    c = M - 1e-5
+    x = -(w / 2 + R + c)
+    solids = {"ball": sphere_solid("ball", R),
+              "plate": box_solid("plate", [w, 0.2, 1.0])}
+    kin = _slider("ball", "Y", Transform.from_translation([x, 0.0, 0.0]))
+    seg = _certify(solids, kin, [-0.12], [0.0], margin=M)
+    assert seg.first_collision is None and not seg.uncertified
+    dy = math.sqrt((R + M) ** 2 - (R + c) ** 2)
+    t_near = (0.12 - 0.1 - dy) / 0.12               # y = -0.12 + 0.12 t reaches -0.1 - dy
+    assert seg.status == "near" and seg.near_pairs == [("ball", "plate")]
+    assert t_near <= seg.first_near <= t_near + 1e-6
+
+
+def test_free_motion_with_a_margin_is_certified():
+    """The same ball kept 2 margins away from the plate the whole way."""
+    R, w, M = 0.1, 0.02, 0.005
+    kin = _slider("ball", "Y", Transform.from_translation([-(w / 2 + R + 2 * M), 0, 0]))
+    seg = _certify({"ball": sphere_solid("ball", R), "plate": box_solid("plate", [w, 0.2, 1])},
+                   kin, [-1.0], [1.0], margin=M)
+    assert seg.certified and seg.status == "certified" and seg.first_near is None
+
+
+def test_covered_gaps_against_brute_force():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        c = np.sort(rng.uniform(0, 1, 6))
+        r = rng.uniform(-0.05, 0.12, 6)
+        gaps = covered_gaps(0.0, 1.0, c, r)
+        t = np.linspace(0, 1, 2001)
+        inside = np.any((np.abs(t[:, None] - c[None]) <= r[None]) & (r[None] >= 0), axis=1)
+        in_gap = np.any([(t > a) & (t < b) for a, b in gaps], axis=0) if gaps else \
+            np.zeros_like(t, bool)
+        assert not np.any(inside & in_gap)
+        assert np.all(inside | in_gap | np.isin(t, [0.0, 1.0]) |
+                      np.any([np.isclose(t, e, atol=1e-3) for g in gaps for e in g], axis=0)
+                      if gaps else inside | (t == 0))
