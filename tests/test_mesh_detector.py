@@ -399,8 +399,9 @@ def test_continuous_check_of_mesh_solids():
     seg, = certify_motion(solids, kin, [0.0, 9.0], [[0.0], [90.0]], [], ctx)
     assert not seg.certified and seg.first_collision is not None
     # the bar's leading face (half-width 0.05) meets the plate's near face
-    # (half-thickness 0.002): first contact a little before 45 degrees
-    hit = 45.0 - np.degrees(np.arcsin(0.05 / 0.65) + np.arctan2(0.002, 0.65))
-    assert seg.first_collision == pytest.approx(hit / 10.0, abs=0.2)
+    # (half-thickness 0.002) at its inner vertical edge (radius 0.65 - 0.25):
+    # first contact a little before 45 degrees, found to 1e-6 s
+    hit = 45.0 - np.degrees(np.arcsin(0.05 / np.hypot(0.4, 0.002)) + np.arctan2(0.002, 0.4))
+    assert hit / 10.0 <= seg.first_collision <= hit / 10.0 + 1e-6
     free, = certify_motion(solids, kin, [0.0, 3.0], [[0.0], [30.0]], [], ctx)
     assert free.certified
