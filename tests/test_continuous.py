@@ -20,6 +20,7 @@ from cadlink.entities import Transform, box_solid, capsule_solid, cylinder_solid
 from cadlink.planning import plan
 from cadlink.program import joint_specs, load_program
 from cadlink.scene import load_scene
+from cadlink.schema import validate_report
 from cadlink.trajectory import load_trajectory
 from cadlink.usd import author_solid
 
@@ -143,6 +144,10 @@ def test_cli_continuous_json(cell, tmp_path):
     assert T_HIT <= cont["first_contact_time"] <= T_HIT + 0.02 + 1e-9
     seg = rep["frames"][0]["segment"]
     assert seg["certified"] is False and seg["to"] == 9.0
+    # exit 1 comes with the (continuous) first contact in the summary
+    assert seg["status"] == "colliding" and seg["first_collision"] == cont["first_contact_time"]
+    assert rep["summary"]["first_collision_time"] == cont["first_contact_time"]
+    validate_report(rep)
     assert "segment" not in rep["frames"][-1]
     # without --continuous the same program passes: the plate is stepped over
     assert main(["plan", str(cell), "--no-progress"]) == 0
