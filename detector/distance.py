@@ -28,6 +28,14 @@ per entity pair and certified by bounds:
    ``rel`` of the solids' size (the true distance always lies in
    ``[lower, distance]``).
 
+Closed forms first (:func:`batch_distances`, batched over poses): two convex
+primitives by their cores (:func:`convex_distances`: points, segments and
+boxes in closed form, other pairs by GJK on the exact cores) and a ball
+against a solid of closed-form entities (:func:`ball_distances`), exact to
+rounding and certified, answer without any of the above unless the pair
+comes within two tolerances. In the branch and bound, entity pairs whose
+cores' bound already proves them far enough are skipped.
+
 Two convex solids (native primitives) also get GJK's certified bounds on
 their exact support mappings (:func:`detector.gjk.clearance`),
 which tighten ``lower``. (GJK alone would be faster, but its witness points
@@ -41,17 +49,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cadlink.entities import Solid
+from cadlink.entities import Solid, Transform
+from cadlink.entities.convex import (
+    BoxSupport,
+    CapsuleSupport,
+    ConeSupport,
+    CylinderSupport,
+    PlacedSupport,
+    SphereSupport,
+)
 
 from .boundary_curves import boundary_curves
+from .closed_forms.ball_distance import plane_height, point_entity_distance, ray_parity
+from .closed_forms.convex_distance import core_distances
+from .closed_forms.cores import core_gap
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
-from .gjk import clearance
+from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
 from .meshes import mesh_distance, mesh_shells, mesh_triangle_entity, tree_box, triangle_name
 from .newton import closest_pair
+from .rays import point_in_solid
 from .subdivision import paired_extent, split
 
-__all__ = ["entity_distance", "free_distance"]
+__all__ = ["ConvexBatch", "ball_distances", "batch_distances", "convex_distances",
+           "entity_distance", "free_distance", "primitive_of"]
 
 _GRID = 12              # interior samples per direction and entity
 _CURVE_SAMPLES = 24     # samples per boundary piece
@@ -218,13 +239,69 @@ def _candidates(A: _Samples, B: _Samples) -> list[tuple[float, np.ndarray, np.nd
             if not len(ia) or not len(ib):
                 continue
             d, j = cKDTree(pb[ib]).query(pa[ia])
-            for k in np.argsort(d)[:_CANDIDATES]:
-                i, jj = int(ia[k]), int(ib[j[k]])
+            top = [(int(k), int(ia[k]), int(ib[j[k]])) for k in np.argsort(d)[:_CANDIDATES]]
+            # a boundary curve against the other's interior: the candidates'
+            # zooms run together (one projection call per round)
+            curve_a, curve_b = ia[0] >= na, ib[0] >= nb
+            if curve_a != curve_b:
+                refined = _curve_surface_many(A, B, [(i, jj) for _, i, jj in top], curve_a)
+            else:
+                refined = [_refine(A, i, B, jj) for _, i, jj in top]
+            for (k, i, jj), r in zip(top, refined, strict=True):
                 out.append((float(d[k]), pa[i], pb[jj], ("sample",)))
-                r = _refine(A, i, B, jj)
                 if r is not None:
                     out.append(r)
     return out
+
+
+def _curve_surface_many(A: _Samples, B: _Samples, pairs: list[tuple[int, int]], on_a: bool):
+    """:func:`_refine` of sample pairs ``(i, j)`` that are all a boundary
+    sample of A against an interior one of B (``on_a``) or the reverse, their
+    golden-section zooms vectorized over the pairs (:func:`_zoom_many`): the
+    same results as one :func:`_curve_surface` call each."""
+    if not pairs:
+        return []
+    h = 1.0 / _CURVE_SAMPLES
+    if on_a:
+        jobs = [(A.curves[w[1]], w[2], B.uv[j]) for i, j in pairs for w in [_where(A, i)]]
+        pe = B.pe
+    else:
+        jobs = [(B.curves[w[1]], w[2], A.uv[i]) for i, j in pairs for w in [_where(B, j)]]
+        pe = A.pe
+    st = np.array([job[2] for job in jobs], float)
+
+    def f(ts):                                   # ts (m, k) -> distances (m, k)
+        m, k = ts.shape
+        P = np.vstack([c.points(t) for (c, _, _), t in zip(jobs, ts, strict=True)])
+        _, _, d = _project(pe, P, np.repeat(st, k, axis=0))
+        return d.reshape(m, k)
+
+    t = _zoom_many(f, np.array([job[1] for job in jobs], float), h)
+    out = []
+    for (curve, _, st0), tk in zip(jobs, t, strict=True):
+        c = curve.points(np.array([tk]))
+        y, x, d = _project(pe, c, np.asarray(st0, float)[None])
+        if not pe.material(y)[0]:
+            out.append(None)
+            continue
+        c, x = c[0], x[0]
+        out.append((float(d[0]), c, x, ("curve", "surface")) if on_a else
+                   (float(d[0]), x, c, ("surface", "curve")))
+    return out
+
+
+def _zoom_many(f, t0: np.ndarray, h: float, rounds: int = 5, n: int = 33) -> np.ndarray:
+    """:func:`_zoom` for ``m`` functions at once: ``f(ts (m, k)) -> (m, k)``,
+    starting points ``t0 (m,)``; the same samples row by row."""
+    m = len(t0)
+    rows = np.arange(m)
+    ts = np.column_stack([np.tile(np.linspace(0.0, 1.0, 2 * n + 1), (m, 1)), t0])
+    t = ts[rows, np.argmin(f(ts), axis=1)]
+    for _ in range(rounds):
+        ts = np.clip(np.linspace(t - h, t + h, n, axis=1), 0.0, 1.0)
+        t = ts[rows, np.argmin(f(ts), axis=1)]
+        h *= 2.0 / (n - 1)
+    return t
 
 
 def _where(S: _Samples, k: int):
@@ -381,11 +458,16 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
 def _bound(pairs, target: float, eps: float) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
     the least branch-and-bound bound over the entity pairs whose hulls come
-    closer than it (it is ``target`` when every pair is proven that far)."""
+    closer than it and whose cores' bound (:func:`core_gap`) does not prove
+    them that far (it is ``target`` when every pair is proven that far)."""
     lower = target
     for gap, pa, pb in pairs:
         if gap >= lower:
             break
+        # the cores' bound (spheres, cylinders, and planes against them) first
+        core = core_gap(pa, pb)
+        if core is not None and core[0] - 1e-12 * core[1] >= target:
+            continue
         lower = min(lower, _lower(pa, pb, target, eps))
     return lower
 
@@ -440,7 +522,16 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
     - a threshold without witnesses: the cheapest certified lower bound
       reaching the threshold — the hulls' gap, GJK for two convex solids,
       then branch and bound aimed at it.
+
+    Two convex primitives, and a ball against a solid of closed-form
+    entities, are answered by closed forms (or GJK on exact cores) first
+    (:func:`batch_distances`), in the same terms; the general search runs
+    only where those decline or the pair comes within two tolerances.
     """
+    fast = batch_distances(a, b, a.pose.matrix3[None], a.pose.translation[None],
+                           b.pose.matrix3[None], b.pose.translation[None], ctx, request)
+    if fast is not None and fast[0] is not None:
+        return fast[0]
     ctx = ctx.pair(a, b)
     wa, wb = a.world_hull(), b.world_hull()
     size = float(max(np.max(wa.hi - wa.lo), np.max(wb.hi - wb.lo)))
@@ -571,3 +662,275 @@ def _with_meshes(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
     res.certified = bool(res.upper - res.lower <= eps + ctx.tol.geometric) if exact else \
         res.decided
     return res
+
+
+# ---------------------------------------------------------------------------
+# convex primitives, batched over poses
+# ---------------------------------------------------------------------------
+_KINDS = {SphereSupport: "sphere", CapsuleSupport: "capsule", CylinderSupport: "cylinder",
+          BoxSupport: "box", ConeSupport: "cone"}
+_CORE_KIND = {"sphere": POINT, "capsule": SEGMENT, "cylinder": CYLINDER, "box": BOX,
+              "cone": CONE}
+_PRIMITIVES: dict = {}          # id(convex support) -> (support, primitive)
+
+
+def primitive_of(solid: Solid):
+    """``(kind, params, R0, t0)`` of a solid that is one convex primitive
+    (sphere, capsule, cylinder, box, cone; possibly placed by ``(R0, t0)`` in
+    its frame) with no mesh shell, else None. ``params``: ``radius``,
+    ``half`` (half-height, or the box's half-extents), ``axis``."""
+    cvx = solid.convex
+    if cvx is None:
+        return None
+    hit = _PRIMITIVES.get(id(cvx))
+    if hit is not None and hit[0] is cvx:
+        return hit[1]
+    R0, t0 = np.eye(3), np.zeros(3)
+    inner = cvx
+    while isinstance(inner, PlacedSupport):
+        R0, t0 = R0 @ inner.R, R0 @ inner.t + t0
+        inner = inner.inner
+    kind = _KINDS.get(type(inner))
+    out = None
+    if kind is not None and all(m is None for m in solid.meshes):
+        if kind == "box":
+            params = {"radius": 0.0, "half": np.array(inner.half, float), "axis": np.zeros(3)}
+        elif kind == "sphere":
+            params = {"radius": inner.radius, "half": 0.0, "axis": np.array([0.0, 0.0, 1.0])}
+        else:
+            params = {"radius": inner.radius, "half": inner.half,
+                      "axis": np.array(inner.axis, float)}
+        out = (kind, params, R0, t0)
+    _PRIMITIVES[id(cvx)] = (cvx, out)
+    return out
+
+
+def _kernel_params(kind: str, p: dict) -> tuple[int, np.ndarray, float]:
+    """GJK core kind, kernel parameters and rounding radius of a primitive."""
+    v = np.zeros(8)
+    if kind == "box":
+        v[:3] = p["half"]
+        return BOX, v, 0.0
+    v[3], v[4], v[5:] = p["radius"], p["half"], p["axis"]
+    rho = float(p["radius"]) if kind in ("sphere", "capsule") else 0.0
+    return _CORE_KIND[kind], v, rho
+
+
+@dataclass
+class ConvexBatch:
+    """Distances of ``n`` pose pairs of two convex primitives: certified
+    bounds ``lower <= d <= upper`` (``upper = |xa - xb|``), witness points
+    ``xa``, ``xb (n, 3)`` on the solids (world), and ``method`` per row
+    (0 closed form, 1 GJK, 2 ball against a solid's entities); ``entity_b``:
+    the index of b's positive entity holding ``xb`` when known."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    xa: np.ndarray
+    xb: np.ndarray
+    method: np.ndarray
+    entity_b: np.ndarray | None = None
+
+
+def convex_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                     tb: np.ndarray, rel: float = 1e-6,
+                     threshold: float | None = None) -> ConvexBatch | None:
+    """Distances of two convex primitive solids (:func:`primitive_of`) at
+    ``n`` pose pairs (solid poses ``Ra, Rb (n, 3, 3)``, ``ta, tb (n, 3)``),
+    or None when either is not one.
+
+    Spheres, capsules and boxes (not two boxes), and cylinders wherever the
+    closest points fall on their sides, by the closed forms of
+    :mod:`detector.closed_forms.convex_distance` (exact to rounding); the
+    other rows (cones, two boxes, cylinder rims and caps) by GJK on the exact
+    cores (:func:`detector.gjk.gjk_batch`), narrowed to ``rel`` of the size at
+    least, or only until it decides ``threshold`` when given. Rows where the
+    solids come within rounding of each other have ``lower = 0`` (the caller
+    decides contact)."""
+    pa, pb = primitive_of(a), primitive_of(b)
+    if pa is None or pb is None:
+        return None
+    n = len(ta)
+    ka, par_a, R0a, t0a = pa
+    kb, par_b, R0b, t0b = pb
+    Ra, Rb = np.asarray(Ra, float).reshape(n, 3, 3), np.asarray(Rb, float).reshape(n, 3, 3)
+    ta, tb = np.asarray(ta, float).reshape(n, 3), np.asarray(tb, float).reshape(n, 3)
+    Wa, Wb = Ra @ R0a, Rb @ R0b
+    ca, cb = Ra @ t0a + ta, Rb @ t0b + tb
+    size = max(a.size, b.size)
+    slack = 4e-16 * (4.0 * size + np.max(np.abs(ca - cb), axis=1, initial=0.0))
+    lower, upper = np.zeros(n), np.zeros(n)
+    xa, xb = np.zeros((n, 3)), np.zeros((n, 3))
+    method = np.ones(n, dtype=np.int8)
+    todo = np.ones(n, dtype=bool)
+    if "cone" not in (ka, kb) and (ka, kb) != ("box", "box"):
+        d, wa, wb, ok = core_distances(ka, Wa, ca, par_a, kb, Wb, cb, par_b)
+        upper[ok], xa[ok], xb[ok], method[ok] = d[ok], wa[ok], wb[ok], 0
+        lower[ok] = np.maximum(d[ok] - slack[ok], 0.0)
+        todo = ~ok
+    if todo.any():
+        i = np.flatnonzero(todo)
+        kka, va, rho_a = _kernel_params(ka, par_a)
+        kkb, vb, rho_b = _kernel_params(kb, par_b)
+        rho = rho_a + rho_b
+        stop = np.full(len(i), np.nan if threshold is None else threshold + rho)
+        lo, up, wa, wb = gjk_batch(kka, va, Wa[i], ca[i], kkb, vb, Wb[i], cb[i], stop,
+                                   rel=min(1e-13, rel), size=size)
+        g = wb - wa
+        u = g / np.where(up > 0, up, 1.0)[:, None]
+        lower[i] = np.maximum(lo - rho - slack[i], 0.0)
+        upper[i] = np.maximum(up - rho, 0.0)
+        xa[i], xb[i] = wa + rho_a * u, wb - rho_b * u
+    upper = np.maximum(upper, lower)
+    return ConvexBatch(lower, upper, xa, xb, method)
+
+
+#: The parity ray of :func:`ball_distances` (skew to every axis and diagonal).
+_RAY = np.array([0.5773502, 0.6123724, 0.5400617]) / np.linalg.norm([0.5773502, 0.6123724,
+                                                                      0.5400617])
+
+
+def ball_distances(ball: Solid, other: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                   tb: np.ndarray, ctx: Context) -> ConvexBatch | None:
+    """Distances of a sphere primitive ``ball`` and any solid ``other`` with a
+    single shell of closed-form entities (planes trimmed by lines and arcs,
+    full spheres and tori, whole-turn cylinders: see
+    :mod:`detector.closed_forms.ball_distance`) at ``n`` pose pairs, or None.
+
+    The centre's distance ``D`` to the nearest entity, less the radius, is
+    the distance whenever the centre is outside ``other`` (its hull, else the
+    parity of a ray's closed-form crossings, else :func:`point_in_solid`)
+    and ``D`` exceeds the radius by two tolerances; the other rows get
+    ``lower = 0`` (the caller decides contact). ``ctx``: the pair's."""
+    pa = primitive_of(ball)
+    if pa is None or pa[0] != "sphere" or other.convex is not None \
+            or any(m is not None for m in other.meshes) or len(other.shells) != 1:
+        return None
+    n = len(ta)
+    r = float(pa[1]["radius"])
+    Ra, Rb = np.asarray(Ra, float).reshape(n, 3, 3), np.asarray(Rb, float).reshape(n, 3, 3)
+    ta, tb = np.asarray(ta, float).reshape(n, 3), np.asarray(tb, float).reshape(n, 3)
+    c = Ra @ pa[3] + ta                                       # world centres
+    local = np.einsum("nji,nj->ni", Rb, c - tb)               # in other's frame
+    ident = Transform()
+    pes = [PosedEntity(e, ident, other.holes(e)) for e in other.positives]
+    tol = ctx.tol.geometric
+    best, foot = np.full(n, np.inf), np.zeros((n, 3))
+    which = np.zeros(n, dtype=int)
+    exact = np.ones(n, dtype=bool)
+    # closed forms of curved entities first, then planes by their heights:
+    # a plane whose height already exceeds the best found is not measured
+    heights = [plane_height(pe, local) for pe in pes]
+    order = sorted(range(len(pes)), key=lambda j: -1.0 if heights[j] is None else
+                   float(heights[j].min()))
+    for j in order:
+        pe = pes[j]
+        if heights[j] is not None and np.all(heights[j] >= best):
+            continue
+        out = point_entity_distance(pe, local, band=tol)
+        if out is None:
+            return None
+        d, x, ok = out
+        closer = d < best
+        best[closer], foot[closer], which[closer], exact[closer] = d[closer], x[closer], j, \
+            ok[closer]
+    size = max(ball.size, other.size)
+    slack = 4e-16 * (8.0 * size + np.max(np.abs(local), axis=1, initial=0.0))
+    clear = (best - r > 2.0 * tol + slack) & exact
+    # inside the other solid? outside its hull is outside; else ray parity
+    hull = other.hull
+    outside = np.any(local @ hull.directions.T > hull.offsets, axis=1)
+    ask = np.flatnonzero(clear & ~outside)
+    if len(ask):
+        par = ray_parity(pes, local[ask], _RAY, tol, size)
+        inside, ok = (np.zeros(len(ask), bool), np.zeros(len(ask), bool)) if par is None else par
+        outside[ask] = ~inside & ok
+        for k in ask[~ok]:
+            outside[k] = not point_in_solid(local[k], other, ctx, ident)
+    free = clear & outside
+    lower = np.where(free, np.maximum(best - r - slack, 0.0), 0.0)
+    upper = np.where(free, best - r, 0.0)
+    xb = np.einsum("nij,nj->ni", Rb, foot) + tb
+    g = xb - c
+    u = g / np.maximum(np.linalg.norm(g, axis=1), 1e-300)[:, None]
+    return ConvexBatch(lower, upper, c + r * u, xb, np.full(n, 2, dtype=np.int8), which)
+
+
+# ---------------------------------------------------------------------------
+# results of the batched forms
+# ---------------------------------------------------------------------------
+_NAMES: dict = {}               # (id(hull), name) -> (hull, names, lo, hi) of a solid
+
+
+def _entity_boxes(s: Solid):
+    key = (id(s.hull), s.name)
+    hit = _NAMES.get(key)
+    if hit is None or hit[0] is not s.hull:
+        ents = s.positives
+        boxes = [e.bounds(Transform()) for e in ents]
+        hit = (s.hull, [e.name for e in ents], np.array([b[0] for b in boxes]),
+               np.array([b[1] for b in boxes]))
+        _NAMES[key] = hit
+    return hit[1:]
+
+
+def _entity_names(s: Solid, R: np.ndarray, t: np.ndarray, x: np.ndarray, pad: float,
+                  index: np.ndarray | None = None) -> list:
+    """The name of an entity of ``s`` whose box (solid frame) holds each
+    world witness point ``x (n, 3)`` (at solid poses ``R, t``), or of the
+    positive entities ``index`` when known."""
+    names, lo, hi = _entity_boxes(s)
+    if index is not None:
+        return [names[j] for j in index]
+    local = np.einsum("nji,nj->ni", R, x - t)
+    inside = np.all((local[:, None] >= lo - pad) & (local[:, None] <= hi + pad), axis=2)
+    k = np.argmax(inside, axis=1)
+    return [names[j] if ok else None for j, ok in zip(k, inside.any(axis=1), strict=True)]
+
+
+def batch_distances(a: Solid, b: Solid, Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray,
+                    tb: np.ndarray, ctx: Context,
+                    request: DistanceRequest) -> list[DistanceResult | None] | None:
+    """The distance query (as :func:`free_distance` answers it) of two convex
+    primitives (:func:`convex_distances`) or of a ball and a solid of
+    closed-form entities (:func:`ball_distances`) at ``n`` pose pairs
+    (rotations ``(n, 3, 3)``, translations ``(n, 3)``), all at once: one
+    :class:`DistanceResult` per pose pair, None where the pair comes within
+    two tolerances (contact is for the general query to decide); None when
+    neither form applies."""
+    batch: ConvexBatch | None = convex_distances(
+        a, b, Ra, ta, Rb, tb, request.rel,
+        None if request.witness else request.threshold)
+    pair = ctx.pair(a, b)
+    if batch is None:
+        batch = ball_distances(a, b, Ra, ta, Rb, tb, pair)
+    index_a = None
+    if batch is None:
+        swapped = ball_distances(b, a, Rb, tb, Ra, ta, pair)
+        if swapped is not None:
+            batch = ConvexBatch(swapped.lower, swapped.upper, swapped.xb, swapped.xa,
+                                swapped.method)
+            index_a = swapped.entity_b
+    if batch is None:
+        return None
+    tol = pair.tol.geometric
+    free = batch.lower > 2.0 * tol
+    t = request.threshold
+    eps = request.rel * max(a.size, b.size) + tol
+    if request.witness:
+        na = _entity_names(a, Ra, ta, batch.xa, 1e-9 * a.size + tol, index_a)
+        nb = _entity_names(b, Rb, tb, batch.xb, 1e-9 * b.size + tol, batch.entity_b)
+    n = len(Ra)
+    points = np.stack([batch.xa, batch.xb], axis=1) if request.witness else \
+        np.full((n, 2, 3), np.nan)
+    if not request.witness:
+        na = nb = [None] * n
+    lower, upper = batch.lower.tolist(), batch.upper.tolist()
+    if t is None:
+        certified = (batch.upper - batch.lower <= eps).tolist()
+    else:
+        certified = ((batch.upper < t) | (batch.lower >= t)).tolist()
+    return [DistanceResult(a.name, b.name, lower[k], upper[k], t, points[k], False, False,
+                           (na[k], nb[k]) if na[k] is not None and nb[k] is not None else None,
+                           certified[k]) if free[k] else None
+            for k in range(n)]

@@ -26,11 +26,11 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from cadlink.entities import Solid, Transform
+from cadlink.entities import GeometryError, Solid, Transform
 from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
-from .distance import free_distance
+from .distance import batch_distances, free_distance
 from .solids import context_for, decide
 
 __all__ = ["broad_phase", "check_poses", "check_scene", "check_solids", "decide_pairs",
@@ -63,15 +63,38 @@ def check_poses(a: Solid, b: Solid, poses_a: Sequence[Transform],
 
 def pair_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) -> DistanceResult:
     """The distance query of two posed solids under a resolved context: 0
-    when they collide, else :func:`detector.distance.free_distance`. A lower
-    bound only (``witness=False``) that the hulls already prove costs one
-    hull test."""
+    when they collide, else :func:`detector.distance.free_distance`. Two
+    convex primitives are answered by closed forms or GJK
+    (:func:`detector.distance.convex_distances`) unless they come within
+    the tolerance. A lower bound only (``witness=False``) that the hulls
+    already prove costs one hull test."""
+    fast = batch_distances(a, b, a.pose.matrix3[None], a.pose.translation[None],
+                           b.pose.matrix3[None], b.pose.translation[None], ctx, request)
+    if fast is not None and fast[0] is not None:
+        return fast[0]
+    return _general_distance(a, b, ctx, request)
+
+
+def _general_distance(a: Solid, b: Solid, ctx: Context,
+                      request: DistanceRequest) -> DistanceResult:
     if not request.witness and a.world_hull().gap(b.world_hull()) >= request.threshold:
         return free_distance(a, b, ctx, request)
     hit = decide(a, b, ctx, first_only=True)
     if hit.colliding:
         return DistanceResult.contact(hit, request.threshold)
     return free_distance(a, b, ctx, request)
+
+
+def _pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations ``(n, 3, 3)`` and translations ``(n, 3)`` of a sequence of
+    transforms or of an array of 4 x 4 matrices."""
+    if isinstance(poses, np.ndarray):
+        M = np.asarray(poses, float).reshape(-1, 4, 4)
+        return M[:, :3, :3], M[:, :3, 3]
+    poses = list(poses)
+    if not poses:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3))
+    return (np.stack([p.matrix3 for p in poses]), np.stack([p.translation for p in poses]))
 
 
 def _distance_context(a: Solid, b: Solid, request: DistanceRequest) -> Context:
@@ -90,14 +113,29 @@ def distance(a: Solid, b: Solid, request: DistanceRequest | None = None,
     return pair_distance(a, b, _distance_context(a, b, request), request)
 
 
-def distances(a: Solid, b: Solid, poses_a: Sequence[Transform], poses_b: Sequence[Transform],
+def distances(a: Solid, b: Solid, poses_a: Sequence[Transform] | np.ndarray,
+              poses_b: Sequence[Transform] | np.ndarray,
               request: DistanceRequest | None = None) -> list[DistanceResult]:
-    """:func:`distance` for many pose pairs of the same two solids;
-    ``[r.distance for r in ...]`` is the array of distances."""
+    """:func:`distance` for many pose pairs of the same two solids (poses as
+    transforms, or arrays of 4 x 4 matrices); ``[r.distance for r in ...]``
+    is the array of distances. Two convex primitives are answered for all
+    poses at once (closed forms, batched GJK: microseconds a pose); the
+    poses where they come within the tolerance, and other solids, pose by
+    pose."""
     request = request or DistanceRequest()
     ctx = _distance_context(a, b, request)
-    return [pair_distance(a.posed(pa), b.posed(pb), ctx, request)
-            for pa, pb in zip(poses_a, poses_b, strict=True)]
+    Ra, ta = _pose_arrays(poses_a)
+    Rb, tb = _pose_arrays(poses_b)
+    if len(Ra) != len(Rb):
+        raise GeometryError("poses_a and poses_b differ in length", "poses")
+    fast = batch_distances(a, b, Ra, ta, Rb, tb, ctx, request)
+    if fast is not None and all(r is not None for r in fast):
+        return fast
+    fast = fast or [None] * len(Ra)
+    return [r if r is not None else
+            _general_distance(a.posed(Transform(Ra[k], ta[k])), b.posed(Transform(Rb[k], tb[k])),
+                              ctx, request)
+            for k, r in enumerate(fast)]
 
 
 def unfiltered_pairs(names: Sequence[str], filtered: Iterable[Iterable[str]] = (),
