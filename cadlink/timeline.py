@@ -3,10 +3,11 @@
 What a programmer reads at a glance instead of the JSON: for the pairs that
 come closest (:meth:`cadlink.planning.PlanTally.clearances`), the certified
 distance interval ``[lower, upper]`` against time, the margin as a line,
-the steps where a pair collides and the segments the continuous check could
-not certify shaded, each first contact marked. A pair's line is broken at
-the steps where the broad phase separated it by more than the margin (its
-distance exceeded the margin there and was not computed).
+the steps where a pair collides and the stretches the continuous check could
+not certify (:attr:`~detector.trajectories.Segment.uncertified`) shaded,
+each first contact and each first time within the margin marked. A pair's
+line is broken at the steps where the broad phase separated it by more than
+the margin (its distance exceeded the margin there and was not computed).
 """
 
 from __future__ import annotations
@@ -64,10 +65,14 @@ def plot_clearance(run: PlanRun, path, pairs: int = PAIRS) -> None:
         shaded = True
     grey = False
     for seg in run.segments or ():
-        if not seg.certified and seg.first_collision is None:
-            ax.axvspan(seg.t0, seg.t1, facecolor="0.6", alpha=0.3, hatch="//", lw=0,
+        for _, _, t0, t1 in seg.uncertified:
+            ax.axvspan(t0, t1, facecolor="0.6", alpha=0.3, hatch="//", lw=0,
                        label=None if grey else "motion not certified")
             grey = True
+    near = [s.first_near for s in run.segments or () if s.first_near is not None]
+    if near:
+        ax.plot(near, np.full(len(near), run.margin), "v", color="tab:orange", ms=8,
+                label="motion first within the margin")
     hits = [s.first_collision for s in run.segments or () if s.first_collision is not None]
     hits += [s.first_time for s in run.spans()]
     first = run.first_contact_time

@@ -7,9 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from test_continuous import PHI, R_LINK, RHO0, SPEED, X_HIT, W, write_cell
+from pxr import Gf, Usd, UsdGeom
+from test_continuous import PHI, R_LINK, RHO0, RHO1, SPEED, X_HIT, W, write_cell
 
 from cadlink.cli import main
+from cadlink.entities import Transform
 from cadlink.schema import validate_report
 
 MARGIN = 0.05
@@ -24,10 +26,26 @@ def edge_distance(t: float) -> float:
     return RHO0 * math.sin(x) - 0.5 * W * math.cos(x) - R_LINK
 
 
+def native_plate(cell):
+    """The cell's plate as a scaled, turned ``UsdGeom.Cube``: a convex
+    primitive, whose distances are the batched closed forms (a fast test)."""
+    stage = Usd.Stage.Open(str(cell))
+    stage.RemovePrim("/World/Plate")
+    phi, mid = math.radians(PHI), 0.5 * (RHO0 + RHO1)
+    M = np.diag([RHO1 - RHO0, W, 0.2, 1.0])
+    M = Transform.from_rotvec([0, 0, phi], [mid * math.cos(phi), mid * math.sin(phi), 0]
+                              ).as_matrix() @ M
+    cube = UsdGeom.Cube.Define(stage, "/World/Plate")
+    cube.CreateSizeAttr(1.0)
+    cube.AddTransformOp().Set(Gf.Matrix4d(M.T.tolist()))
+    stage.GetRootLayer().Save()
+    return cell
+
+
 @pytest.fixture(scope="module")
 def cell(tmp_path_factory):
     d = tmp_path_factory.mktemp("timeline")
-    path = write_cell(d / "cell.usda")
+    path = native_plate(write_cell(d / "cell.usda"))
     (d / "cell.csv").write_text(PROGRAM)
     return path
 
@@ -43,7 +61,7 @@ def _plan(cell, *extra, plot="clearance.png"):
 
 @pytest.fixture(scope="module")
 def planned(cell):
-    code, out, png = _plan(cell, "--margin", str(MARGIN))
+    code, out, png = _plan(cell, "--margin", str(MARGIN), "--continuous")
     return code, json.loads(out.read_text()), png.read_bytes()
 
 
@@ -71,6 +89,8 @@ def test_timeline_json_holds_the_closed_form_and_plot_is_written(planned):
     frames = {f["time"]: f for f in doc["frames"]}
     hits = [t for t, f in frames.items() if any(p["colliding"] for p in f["pairs"])]
     assert hits and all(by_time[t]["lower"] == by_time[t]["upper"] == 0.0 for t in hits)
+    # the continuous check's first contact precedes the first colliding step
+    assert doc["summary"]["first_collision_time"] <= min(hits)
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
 
 
