@@ -55,6 +55,15 @@ _CURVE_SAMPLES = 256
 ClosedForm = Callable[[PosedEntity, PosedEntity, Context], EntityPairResult | None]
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same products and differences
+    (bit for bit) without its per-call overhead (these forms call it a few
+    times per entity pair)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 # sphere - sphere
 # ---------------------------------------------------------------------------
 def sphere_sphere(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
@@ -198,7 +207,7 @@ def plane_cylinder(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairRe
     r = cy.entity.surface.radius
     v0, v1 = cy.entity.effective_region.v_range
     cos = float(ax @ fr.n)
-    sin = float(np.linalg.norm(np.cross(ax, fr.n)))
+    sin = float(np.linalg.norm(_cross(ax, fr.n)))
     P = plane_pieces(pl)
     if sin * r <= slack * abs(cos):
         # perpendicular: the plane meets the axis at axial position t
@@ -399,7 +408,7 @@ def coaxial(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | 
             s = 1.0
         else:
             cosang = float(ai @ ax)
-            tilt = float(np.linalg.norm(np.cross(ai, ax)))
+            tilt = float(np.linalg.norm(_cross(ai, ax)))
             extent = max(p.norm() for p in pieces)
             if cosang == 0 or tilt * extent + lateral > slack:
                 return None
@@ -456,7 +465,7 @@ def parallel_cylinders(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPa
     oa, aa = axis_of(a)
     ob, ab = axis_of(b)
     (a0, a1), (b0, b1) = a.entity.effective_region.v_range, b.entity.effective_region.v_range
-    if float(np.linalg.norm(np.cross(aa, ab))) * max(a1 - a0, b1 - b0) > slack:
+    if float(np.linalg.norm(_cross(aa, ab))) * max(a1 - a0, b1 - b0) > slack:
         return None
     mid = ob + 0.5 * (b0 + b1) * ab - oa          # b's mid-axis point, from a's origin
     zm = float(mid @ aa)
@@ -472,7 +481,7 @@ def parallel_cylinders(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPa
     if hi - lo <= 2.0 * tol:
         return None
     ew = w / e
-    ep = np.cross(aa, ew)
+    ep = _cross(aa, ew)
     zc = 0.5 * (lo + hi)
     if abs(ra - rb) + tol < e < ra + rb - tol:
         x = (e * e + ra * ra - rb * rb) / (2.0 * e)

@@ -13,6 +13,7 @@ the band is a penetration.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -80,9 +81,54 @@ def has_curve_edges(pe: PosedEntity) -> bool:
     return any(ent.effective_region.has_curves for ent in (pe.entity, *pe.holes))
 
 
+#: Per plane entity: ``{hole ids: (weak refs of the holes, Pieces)}`` (weak:
+#: a hole refers to its host, the key). Pieces live in the entity's (u, v)
+#: plane, so they do not depend on the pose: built once per entity and set of
+#: holes, shared by every posed copy (and every step); their arrays are
+#: read-only.
+_PIECES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def plane_pieces(pe: PosedEntity) -> Pieces:
     """The boundary pieces of a plane entity and of its holes (lines and arcs;
-    NURBS curve edges raise: :func:`plane_ok` declines those entities)."""
+    NURBS curve edges raise: :func:`plane_ok` declines those entities), built
+    once per entity and holes (they are in its (u, v) plane, pose-free)."""
+    return _plane_data(pe)[0]
+
+
+def _plane_data(pe: PosedEntity) -> tuple[Pieces, np.ndarray]:
+    """The cached ``(pieces, hole boxes)`` of a plane entity with its holes
+    (see :data:`_PIECES`; the boxes are :func:`_hole_boxes`)."""
+    per = _PIECES.get(pe.entity)
+    if per is None:
+        per = _PIECES[pe.entity] = {}
+    key = tuple(id(h) for h in pe.holes)
+    got = per.get(key)
+    if got is not None and all(r() is h for r, h in zip(got[0], pe.holes, strict=True)):
+        return got[1]
+    P = _build_pieces(pe)
+    for x in vars(P).values():
+        x.flags.writeable = False
+    data = (P, _hole_boxes(pe.holes))
+    per[key] = (tuple(weakref.ref(h) for h in pe.holes), data)
+    return data
+
+
+def _hole_boxes(holes) -> np.ndarray:
+    """``(len(holes), 4)`` rows ``u0, u1, v0, v1``: each hole's region box
+    (:meth:`Region.bbox`, ranges and loops), or an unbounded row for a hole
+    on a periodic surface (its parameters wrap: no box is tested)."""
+    out = np.empty((len(holes), 4))
+    for k, h in enumerate(holes):
+        if any(p is not None for p in h.surface.periods):
+            out[k] = (-np.inf, np.inf, -np.inf, np.inf)
+        else:
+            out[k] = h.effective_region.bbox()
+    return out
+
+
+def _build_pieces(pe: PosedEntity) -> Pieces:
+    """:func:`plane_pieces`, uncached."""
     sa, sb, ca, cb, cc, cr, cn = [], [], [], [], [], [], []
     for ent in (pe.entity, *pe.holes):
         reg = ent.effective_region
@@ -123,20 +169,48 @@ def plane_pieces(pe: PosedEntity) -> Pieces:
 _NO_PIECES = Pieces(*(np.zeros((0, 2)),) * 5, np.zeros(0), np.zeros((0, 2)))
 
 
+def _holes_at(pe: PosedEntity, uv: np.ndarray, band: float) -> list[tuple[object, np.ndarray]]:
+    """``(hole, indices)`` for each hole and the points of ``uv`` within its
+    region box padded by twice the band (plus round-off): every point a
+    hole's ``contains`` (open or closed boundary, band ``band``) can put in
+    it. The others are outside it for either test, so a hole is only asked
+    about its own points (the classification is pointwise)."""
+    boxes = _plane_data(pe)[1]
+    if not len(boxes):
+        return []
+    pad = 2.0 * band + 1e-12 * (1.0 + np.abs(uv).max())
+    u, v = uv[:, 0:1], uv[:, 1:2]
+    near = ((u >= boxes[:, 0] - pad) & (u <= boxes[:, 1] + pad)
+            & (v >= boxes[:, 2] - pad) & (v <= boxes[:, 3] + pad))
+    return [(h, np.flatnonzero(near[:, k])) for k, h in enumerate(pe.holes) if near[:, k].any()]
+
+
 def _closed_material(pe: PosedEntity, uv: np.ndarray, band: float) -> np.ndarray:
-    """Π with a boundary band ``band`` (boundary points are material)."""
+    """Π with a boundary band ``band`` (boundary points are material): the
+    entity's :meth:`~entities.Entity.material` with its holes, each hole
+    tested only on the points near its box (:func:`_holes_at`)."""
     if len(uv) == 0:
         return np.zeros(0, dtype=bool)
-    return pe.entity.material(uv, pe.holes, tol=band).astype(bool)
+    uv = np.asarray(uv, float)
+    ok = pe.entity.contains(uv, tol=band).astype(bool)
+    for h, idx in _holes_at(pe, uv, band):
+        idx = idx[ok[idx]]
+        if len(idx):
+            ok[idx] &= ~h.contains(uv[idx], tol=band).astype(bool)
+    return ok
 
 
 def strict_material(pe: PosedEntity, uv: np.ndarray, band: float) -> np.ndarray:
-    """Points inside the material by more than ``band``."""
+    """Points inside the material by more than ``band`` (each hole tested
+    only on the points near its box, :func:`_holes_at`)."""
     if len(uv) == 0:
         return np.zeros(0, dtype=bool)
+    uv = np.asarray(uv, float)
     ok = pe.entity.contains(uv, boundary="open", tol=band)
-    for h in pe.holes:
-        ok &= ~h.contains(uv, boundary="closed", tol=band)
+    for h, idx in _holes_at(pe, uv, band):
+        idx = idx[ok[idx]]
+        if len(idx):
+            ok[idx] &= ~h.contains(uv[idx], boundary="closed", tol=band)
     return ok
 
 
