@@ -13,6 +13,7 @@ The public queries over requests are in :mod:`detector.queries`.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Iterable
 
 import numpy as np
@@ -77,17 +78,40 @@ def _boxes_apart(ha: list[PosedHull], hb: list[PosedHull], pad: float) -> np.nda
             | np.any(ub[None] < la[:, None] - pad, axis=2))
 
 
+#: Per entity: ``{hole ids: (weak refs of the holes, (u, v) or None)}``, the
+#: first grid point of :func:`_material_point` in the entity's material with
+#: those holes (parameters only: pose-free, so found once per entity and
+#: shared by every posed copy of its solid).
+_MATERIAL_UV: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _material_uv(e: Entity, holes: tuple[Entity, ...]) -> tuple[float, float] | None:
+    """The first point of a 9 x 9 grid of the entity's rect in its material
+    (with ``holes``), or None; cached (:data:`_MATERIAL_UV`)."""
+    per = _MATERIAL_UV.get(e)
+    if per is None:
+        per = _MATERIAL_UV[e] = {}
+    key = tuple(id(h) for h in holes)
+    got = per.get(key)
+    if got is not None and all(r() is h for r, h in zip(got[0], holes, strict=True)):
+        return got[1]
+    u0, u1, v0, v1 = e.rect
+    g = np.linspace(0.1, 0.9, 9)
+    uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
+    uv = np.column_stack([uu.ravel(), vv.ravel()])
+    ok = e.material(uv, holes).astype(bool)
+    found = (uv[ok][0, 0], uv[ok][0, 1]) if ok.any() else None
+    per[key] = (tuple(weakref.ref(h) for h in holes), found)
+    return found
+
+
 def _material_point(solid: Solid, pose: Transform, shell: int = 0) -> np.ndarray:
     """A world point of the skin of one of the solid's shells (inside its
     material)."""
     for e in solid.shells[shell]:
-        u0, u1, v0, v1 = e.rect
-        g = np.linspace(0.1, 0.9, 9)
-        uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
-        uv = np.column_stack([uu.ravel(), vv.ravel()])
-        ok = e.material(uv, solid.holes(e)).astype(bool)
-        if ok.any():
-            return e.points(uv[ok][0, 0], uv[ok][0, 1], pose)
+        found = _material_uv(e, solid.holes(e))
+        if found is not None:
+            return e.points(found[0], found[1], pose)
     raise ValueError(f"solid {solid.name!r} has no material")
 
 
