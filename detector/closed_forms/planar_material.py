@@ -222,6 +222,8 @@ def _circle_cuts(P: Pieces, c: np.ndarray, rho: float) -> np.ndarray:
     """Sorted angles in ``[0, 2 pi)`` cutting the circle ``(c, rho)`` at every
     point where it may meet a boundary piece (a superset: every crossing with a
     piece's supporting line or circle, closest approaches and vertices)."""
+    if not (len(P.sa) or len(P.ca)):
+        return np.zeros(1)          # no pieces (an uncut curve): the one cut at 0
     out = [np.zeros(1)]
     if len(P.sa):
         d = P.sb - P.sa
@@ -255,6 +257,8 @@ def _circle_cuts(P: Pieces, c: np.ndarray, rho: float) -> np.ndarray:
 def _segment_cuts(P: Pieces, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     """Sorted parameters in ``[0, 1]`` cutting the segment ``p0 -> p1`` (a
     superset of its meeting points with the boundary pieces), with 0 and 1."""
+    if not (len(P.sa) or len(P.ca)):
+        return np.array([0.0, 1.0])     # no pieces (an uncut segment): its ends
     D = p1 - p0
     dd = float(D @ D)
     out = [np.array([0.0, 1.0])]
