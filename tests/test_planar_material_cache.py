@@ -20,7 +20,16 @@ from hypothesis import strategies as st
 from cadlink.detector.closed_forms.forms import plane_cylinder, plane_sphere
 from cadlink.detector.closed_forms.planar_material import plane_pieces, strict_material
 from cadlink.detector.core import Context, PosedEntity
-from cadlink.entities import Cylinder, Entity, Region, Sphere, Transform, plate_with_holes
+from cadlink.entities import (
+    Cylinder,
+    Entity,
+    Region,
+    Sign,
+    Sphere,
+    Transform,
+    circle_loop,
+    plate_with_holes,
+)
 
 CTX = Context()
 HOLES = ((0.3, 0.0, 0.2), (-0.5, 0.1, 0.15), (0.75, -0.3, 0.1))
@@ -142,3 +151,19 @@ def test_hole_prefilter_far_from_every_box(band):
     uv = pe.entity.frame.inverse().apply(xy)[:, :2]
     assert strict_material(pe, uv, band).tolist() == strict_reference(pe, uv, band).tolist()
     assert strict_material(pe, uv, band).tolist()[:3] == [True, True, False]
+
+
+def test_strict_material_on_a_periodic_entity_asks_every_hole():
+    """A hole in a cylinder wraps its parameters: no box filters it (the
+    contact test calls ``strict_material`` on any entity kind)."""
+    host = Entity(Cylinder(0.5), Region(v_range=(-1.0, 1.0)), name="tube")
+    hole = Entity(region=Region(loops=[circle_loop(0.3, (0.1, 0.0))]), sign=Sign.NEGATIVE,
+                  host=host, name="tubeHole")
+    pe = PosedEntity(host, Transform(), (hole,))
+    rng = np.random.default_rng(3)
+    uv = np.column_stack([rng.uniform(-1.0, 7.5, 400), rng.uniform(-1.2, 1.2, 400)])
+    uv[:50, 0] = 0.1 + 2 * np.pi + rng.uniform(-0.35, 0.35, 50)       # the hole, a turn on
+    uv[:50, 1] = rng.uniform(-0.1, 0.1, 50)
+    got = strict_material(pe, uv, 1e-6)
+    assert np.array_equal(got, strict_reference(pe, uv, 1e-6))
+    assert not got[:50][np.abs(uv[:50, 0] - 0.1 - 2 * np.pi) < 0.25].any()

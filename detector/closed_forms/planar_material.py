@@ -87,31 +87,37 @@ def has_curve_edges(pe: PosedEntity) -> bool:
 #: holes, shared by every posed copy (and every step); their arrays are
 #: read-only.
 _PIECES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: The same for the holes' boxes (:func:`_hole_boxes`; any surface kind).
+_HOLE_BOXES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def plane_pieces(pe: PosedEntity) -> Pieces:
     """The boundary pieces of a plane entity and of its holes (lines and arcs;
     NURBS curve edges raise: :func:`plane_ok` declines those entities), built
     once per entity and holes (they are in its (u, v) plane, pose-free)."""
-    return _plane_data(pe)[0]
+    return _cached(_PIECES, pe, _read_only_pieces)
 
 
-def _plane_data(pe: PosedEntity) -> tuple[Pieces, np.ndarray]:
-    """The cached ``(pieces, hole boxes)`` of a plane entity with its holes
-    (see :data:`_PIECES`; the boxes are :func:`_hole_boxes`)."""
-    per = _PIECES.get(pe.entity)
+def _read_only_pieces(pe: PosedEntity) -> Pieces:
+    P = _build_pieces(pe)
+    for x in vars(P).values():
+        x.flags.writeable = False
+    return P
+
+
+def _cached(cache: weakref.WeakKeyDictionary, pe: PosedEntity, build: Callable):
+    """``build(pe)``, once per entity and holes (``cache`` keyed by the entity,
+    then by the holes' ids, checked against weak references of the holes)."""
+    per = cache.get(pe.entity)
     if per is None:
-        per = _PIECES[pe.entity] = {}
+        per = cache[pe.entity] = {}
     key = tuple(id(h) for h in pe.holes)
     got = per.get(key)
     if got is not None and all(r() is h for r, h in zip(got[0], pe.holes, strict=True)):
         return got[1]
-    P = _build_pieces(pe)
-    for x in vars(P).values():
-        x.flags.writeable = False
-    data = (P, _hole_boxes(pe.holes))
-    per[key] = (tuple(weakref.ref(h) for h in pe.holes), data)
-    return data
+    value = build(pe)
+    per[key] = (tuple(weakref.ref(h) for h in pe.holes), value)
+    return value
 
 
 def _hole_boxes(holes) -> np.ndarray:
@@ -175,7 +181,7 @@ def _holes_at(pe: PosedEntity, uv: np.ndarray, band: float) -> list[tuple[object
     hole's ``contains`` (open or closed boundary, band ``band``) can put in
     it. The others are outside it for either test, so a hole is only asked
     about its own points (the classification is pointwise)."""
-    boxes = _plane_data(pe)[1]
+    boxes = _cached(_HOLE_BOXES, pe, lambda q: _hole_boxes(q.holes))
     if not len(boxes):
         return []
     pad = 2.0 * band + 1e-12 * (1.0 + np.abs(uv).max())
