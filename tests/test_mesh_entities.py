@@ -168,7 +168,9 @@ def test_random_triangles_against_a_cylinder(seed):
     hits = assert_agrees(T, pe)
     x = POSE.inverse().apply(hits.points[hits.colliding])
     assert np.allclose(np.hypot(x[:, 0], x[:, 1]), 0.5, atol=1e-9)
-    assert (np.abs(x[:, 2]) <= 1.0 + 1e-9).all()
+    # on the side, within the tolerance band of its rims (rounding included:
+    # seed 15075 puts a witness 1.0000003e-9 past the rim)
+    assert (np.abs(x[:, 2]) <= 1.0 + TOL * (1 + 1e-6)).all()
 
 
 @SLOW
