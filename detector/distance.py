@@ -367,19 +367,22 @@ def _curve_curve(ca: EntityBoundary, ta: float, cb: EntityBoundary, tb: float, h
 # ---------------------------------------------------------------------------
 # bounds
 # ---------------------------------------------------------------------------
-def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
-    """Sub-patches wholly outside the material: the centre is not material
-    and no boundary piece's (u, v) box meets the rect (periodic images
-    included)."""
+_BOUNDARY_BOXES: dict = {}     # (entity, holes) -> (u, v) boxes of its boundary pieces
+_OUTSIDE: dict = {}            # (entity, holes, cells per side, tol) -> (ids, rects, flags) seen
+
+
+def _boundary_boxes(pe: PosedEntity) -> np.ndarray:
+    """The (u, v) boxes ``(m, 4)`` of the entity's boundary pieces (region
+    loops, range sides, holes; ``_PIECES`` per piece) with their periodic
+    images: they depend on the entity and its holes only, not on the pose."""
+    key = (pe.entity, pe.holes)
+    hit = _BOUNDARY_BOXES.get(key)
+    if hit is not None:
+        return hit
     e = pe.entity
     t = np.linspace(0.0, 1.0, _PIECES + 1)
     boxes = [c.param_box(t[:-1], t[1:]) for ent in (e, *pe.holes) for c in boundary_curves(ent)]
-    centre = np.column_stack([0.5 * (rects[:, 0] + rects[:, 1]),
-                              0.5 * (rects[:, 2] + rects[:, 3])])
-    out = ~pe.material(centre).astype(bool)
-    if not boxes or not out.any():
-        return out
-    B = np.vstack(boxes)
+    B = np.vstack(boxes) if boxes else np.zeros((0, 4))
     shifts = [np.zeros(4)]
     for axis, period in enumerate(e.surface.periods):
         if period is not None:
@@ -387,10 +390,71 @@ def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
             s[2 * axis:2 * axis + 2] = period
             shifts += [s, -s]
     B = np.vstack([B + s for s in shifts])
+    _BOUNDARY_BOXES[key] = B
+    return B
+
+
+def _outside_now(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
+    centre = np.column_stack([0.5 * (rects[:, 0] + rects[:, 1]),
+                              0.5 * (rects[:, 2] + rects[:, 3])])
+    out = ~pe.material(centre).astype(bool)
+    B = _boundary_boxes(pe)
+    if not len(B) or not out.any():
+        return out
     R = rects[out]
     meet = ((R[:, None, 0] <= B[None, :, 1] + tol) & (B[None, :, 0] <= R[:, None, 1] + tol)
             & (R[:, None, 2] <= B[None, :, 3] + tol) & (B[None, :, 2] <= R[:, None, 3] + tol))
     out[out] = ~meet.any(axis=1)
+    return out
+
+
+def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
+    """Sub-patches wholly outside the material: the centre is not material
+    and no boundary piece's (u, v) box meets the rect (periodic images
+    included).
+
+    The answer depends on the entity, its holes and the rect only, and the
+    branch and bound cuts the same rects at every pose: answers are kept
+    per grid cell (a rect is looked up by its cell and must match the kept
+    rect bit for bit, so a hit is the answer the test would give)."""
+    e = pe.entity
+    u0, u1, v0, v1 = (float(x) for x in e.rect)
+    if not len(rects) or not (u1 > u0 and v1 > v0):
+        return _outside_now(pe, rects, tol)
+    w = rects[:, 1] - rects[:, 0]
+    cells = np.rint((u1 - u0) / np.where(w > 0, w, 1.0)).astype(np.int64)
+    out = np.zeros(len(rects), dtype=bool)
+    for n in np.unique(cells):
+        rows = np.flatnonzero(cells == n)
+        R = rects[rows]
+        cu = 0.5 * (R[:, 0] + R[:, 1])
+        cv = 0.5 * (R[:, 2] + R[:, 3])
+        iu = np.clip(np.floor((cu - u0) / (u1 - u0) * n), 0, n - 1).astype(np.int64)
+        iv = np.clip(np.floor((cv - v0) / (v1 - v0) * n), 0, n - 1).astype(np.int64)
+        ids = iu * n + iv
+        key = (e, pe.holes, int(n), tol)
+        kept = _OUTSIDE.get(key)
+        found = np.zeros(len(rows), dtype=bool)
+        if kept is not None:
+            kid, krect, kflag = kept
+            at = np.clip(np.searchsorted(kid, ids), 0, len(kid) - 1)
+            found = (kid[at] == ids) & np.all(krect[at] == R, axis=1)
+            out[rows[found]] = kflag[at[found]]
+        miss = np.flatnonzero(~found)
+        if len(miss):
+            flags = _outside_now(pe, R[miss], tol)
+            out[rows[miss]] = flags
+            if n <= 1024:
+                mid, mrect = ids[miss], R[miss]
+                mid, first = np.unique(mid, return_index=True)
+                mrect, flags = mrect[first], flags[first]
+                if kept is not None:
+                    fresh = ~np.isin(mid, kept[0])
+                    mid = np.concatenate([kept[0], mid[fresh]])
+                    mrect = np.vstack([kept[1], mrect[fresh]])
+                    flags = np.concatenate([kept[2], flags[fresh]])
+                order = np.argsort(mid, kind="stable")
+                _OUTSIDE[key] = (mid[order], mrect[order], flags[order])
     return out
 
 
