@@ -458,6 +458,57 @@ def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
     return out
 
 
+#: Surfaces whose exact extents cost a piecewise search (splines, NURBS):
+#: measured after the other side's, only where the cheap bound fails.
+_COSTLY = frozenset({"revolution", "ruled", "nurbs"})
+
+
+def _box_support(lo: np.ndarray, hi: np.ndarray, d: np.ndarray, top: bool) -> np.ndarray:
+    """Certified extreme of ``d . x`` over boxes ``[lo, hi] (n, 3)`` for unit
+    rows ``d (n, 3)``: the max (``top``) or the min, widened by rounding."""
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    mid = np.einsum("ij,ij->i", d, c)
+    rad = np.einsum("ij,ij->i", np.abs(d), h)
+    slack = 8.0 * np.finfo(float).eps * (np.einsum("ij,ij->i", np.abs(d), np.abs(c)) + rad)
+    return mid + rad + slack if top else mid - rad - slack
+
+
+def _centre_line_gap(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.ndarray,
+                     sb, wb: Transform, rb: np.ndarray, lb: np.ndarray, hb: np.ndarray,
+                     d: np.ndarray, need: float) -> np.ndarray:
+    """Certified gaps ``(n,)`` of paired sub-patches along unit directions
+    ``d (n, 3)`` (a's max to b's min of ``d . x``, from the exact extents of
+    :func:`paired_extent`). Where exactly one side is a costly surface
+    (:data:`_COSTLY`), the cheap side's exact extent is paired with the costly
+    side's box support first, and the costly extent is measured only on the
+    rows that bound leaves below ``need``: a gap proven at least ``need``
+    either way drops the pair, so the caller keeps the same pairs."""
+    costly_a, costly_b = sa.kind in _COSTLY, sb.kind in _COSTLY
+    out = np.empty(len(d))
+    if costly_a == costly_b or not len(d):
+        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra)
+        lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb)
+        out[:] = (lo_b + d @ wb.translation) - (hi_a + d @ wa.translation)
+        return out
+    if costly_b:
+        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra)
+        hi_a = hi_a + d @ wa.translation
+        out[:] = _box_support(lb, hb, d, False) - hi_a
+        k = np.flatnonzero(out < need)
+        if len(k):
+            lo_b, _ = paired_extent(sb, d[k] @ wb.matrix3, rb[k])
+            out[k] = np.maximum(out[k], (lo_b + d[k] @ wb.translation) - hi_a[k])
+        return out
+    lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb)
+    lo_b = lo_b + d @ wb.translation
+    out[:] = lo_b - _box_support(la, ha, d, True)
+    k = np.flatnonzero(out < need)
+    if len(k):
+        _, hi_a = paired_extent(sa, d[k] @ wa.matrix3, ra[k])
+        out[k] = np.maximum(out[k], lo_b[k] - (hi_a + d[k] @ wa.translation))
+    return out
+
+
 def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
     """A lower bound on the distance of two posed entities' materials, by
     branch and bound against ``upper`` (returns ``upper`` when every pair
@@ -482,9 +533,9 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         d = 0.5 * (lb[PJ[k]] + hb[PJ[k]]) - 0.5 * (la[PI[k]] + ha[PI[k]])
         n = np.linalg.norm(d, axis=1, keepdims=True)
         d = np.where(n > 0, d / np.where(n > 0, n, 1.0), [0.0, 0.0, 1.0])
-        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra[PI[k]])
-        lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb[PJ[k]])
-        L[k] = np.maximum(L[k], (lo_b + d @ wb.translation) - (hi_a + d @ wa.translation))
+        L[k] = np.maximum(L[k], _centre_line_gap(sa, wa, ra[PI[k]], la[PI[k]], ha[PI[k]],
+                                                 sb, wb, rb[PJ[k]], lb[PJ[k]], hb[PJ[k]],
+                                                 d, upper - eps))
         keep = L < upper - eps
         if not keep.any():
             return upper
