@@ -58,6 +58,7 @@ from cadlink.entities.convex import (
     PlacedSupport,
     SphereSupport,
 )
+from cadlink.entities.surface import trig_range
 
 from .boundary_curves import boundary_curves
 from .closed_forms.ball_distance import plane_height, point_entity_distance, ray_parity
@@ -473,6 +474,35 @@ def _box_support(lo: np.ndarray, hi: np.ndarray, d: np.ndarray, top: bool) -> np
     return mid + rad + slack if top else mid - rad - slack
 
 
+def _sector_support(surface, d: np.ndarray, rects: np.ndarray, top: bool) -> np.ndarray:
+    """Certified extreme of ``d . x`` (local unit rows ``d (n, 3)``) over
+    sub-patches ``rects (n, 4)`` of a surface of revolution
+    ``x = (f(v) cos u, f(v) sin u, g(v))``: over the sector of revolution
+    they lie in — u in the rect's range, ``f`` and ``g`` in their exact ranges
+    over its v range (measured once per distinct rect, along x on the meridian
+    u = 0 and along z) — ``c(u) f + d_z g`` with ``c = d_x cos u + d_y sin u``
+    is extreme at the corners of the ranges of c, f and g. Looser than the
+    exact extent, much cheaper (one profile search per rect, not per row)."""
+    uniq, inv = np.unique(rects, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    meridian = uniq.copy()
+    meridian[:, 0] = meridian[:, 1] = 0.0
+    lo, hi = surface.extent(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), meridian)
+    f0, f1, g0, g1 = lo[inv, 0], hi[inv, 0], lo[inv, 1], hi[inv, 1]
+    c0, c1 = trig_range(d[:, 0], d[:, 1], rects[:, 0], rects[:, 1])
+    cf = np.stack([c0 * f0, c0 * f1, c1 * f0, c1 * f1])
+    dz = d[:, 2]
+    gz = np.stack([dz * g0, dz * g1])
+    umag = np.maximum(np.abs(rects[:, 0]), np.abs(rects[:, 1]))
+    fmag = np.maximum(np.abs(f0), np.abs(f1))
+    gmag = np.maximum(np.abs(g0), np.abs(g1))
+    slack = 64.0 * np.finfo(float).eps * (np.hypot(d[:, 0], d[:, 1]) * fmag * (umag + 8.0)
+                                          + np.abs(dz) * gmag)
+    if top:
+        return cf.max(axis=0) + gz.max(axis=0) + slack
+    return cf.min(axis=0) + gz.min(axis=0) - slack
+
+
 def _centre_line_gap(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.ndarray,
                      sb, wb: Transform, rb: np.ndarray, lb: np.ndarray, hb: np.ndarray,
                      d: np.ndarray, need: float) -> np.ndarray:
@@ -495,6 +525,10 @@ def _centre_line_gap(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.n
         hi_a = hi_a + d @ wa.translation
         out[:] = _box_support(lb, hb, d, False) - hi_a
         k = np.flatnonzero(out < need)
+        if len(k) and sb.kind == "revolution":
+            out[k] = np.maximum(out[k], _sector_support(sb, d[k] @ wb.matrix3, rb[k], False)
+                                + d[k] @ wb.translation - hi_a[k])
+            k = k[out[k] < need]
         if len(k):
             lo_b, _ = paired_extent(sb, d[k] @ wb.matrix3, rb[k])
             out[k] = np.maximum(out[k], (lo_b + d[k] @ wb.translation) - hi_a[k])
@@ -503,10 +537,35 @@ def _centre_line_gap(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.n
     lo_b = lo_b + d @ wb.translation
     out[:] = lo_b - _box_support(la, ha, d, True)
     k = np.flatnonzero(out < need)
+    if len(k) and sa.kind == "revolution":
+        out[k] = np.maximum(out[k], lo_b[k] - (_sector_support(sa, d[k] @ wa.matrix3, ra[k], True)
+                                               + d[k] @ wa.translation))
+        k = k[out[k] < need]
     if len(k):
         _, hi_a = paired_extent(sa, d[k] @ wa.matrix3, ra[k])
         out[k] = np.maximum(out[k], lo_b[k] - (hi_a + d[k] @ wa.translation))
     return out
+
+
+def _centres(surface, world: Transform, rects: np.ndarray) -> np.ndarray:
+    """World points ``(n, 3)`` of the surface at the rects' centres."""
+    cu = 0.5 * (rects[:, 0] + rects[:, 1])
+    cv = 0.5 * (rects[:, 2] + rects[:, 3])
+    return world.apply(surface.points(cu, cv))
+
+
+def _aim(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.ndarray,
+         sb, wb: Transform, rb: np.ndarray, lb: np.ndarray, hb: np.ndarray,
+         PI: np.ndarray, PJ: np.ndarray, L: np.ndarray, k: np.ndarray, need: float) -> None:
+    """Raise the bounds ``L`` of sub-patch pairs ``k`` (rects ``PI``, ``PJ``)
+    by the exact extents along the line between their boxes' centres, in place."""
+    if not len(k):
+        return
+    d = 0.5 * (lb[PJ[k]] + hb[PJ[k]]) - 0.5 * (la[PI[k]] + ha[PI[k]])
+    n = np.linalg.norm(d, axis=1, keepdims=True)
+    d = np.where(n > 0, d / np.where(n > 0, n, 1.0), [0.0, 0.0, 1.0])
+    L[k] = np.maximum(L[k], _centre_line_gap(sa, wa, ra[PI[k]], la[PI[k]], ha[PI[k]],
+                                             sb, wb, rb[PJ[k]], lb[PJ[k]], hb[PJ[k]], d, need))
 
 
 def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
@@ -522,27 +581,44 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         return upper
     ii, jj = np.meshgrid(np.arange(len(ra)), np.arange(len(rb)), indexing="ij")
     PI, PJ = ii.ravel(), jj.ravel()
-    lower = upper
     for level in range(_LEVELS):
         la, ha = sa.box(ra, wa)
         lb, hb = sb.box(rb, wb)
         L = np.linalg.norm(np.maximum(0.0, np.maximum(lb[PJ] - ha[PI], la[PI] - hb[PJ])),
                            axis=1)
         # the exact extents along the centre line, only where the boxes fail
+        # and the centres' distance (an upper bound on the untrimmed
+        # sub-patches' distance, so on any bound of it) leaves it a chance:
+        # the others stay kept whatever the extents say, and get them only
+        # where their bound is returned
         k = np.flatnonzero(L < upper - eps)
-        d = 0.5 * (lb[PJ[k]] + hb[PJ[k]]) - 0.5 * (la[PI[k]] + ha[PI[k]])
-        n = np.linalg.norm(d, axis=1, keepdims=True)
-        d = np.where(n > 0, d / np.where(n > 0, n, 1.0), [0.0, 0.0, 1.0])
-        L[k] = np.maximum(L[k], _centre_line_gap(sa, wa, ra[PI[k]], la[PI[k]], ha[PI[k]],
-                                                 sb, wb, rb[PJ[k]], lb[PJ[k]], hb[PJ[k]],
-                                                 d, upper - eps))
+        xa, xb = _centres(sa, wa, ra), _centres(sb, wb, rb)
+        gap = xb[PJ[k]] - xa[PI[k]]
+        reach = np.linalg.norm(gap, axis=1) + 1e-12 * (
+            1.0 + np.abs(xa[PI[k]]).sum(axis=1) + np.abs(xb[PJ[k]]).sum(axis=1))
+        hopeless = reach < upper - eps
+        _aim(sa, wa, ra, la, ha, sb, wb, rb, lb, hb, PI, PJ, L, k[~hopeless], upper - eps)
         keep = L < upper - eps
         if not keep.any():
             return upper
-        PI, PJ, L = PI[keep], PJ[keep], L[keep]
-        lower = float(L.min())
+        late = np.zeros(len(L), dtype=bool)
+        late[k[hopeless]] = True
+        PI, PJ, L, late = PI[keep], PJ[keep], L[keep], late[keep]
         if level == _LEVELS - 1 or 16 * len(PI) > _MAX_PAIRS:
-            return max(lower, 0.0)
+            # only the least bound is returned: the late pairs' extents in
+            # increasing order of their boxes' bound, until it passes the least
+            # found (the rest cannot be lower: the same least bound)
+            rest = np.flatnonzero(late)
+            least = float(L[~late].min()) if (~late).any() else np.inf
+            rest = rest[np.argsort(L[rest], kind="stable")]
+            for s in range(0, len(rest), 256):
+                part = rest[s:s + 256]
+                part = part[L[part] < least]
+                if not len(part):
+                    break
+                _aim(sa, wa, ra, la, ha, sb, wb, rb, lb, hb, PI, PJ, L, part, upper - eps)
+                least = min(least, float(L[part].min()))
+            return max(least, 0.0)
         ua, ia = np.unique(PI, return_inverse=True)
         ub, ib = np.unique(PJ, return_inverse=True)
         ra, rb = split(ra[ua]), split(rb[ub])
@@ -553,7 +629,7 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         PI, PJ = ci[ok], cj[ok]
         if not len(PI):
             return upper
-    return max(lower, 0.0)
+    return upper                                      # not reached: the last level returns
 
 
 # ---------------------------------------------------------------------------
