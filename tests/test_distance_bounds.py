@@ -1,0 +1,138 @@
+"""Certified lower bounds of general (non-convex) entity pairs: the lower
+bound a margin query without witnesses returns (``witness=False``, the
+continuous checker's query) never exceeds the true distance, checked
+against OpenCASCADE (torus against a plate with a hole) and against dense
+material samples and the exact query (a filleted tube of revolution, whose
+extents the branch and bound measures last, against a drilled plate)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from cadlink.detector import DistanceRequest, distance, distances
+from cadlink.entities import Solid, Transform, plate_with_holes, torus_solid
+from cadlink.entities.analytic import Plane
+from cadlink.entities.entity import Entity
+from cadlink.entities.primitives import circle_loop
+from cadlink.entities.regions import Region
+from cadlink.entities.splines import Revolution
+
+HOLE = (0.3, -0.1, 0.3)
+
+
+def _filleted_tube(name: str, r: float = 0.15, h: float = 0.6, f: float = 0.04) -> Solid:
+    """A closed tube: a revolution side whose profile rounds into the end
+    discs by quarter circles of radius ``f`` (fillets), and the discs."""
+    s = np.linspace(0.0, 1.0, 7)
+    a = 0.5 * np.pi * s                                  # fillet angle 0 .. 90°
+    bottom = np.column_stack([r - f + f * np.sin(a), -h / 2 + f - f * np.cos(a)])
+    top = np.column_stack([r - f + f * np.cos(a), h / 2 - f + f * np.sin(a)])[1:]
+    side = np.column_stack([np.full(3, r), np.linspace(-h / 2 + f, h / 2 - f, 5)[1:-1]])
+    prof = np.vstack([bottom, side, top])
+    v = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(prof, axis=0), axis=1))])
+    ents = [Entity(Revolution(v, prof), name=f"{name}/side")]
+    for z, up in ((h / 2, True), (-h / 2, False)):
+        rot = Transform() if up else Transform.from_euler("x", np.pi)
+        ents.append(Entity(Plane(), Region(loops=[circle_loop(r - f)]),
+                           name=f"{name}/{'top' if up else 'bottom'}",
+                           frame=Transform.from_translation([0, 0, z]) @ rot))
+    return Solid(name, ents)
+
+
+def _material_points(solid: Solid, n: int = 160) -> np.ndarray:
+    """Dense world points of the solid's materials (an upper bound on any
+    distance to them is the least over these)."""
+    out = []
+    for e in solid.positives:
+        u0, u1, v0, v1 = e.rect
+        g = (np.arange(n) + 0.5) / n
+        uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
+        uv = np.column_stack([uu.ravel(), vv.ravel()])
+        uv = uv[e.material(uv, solid.holes(e)).astype(bool)]
+        out.append(solid.pose.apply(e.points(uv[:, 0], uv[:, 1])))
+    return np.vstack(out)
+
+
+def _check_lowers(a: Solid, b: Solid, poses_a, poses_b, truth: np.ndarray) -> int:
+    """Lower bounds of margin queries without witnesses at thresholds above
+    and below the truth never exceed it; returns how many were decided."""
+    decided = 0
+    for t in (0.5, 4.0):
+        res = distances(a, b, poses_a, poses_b, DistanceRequest(threshold=t * 0.05,
+                                                                witness=False))
+        for r, d in zip(res, truth, strict=True):
+            assert not r.colliding
+            assert r.lower <= d + 1e-9, (r.lower, d, t)
+            decided += bool(r.lower >= t * 0.05)
+    return decided
+
+
+def test_torus_and_drilled_plate_against_opencascade():
+    pytest.importorskip("OCP")
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder, BRepPrimAPI_MakeTorus
+    from OCP.gp import gp_Ax2, gp_Dir, gp_Pnt, gp_Trsf
+
+    def posed(shape, pose: Transform):
+        M = pose.as_matrix()
+        trsf = gp_Trsf()
+        trsf.SetValues(*M[0], *M[1], *M[2])
+        return BRepBuilderAPI_Transform(shape, trsf, True).Shape()
+
+    x, y, rh = HOLE
+    box = BRepPrimAPI_MakeBox(gp_Pnt(-1.0, -0.5, -0.1), 2.0, 1.0, 0.2).Shape()
+    drill = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(x, y, -1.0), gp_Dir(0, 0, 1)), rh,
+                                     2.0).Shape()
+    occ_plate = BRepAlgoAPI_Cut(box, drill).Shape()
+    occ_torus = BRepPrimAPI_MakeTorus(0.2, 0.05).Shape()
+    plate = plate_with_holes("/Plate", (2.0, 1.0), 0.2, (HOLE,))
+    torus = torus_solid("/Torus", 0.2, 0.05)
+    rng = np.random.default_rng(18)
+    pa, pb, truth = [], [], []
+    while len(truth) < 4:
+        # the torus near the hole's wall, partly inside the hole, tilted
+        c = np.array([x, y, 0.0]) + np.append(rng.uniform(-0.12, 0.12, 2), rng.uniform(-0.35, 0.35))
+        tp = Transform(Rotation.random(random_state=rng), c)
+        res = distance(plate, torus.posed(tp))
+        if res.colliding:
+            continue
+        ext = BRepExtrema_DistShapeShape(occ_plate, posed(occ_torus, tp))
+        assert ext.IsDone()
+        d = ext.Value()
+        assert res.lower <= d + 1e-9 and res.distance == pytest.approx(d, abs=1e-7)
+        pa.append(Transform())
+        pb.append(tp)
+        truth.append(d)
+    assert _check_lowers(plate, torus, pa, pb, np.array(truth)) > 0
+
+
+def test_filleted_tube_and_drilled_plate_against_samples():
+    tube = _filleted_tube("/Tube")
+    plate = plate_with_holes("/Plate", (2.0, 1.0), 0.2, (HOLE,))
+    plate_pts = cKDTree(_material_points(plate, 200))
+    rng = np.random.default_rng(7)
+    x, y, _ = HOLE
+    pa, pb, upper = [], [], []
+    while len(upper) < 4:
+        # the tube's rounded end above the hole, tilted into it, or beside a wall
+        c = np.array([x, y, 0.0]) + np.append(rng.uniform(-0.25, 0.25, 2), rng.uniform(0.35, 0.5))
+        tp = Transform(Rotation.from_rotvec(rng.uniform(-0.6, 0.6, 3)), c)
+        if distances(plate, tube, [Transform()], [tp],
+                     DistanceRequest(threshold=0.01, witness=False))[0].colliding:
+            continue
+        # dense material samples: an upper bound on the true distance
+        sampled = float(plate_pts.query(_material_points(tube.posed(tp), 100))[0].min())
+        if not upper:
+            # the exact query (a distance of two material points, certified)
+            res = distance(plate, tube.posed(tp), DistanceRequest(rel=1e-4))
+            assert res.lower <= res.distance <= sampled + 1e-12
+            sampled = res.distance
+        pa.append(Transform())
+        pb.append(tp)
+        upper.append(sampled)
+    _check_lowers(plate, tube, pa, pb, np.array(upper))
