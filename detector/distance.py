@@ -23,6 +23,10 @@ per entity pair and certified by bounds:
    exact extents along the line between their centres) are farther apart
    than the best distance, or when a sub-patch lies wholly outside its
    material (its centre is not material and no boundary piece crosses it).
+   The exact extents are measured only where they can drop a pair (the
+   sub-patch centres' distance, an upper bound, leaves room), a spline
+   side's after the other side's, and at the last level only until the
+   least bound is settled.
    ``lower`` is the least bound of the surviving leaves; the result is
    ``certified`` when ``distance - lower`` is within the relative accuracy
    ``rel`` of the solids' size (the true distance always lies in
