@@ -23,6 +23,10 @@ per entity pair and certified by bounds:
    exact extents along the line between their centres) are farther apart
    than the best distance, or when a sub-patch lies wholly outside its
    material (its centre is not material and no boundary piece crosses it).
+   The exact extents are measured only where they can drop a pair (the
+   sub-patch centres' distance, an upper bound, leaves room), a spline
+   side's after the other side's, and at the last level only until the
+   least bound is settled.
    ``lower`` is the least bound of the surviving leaves; the result is
    ``certified`` when ``distance - lower`` is within the relative accuracy
    ``rel`` of the solids' size (the true distance always lies in
@@ -58,6 +62,7 @@ from cadlink.entities.convex import (
     PlacedSupport,
     SphereSupport,
 )
+from cadlink.entities.surface import trig_range
 
 from .boundary_curves import boundary_curves
 from .closed_forms.ball_distance import plane_height, point_entity_distance, ray_parity
@@ -367,19 +372,22 @@ def _curve_curve(ca: EntityBoundary, ta: float, cb: EntityBoundary, tb: float, h
 # ---------------------------------------------------------------------------
 # bounds
 # ---------------------------------------------------------------------------
-def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
-    """Sub-patches wholly outside the material: the centre is not material
-    and no boundary piece's (u, v) box meets the rect (periodic images
-    included)."""
+_BOUNDARY_BOXES: dict = {}     # (entity, holes) -> (u, v) boxes of its boundary pieces
+_OUTSIDE: dict = {}            # (entity, holes, cells per side, tol) -> (ids, rects, flags) seen
+
+
+def _boundary_boxes(pe: PosedEntity) -> np.ndarray:
+    """The (u, v) boxes ``(m, 4)`` of the entity's boundary pieces (region
+    loops, range sides, holes; ``_PIECES`` per piece) with their periodic
+    images: they depend on the entity and its holes only, not on the pose."""
+    key = (pe.entity, pe.holes)
+    hit = _BOUNDARY_BOXES.get(key)
+    if hit is not None:
+        return hit
     e = pe.entity
     t = np.linspace(0.0, 1.0, _PIECES + 1)
     boxes = [c.param_box(t[:-1], t[1:]) for ent in (e, *pe.holes) for c in boundary_curves(ent)]
-    centre = np.column_stack([0.5 * (rects[:, 0] + rects[:, 1]),
-                              0.5 * (rects[:, 2] + rects[:, 3])])
-    out = ~pe.material(centre).astype(bool)
-    if not boxes or not out.any():
-        return out
-    B = np.vstack(boxes)
+    B = np.vstack(boxes) if boxes else np.zeros((0, 4))
     shifts = [np.zeros(4)]
     for axis, period in enumerate(e.surface.periods):
         if period is not None:
@@ -387,11 +395,181 @@ def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
             s[2 * axis:2 * axis + 2] = period
             shifts += [s, -s]
     B = np.vstack([B + s for s in shifts])
+    _BOUNDARY_BOXES[key] = B
+    return B
+
+
+def _outside_now(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
+    centre = np.column_stack([0.5 * (rects[:, 0] + rects[:, 1]),
+                              0.5 * (rects[:, 2] + rects[:, 3])])
+    out = ~pe.material(centre).astype(bool)
+    B = _boundary_boxes(pe)
+    if not len(B) or not out.any():
+        return out
     R = rects[out]
     meet = ((R[:, None, 0] <= B[None, :, 1] + tol) & (B[None, :, 0] <= R[:, None, 1] + tol)
             & (R[:, None, 2] <= B[None, :, 3] + tol) & (B[None, :, 2] <= R[:, None, 3] + tol))
     out[out] = ~meet.any(axis=1)
     return out
+
+
+def _outside(pe: PosedEntity, rects: np.ndarray, tol: float) -> np.ndarray:
+    """Sub-patches wholly outside the material: the centre is not material
+    and no boundary piece's (u, v) box meets the rect (periodic images
+    included).
+
+    The answer depends on the entity, its holes and the rect only, and the
+    branch and bound cuts the same rects at every pose: answers are kept
+    per grid cell (a rect is looked up by its cell and must match the kept
+    rect bit for bit, so a hit is the answer the test would give)."""
+    e = pe.entity
+    u0, u1, v0, v1 = (float(x) for x in e.rect)
+    if not len(rects) or not (u1 > u0 and v1 > v0):
+        return _outside_now(pe, rects, tol)
+    w = rects[:, 1] - rects[:, 0]
+    cells = np.rint((u1 - u0) / np.where(w > 0, w, 1.0)).astype(np.int64)
+    out = np.zeros(len(rects), dtype=bool)
+    for n in np.unique(cells):
+        rows = np.flatnonzero(cells == n)
+        R = rects[rows]
+        cu = 0.5 * (R[:, 0] + R[:, 1])
+        cv = 0.5 * (R[:, 2] + R[:, 3])
+        iu = np.clip(np.floor((cu - u0) / (u1 - u0) * n), 0, n - 1).astype(np.int64)
+        iv = np.clip(np.floor((cv - v0) / (v1 - v0) * n), 0, n - 1).astype(np.int64)
+        ids = iu * n + iv
+        key = (e, pe.holes, int(n), tol)
+        kept = _OUTSIDE.get(key)
+        found = np.zeros(len(rows), dtype=bool)
+        if kept is not None:
+            kid, krect, kflag = kept
+            at = np.clip(np.searchsorted(kid, ids), 0, len(kid) - 1)
+            found = (kid[at] == ids) & np.all(krect[at] == R, axis=1)
+            out[rows[found]] = kflag[at[found]]
+        miss = np.flatnonzero(~found)
+        if len(miss):
+            flags = _outside_now(pe, R[miss], tol)
+            out[rows[miss]] = flags
+            if n <= 1024:
+                mid, mrect = ids[miss], R[miss]
+                mid, first = np.unique(mid, return_index=True)
+                mrect, flags = mrect[first], flags[first]
+                if kept is not None:
+                    fresh = ~np.isin(mid, kept[0])
+                    mid = np.concatenate([kept[0], mid[fresh]])
+                    mrect = np.vstack([kept[1], mrect[fresh]])
+                    flags = np.concatenate([kept[2], flags[fresh]])
+                order = np.argsort(mid, kind="stable")
+                _OUTSIDE[key] = (mid[order], mrect[order], flags[order])
+    return out
+
+
+#: Surfaces whose exact extents cost a piecewise search (splines, NURBS):
+#: measured after the other side's, only where the cheap bound fails.
+_COSTLY = frozenset({"revolution", "ruled", "nurbs"})
+
+
+def _box_support(lo: np.ndarray, hi: np.ndarray, d: np.ndarray, top: bool) -> np.ndarray:
+    """Certified extreme of ``d . x`` over boxes ``[lo, hi] (n, 3)`` for unit
+    rows ``d (n, 3)``: the max (``top``) or the min, widened by rounding."""
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    mid = np.einsum("ij,ij->i", d, c)
+    rad = np.einsum("ij,ij->i", np.abs(d), h)
+    slack = 8.0 * np.finfo(float).eps * (np.einsum("ij,ij->i", np.abs(d), np.abs(c)) + rad)
+    return mid + rad + slack if top else mid - rad - slack
+
+
+def _sector_support(surface, d: np.ndarray, rects: np.ndarray, top: bool) -> np.ndarray:
+    """Certified extreme of ``d . x`` (local unit rows ``d (n, 3)``) over
+    sub-patches ``rects (n, 4)`` of a surface of revolution
+    ``x = (f(v) cos u, f(v) sin u, g(v))``: over the sector of revolution
+    they lie in — u in the rect's range, ``f`` and ``g`` in their exact ranges
+    over its v range (measured once per distinct rect, along x on the meridian
+    u = 0 and along z) — ``c(u) f + d_z g`` with ``c = d_x cos u + d_y sin u``
+    is extreme at the corners of the ranges of c, f and g. Looser than the
+    exact extent, much cheaper (one profile search per rect, not per row)."""
+    uniq, inv = np.unique(rects, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    meridian = uniq.copy()
+    meridian[:, 0] = meridian[:, 1] = 0.0
+    lo, hi = surface.extent(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), meridian)
+    f0, f1, g0, g1 = lo[inv, 0], hi[inv, 0], lo[inv, 1], hi[inv, 1]
+    c0, c1 = trig_range(d[:, 0], d[:, 1], rects[:, 0], rects[:, 1])
+    cf = np.stack([c0 * f0, c0 * f1, c1 * f0, c1 * f1])
+    dz = d[:, 2]
+    gz = np.stack([dz * g0, dz * g1])
+    umag = np.maximum(np.abs(rects[:, 0]), np.abs(rects[:, 1]))
+    fmag = np.maximum(np.abs(f0), np.abs(f1))
+    gmag = np.maximum(np.abs(g0), np.abs(g1))
+    slack = 64.0 * np.finfo(float).eps * (np.hypot(d[:, 0], d[:, 1]) * fmag * (umag + 8.0)
+                                          + np.abs(dz) * gmag)
+    if top:
+        return cf.max(axis=0) + gz.max(axis=0) + slack
+    return cf.min(axis=0) + gz.min(axis=0) - slack
+
+
+def _centre_line_gap(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.ndarray,
+                     sb, wb: Transform, rb: np.ndarray, lb: np.ndarray, hb: np.ndarray,
+                     d: np.ndarray, need: float) -> np.ndarray:
+    """Certified gaps ``(n,)`` of paired sub-patches along unit directions
+    ``d (n, 3)`` (a's max to b's min of ``d . x``, from the exact extents of
+    :func:`paired_extent`). Where exactly one side is a costly surface
+    (:data:`_COSTLY`), the cheap side's exact extent is paired with the costly
+    side's box support first, and the costly extent is measured only on the
+    rows that bound leaves below ``need``: a gap proven at least ``need``
+    either way drops the pair, so the caller keeps the same pairs."""
+    costly_a, costly_b = sa.kind in _COSTLY, sb.kind in _COSTLY
+    out = np.empty(len(d))
+    if costly_a == costly_b or not len(d):
+        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra)
+        lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb)
+        out[:] = (lo_b + d @ wb.translation) - (hi_a + d @ wa.translation)
+        return out
+    if costly_b:
+        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra)
+        hi_a = hi_a + d @ wa.translation
+        out[:] = _box_support(lb, hb, d, False) - hi_a
+        k = np.flatnonzero(out < need)
+        if len(k) and sb.kind == "revolution":
+            out[k] = np.maximum(out[k], _sector_support(sb, d[k] @ wb.matrix3, rb[k], False)
+                                + d[k] @ wb.translation - hi_a[k])
+            k = k[out[k] < need]
+        if len(k):
+            lo_b, _ = paired_extent(sb, d[k] @ wb.matrix3, rb[k])
+            out[k] = np.maximum(out[k], (lo_b + d[k] @ wb.translation) - hi_a[k])
+        return out
+    lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb)
+    lo_b = lo_b + d @ wb.translation
+    out[:] = lo_b - _box_support(la, ha, d, True)
+    k = np.flatnonzero(out < need)
+    if len(k) and sa.kind == "revolution":
+        out[k] = np.maximum(out[k], lo_b[k] - (_sector_support(sa, d[k] @ wa.matrix3, ra[k], True)
+                                               + d[k] @ wa.translation))
+        k = k[out[k] < need]
+    if len(k):
+        _, hi_a = paired_extent(sa, d[k] @ wa.matrix3, ra[k])
+        out[k] = np.maximum(out[k], lo_b[k] - (hi_a + d[k] @ wa.translation))
+    return out
+
+
+def _centres(surface, world: Transform, rects: np.ndarray) -> np.ndarray:
+    """World points ``(n, 3)`` of the surface at the rects' centres."""
+    cu = 0.5 * (rects[:, 0] + rects[:, 1])
+    cv = 0.5 * (rects[:, 2] + rects[:, 3])
+    return world.apply(surface.points(cu, cv))
+
+
+def _aim(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.ndarray,
+         sb, wb: Transform, rb: np.ndarray, lb: np.ndarray, hb: np.ndarray,
+         PI: np.ndarray, PJ: np.ndarray, L: np.ndarray, k: np.ndarray, need: float) -> None:
+    """Raise the bounds ``L`` of sub-patch pairs ``k`` (rects ``PI``, ``PJ``)
+    by the exact extents along the line between their boxes' centres, in place."""
+    if not len(k):
+        return
+    d = 0.5 * (lb[PJ[k]] + hb[PJ[k]]) - 0.5 * (la[PI[k]] + ha[PI[k]])
+    n = np.linalg.norm(d, axis=1, keepdims=True)
+    d = np.where(n > 0, d / np.where(n > 0, n, 1.0), [0.0, 0.0, 1.0])
+    L[k] = np.maximum(L[k], _centre_line_gap(sa, wa, ra[PI[k]], la[PI[k]], ha[PI[k]],
+                                             sb, wb, rb[PJ[k]], lb[PJ[k]], hb[PJ[k]], d, need))
 
 
 def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
@@ -407,27 +585,44 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         return upper
     ii, jj = np.meshgrid(np.arange(len(ra)), np.arange(len(rb)), indexing="ij")
     PI, PJ = ii.ravel(), jj.ravel()
-    lower = upper
     for level in range(_LEVELS):
         la, ha = sa.box(ra, wa)
         lb, hb = sb.box(rb, wb)
         L = np.linalg.norm(np.maximum(0.0, np.maximum(lb[PJ] - ha[PI], la[PI] - hb[PJ])),
                            axis=1)
         # the exact extents along the centre line, only where the boxes fail
+        # and the centres' distance (an upper bound on the untrimmed
+        # sub-patches' distance, so on any bound of it) leaves it a chance:
+        # the others stay kept whatever the extents say, and get them only
+        # where their bound is returned
         k = np.flatnonzero(L < upper - eps)
-        d = 0.5 * (lb[PJ[k]] + hb[PJ[k]]) - 0.5 * (la[PI[k]] + ha[PI[k]])
-        n = np.linalg.norm(d, axis=1, keepdims=True)
-        d = np.where(n > 0, d / np.where(n > 0, n, 1.0), [0.0, 0.0, 1.0])
-        _, hi_a = paired_extent(sa, d @ wa.matrix3, ra[PI[k]])
-        lo_b, _ = paired_extent(sb, d @ wb.matrix3, rb[PJ[k]])
-        L[k] = np.maximum(L[k], (lo_b + d @ wb.translation) - (hi_a + d @ wa.translation))
+        xa, xb = _centres(sa, wa, ra), _centres(sb, wb, rb)
+        gap = xb[PJ[k]] - xa[PI[k]]
+        reach = np.linalg.norm(gap, axis=1) + 1e-12 * (
+            1.0 + np.abs(xa[PI[k]]).sum(axis=1) + np.abs(xb[PJ[k]]).sum(axis=1))
+        hopeless = reach < upper - eps
+        _aim(sa, wa, ra, la, ha, sb, wb, rb, lb, hb, PI, PJ, L, k[~hopeless], upper - eps)
         keep = L < upper - eps
         if not keep.any():
             return upper
-        PI, PJ, L = PI[keep], PJ[keep], L[keep]
-        lower = float(L.min())
+        late = np.zeros(len(L), dtype=bool)
+        late[k[hopeless]] = True
+        PI, PJ, L, late = PI[keep], PJ[keep], L[keep], late[keep]
         if level == _LEVELS - 1 or 16 * len(PI) > _MAX_PAIRS:
-            return max(lower, 0.0)
+            # only the least bound is returned: the late pairs' extents in
+            # increasing order of their boxes' bound, until it passes the least
+            # found (the rest cannot be lower: the same least bound)
+            rest = np.flatnonzero(late)
+            least = float(L[~late].min()) if (~late).any() else np.inf
+            rest = rest[np.argsort(L[rest], kind="stable")]
+            for s in range(0, len(rest), 256):
+                part = rest[s:s + 256]
+                part = part[L[part] < least]
+                if not len(part):
+                    break
+                _aim(sa, wa, ra, la, ha, sb, wb, rb, lb, hb, PI, PJ, L, part, upper - eps)
+                least = min(least, float(L[part].min()))
+            return max(least, 0.0)
         ua, ia = np.unique(PI, return_inverse=True)
         ub, ib = np.unique(PJ, return_inverse=True)
         ra, rb = split(ra[ua]), split(rb[ub])
@@ -438,7 +633,7 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         PI, PJ = ci[ok], cj[ok]
         if not len(PI):
             return upper
-    return max(lower, 0.0)
+    return upper                                      # not reached: the last level returns
 
 
 # ---------------------------------------------------------------------------
