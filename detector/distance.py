@@ -38,7 +38,14 @@ boxes in closed form, other pairs by GJK on the exact cores) and a ball
 against a solid of closed-form entities (:func:`ball_distances`), exact to
 rounding and certified, answer without any of the above unless the pair
 comes within two tolerances. In the branch and bound, entity pairs whose
-cores' bound already proves them far enough are skipped.
+cores' bound already proves them far enough are skipped, and where the
+subdivision falls short of the bound it aims at (sub-patch boxes overlapping
+across a thin gap: a flange over a bore) the pair's bound is raised by
+sampling one entity — a cylinder's axis, a sphere's centre, a plane's rect —
+against the other's closed-form point distance
+(:func:`detector.closed_forms.ball_distance.sampled_gap`: the distance to a
+set is 1-Lipschitz, so the samples' least distance less their cover bounds
+it).
 
 Two convex solids (native primitives) also get GJK's certified bounds on
 their exact support mappings (:func:`detector.gjk.clearance`),
@@ -65,7 +72,12 @@ from cadlink.entities.convex import (
 from cadlink.entities.surface import trig_range
 
 from .boundary_curves import boundary_curves
-from .closed_forms.ball_distance import plane_height, point_entity_distance, ray_parity
+from .closed_forms.ball_distance import (
+    plane_height,
+    point_entity_distance,
+    ray_parity,
+    sampled_gap,
+)
 from .closed_forms.convex_distance import core_distances
 from .closed_forms.cores import core_gap
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
@@ -663,7 +675,14 @@ def _bound(pairs, target: float, eps: float) -> float:
         core = core_gap(pa, pb)
         if core is not None and core[0] - 1e-12 * core[1] >= target:
             continue
-        lower = min(lower, _lower(pa, pb, target, eps))
+        bound = _lower(pa, pb, target, eps)
+        if bound < target:
+            # where the subdivision falls short (a cylinder in a bore, a flange
+            # over a hole: boxes of sub-patches overlap across a thin gap), a
+            # sampled core, sphere centre or plane rect against the other's
+            # closed-form point distance
+            bound = max(bound, sampled_gap(pa, pb, target))
+        lower = min(lower, bound)
     return lower
 
 

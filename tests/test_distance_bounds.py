@@ -42,18 +42,20 @@ def _filleted_tube(name: str, r: float = 0.15, h: float = 0.6, f: float = 0.04) 
     return Solid(name, ents)
 
 
+def _entity_points(solid: Solid, e, n: int = 160) -> np.ndarray:
+    """Dense world points of one entity's material."""
+    u0, u1, v0, v1 = e.rect
+    g = (np.arange(n) + 0.5) / n
+    uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
+    uv = np.column_stack([uu.ravel(), vv.ravel()])
+    uv = uv[e.material(uv, solid.holes(e)).astype(bool)]
+    return solid.pose.apply(e.points(uv[:, 0], uv[:, 1]))
+
+
 def _material_points(solid: Solid, n: int = 160) -> np.ndarray:
     """Dense world points of the solid's materials (an upper bound on any
     distance to them is the least over these)."""
-    out = []
-    for e in solid.positives:
-        u0, u1, v0, v1 = e.rect
-        g = (np.arange(n) + 0.5) / n
-        uu, vv = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0))
-        uv = np.column_stack([uu.ravel(), vv.ravel()])
-        uv = uv[e.material(uv, solid.holes(e)).astype(bool)]
-        out.append(solid.pose.apply(e.points(uv[:, 0], uv[:, 1])))
-    return np.vstack(out)
+    return np.vstack([_entity_points(solid, e, n) for e in solid.positives])
 
 
 def _check_lowers(a: Solid, b: Solid, poses_a, poses_b, truth: np.ndarray) -> int:
@@ -136,3 +138,59 @@ def test_filleted_tube_and_drilled_plate_against_samples():
         pb.append(tp)
         upper.append(sampled)
     _check_lowers(plate, tube, pa, pb, np.array(upper))
+
+
+@pytest.mark.parametrize("offset, tilt", [(0.0499, 0.0), (0.02, 0.02)])
+def test_pin_in_a_bore_is_bounded_by_sampling_its_core(offset, tilt):
+    """A pin through a plate's hole, 0.05 - offset from its wall: the
+    subdivision's boxes overlap across the thin gap; the pin's axis sampled
+    against the wall's and the plate's closed-form point distances bounds
+    it. The bounds never exceed the truth (the closed form for a parallel
+    pin; dense samples when tilted) and prove thresholds below it."""
+    from cadlink.detector.closed_forms.ball_distance import sampled_gap
+    from cadlink.detector.core import PosedEntity
+    from cadlink.entities import cylinder_solid
+
+    plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
+    pose = Transform.from_rotvec([tilt, 0.0, 0.0], [HOLE[0] + offset, HOLE[1], 0.0])
+    pin = cylinder_solid("/pin", 0.15, 0.8, pose=pose)
+    truth = 0.05 - offset if tilt == 0.0 else float(
+        cKDTree(_material_points(plate, 120)).query(_material_points(pin, 120))[0].min())
+    for e in plate.positives:
+        pe = _entity_points(plate, e, 120)
+        for f in pin.positives:
+            g = sampled_gap(PosedEntity(e, plate.pose, plate.holes(e)),
+                            PosedEntity(f, pin.pose, pin.holes(f)), 0.5 * truth)
+            if len(pe):       # at most the pair's distance: its samples' least
+                assert g <= cKDTree(pe).query(_entity_points(pin, f, 120))[0].min() + 1e-12
+    r = distance(plate, pin, DistanceRequest(threshold=0.5 * truth, witness=False))
+    assert not r.colliding and 0.5 * truth <= r.lower <= truth + 1e-12
+
+
+def test_bundled_flange_over_the_bore_is_bounded():
+    """The bundled program's flange (Link6) 0.5 mm from the lower shoe's
+    bore at t = 4 s: the subdivision alone bounds the pair by 0 (its boxes
+    overlap across the gap); the flange's rim axis and top disc sampled
+    against the bore wall's and the shoe top's closed-form point distances
+    prove it apart, never beyond the witnesses' distance."""
+    from cadlink import load_program, load_scene, sample_path
+    from cadlink.detector.closed_forms.ball_distance import sampled_gap
+    from cadlink.detector.core import PosedEntity
+    from cadlink.detector.trajectories import step_pose
+
+    prog = load_program(load_scene(sample_path("robot_cell.usda")), sample_path("robot_cell.csv"))
+    solids = {s.path: s.solid for s in prog.scene.solids}
+    world = prog.kinematics.fk(prog.values[2:3])["/World/Robot/Link6"][0]
+    shoe = solids["/World/DieSet/LowerShoe"]
+    flange = solids["/World/Robot/Link6"].posed(step_pose(world))
+    exact = distance(shoe, flange)
+    assert not exact.colliding and abs(exact.upper - 5e-4) < 1e-6
+    r = distance(shoe, flange, DistanceRequest(threshold=0.2 * exact.upper, witness=False))
+    assert 0.2 * exact.upper <= r.lower <= exact.upper
+    for e in shoe.positives:
+        pe = _entity_points(shoe, e, 120)
+        for f in flange.positives:
+            g = sampled_gap(PosedEntity(e, shoe.pose, shoe.holes(e)),
+                            PosedEntity(f, flange.pose, flange.holes(f)), 0.2 * exact.upper)
+            if g > 0 and len(pe):
+                assert g <= cKDTree(pe).query(_entity_points(flange, f, 120))[0].min() + 1e-12

@@ -31,7 +31,7 @@ from ..core import PosedEntity
 from .common import full_sphere, ranged_cylinder, untrimmed
 from .planar_material import plane_ok, plane_pieces
 
-__all__ = ["plane_height", "point_entity_distance", "ray_parity"]
+__all__ = ["plane_height", "point_entity_distance", "ray_parity", "sampled_gap"]
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -229,3 +229,89 @@ def ray_parity(pes: list[PosedEntity], p: np.ndarray, direction: np.ndarray, ban
             continue
         return None
     return count % 2 == 1, ok
+
+
+#: Most samples :func:`sampled_gap` takes of one entity.
+_MAX_SAMPLES = 1 << 16
+
+
+def _sampler(pe: PosedEntity):
+    """``(sample(n) -> (points (m, 3) world, cover), rho)`` for an entity
+    whose points all lie within ``rho`` of a point set that is sampled with
+    every point of it within ``cover`` of a sample: a sphere's centre
+    (``rho = R``), a v-ranged cylinder's axis segment (``rho = r``), a
+    plane's finite rect (``rho = 0``, a grid of it); None for other kinds."""
+    e, w = pe.entity, pe.world
+    kind = e.surface.kind
+    u0, u1, v0, v1 = (float(x) for x in e.rect)
+    if kind == "sphere":
+        return (lambda n: (w.translation[None], 0.0)), float(e.surface.radius)
+    if kind == "cylinder" and np.isfinite(v0) and np.isfinite(v1):
+        axis, origin = w.matrix3[:, 2], w.translation
+
+        def segment(n: int):
+            s = v0 + (np.arange(n) + 0.5) * ((v1 - v0) / n)
+            return origin + np.outer(s, axis), 0.5 * (v1 - v0) / n
+
+        return segment, float(e.surface.radius)
+    if kind == "plane" and np.all(np.isfinite(e.rect)):
+        here = PosedEntity(e, type(pe.pose)(), pe.holes)
+        own = (lambda q: point_entity_distance(here, q)) if plane_ok(here) else None
+
+        def grid(n: int):
+            k = max(int(np.sqrt(n)), 1)
+            du, dv = (u1 - u0) / k, (v1 - v0) / k
+            uu, vv = np.meshgrid(u0 + (np.arange(k) + 0.5) * du, v0 + (np.arange(k) + 0.5) * dv)
+            q = e.points(uu.ravel(), vv.ravel())
+            # the plane is affine: a cell's half diagonal, measured in the world
+            c = e.points(np.array([u0, u0 + du]), np.array([v0, v0 + dv]))
+            cover = 0.5 * float(np.linalg.norm(c[1] - c[0]))
+            if own is not None:
+                # the samples within the cover of the material, moved to their
+                # nearest material points: every material point has one of
+                # them within twice the cover, and each is a material point
+                d, foot, _ = own(q)
+                q, cover = foot[d <= cover], 2.0 * cover
+            return pe.pose.apply(q) if len(q) else q, cover
+
+        return grid, 0.0
+    return None
+
+
+def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
+    """A certified lower bound on the distance of two entities' materials,
+    aimed at ``target``, by sampling one against the other's closed-form
+    point distance (:func:`point_entity_distance`): the distance to a set is
+    1-Lipschitz, so over a sampled set whose every point is within ``cover``
+    of a sample it is at least the samples' least distance less ``cover``,
+    and the entity lies within ``rho`` of that set (a cylinder of its axis
+    segment, a sphere of its centre; a plane is its own rect). The samples
+    are refined (up to ``_MAX_SAMPLES``) while the bound falls short of
+    ``target`` by no more than the cover. 0 when neither order applies."""
+    best = 0.0
+    # a core first (a cheap 1-D sampling), a plane's grid last
+    for s, o in sorted(((a, b), (b, a)), key=lambda so: so[0].entity.surface.kind == "plane"):
+        if best >= target:
+            break
+        sampler = _sampler(s)
+        if sampler is None:
+            continue
+        local = PosedEntity(o.entity, type(o.pose)(), o.holes)
+        if point_entity_distance(local, np.zeros((1, 3))) is None:
+            continue
+        sample, rho = sampler
+        inverse = o.pose.inverse()
+        n = 64
+        while True:
+            p, cover = sample(n)
+            if not len(p):          # no material
+                return max(best, target)
+            d = point_entity_distance(local, inverse.apply(p))[0]
+            least = float(d.min())
+            bound = least - cover - rho
+            best = max(best, bound)
+            if best >= target or least - rho <= target or cover == 0.0 \
+                    or 4 * n > _MAX_SAMPLES:
+                break
+            n *= 4 if s.entity.surface.kind == "plane" else 8
+    return best
