@@ -185,12 +185,12 @@ def test_bundled_flange_over_the_bore_is_bounded():
     flange = solids["/World/Robot/Link6"].posed(step_pose(world))
     exact = distance(shoe, flange)
     assert not exact.colliding and abs(exact.upper - 5e-4) < 1e-6
-    r = distance(shoe, flange, DistanceRequest(threshold=0.2 * exact.upper, witness=False))
-    assert 0.2 * exact.upper <= r.lower <= exact.upper
+    r = distance(shoe, flange, DistanceRequest(threshold=0.9 * exact.upper, witness=False))
+    assert 0.9 * exact.upper <= r.lower <= exact.upper
     for e in shoe.positives:
         pe = _entity_points(shoe, e, 120)
         for f in flange.positives:
             g = sampled_gap(PosedEntity(e, shoe.pose, shoe.holes(e)),
-                            PosedEntity(f, flange.pose, flange.holes(f)), 0.2 * exact.upper)
+                            PosedEntity(f, flange.pose, flange.holes(f)), 0.9 * exact.upper)
             if g > 0 and len(pe):
                 assert g <= cKDTree(pe).query(_entity_points(flange, f, 120))[0].min() + 1e-12

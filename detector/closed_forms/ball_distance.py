@@ -231,87 +231,101 @@ def ray_parity(pes: list[PosedEntity], p: np.ndarray, direction: np.ndarray, ban
     return count % 2 == 1, ok
 
 
-#: Most samples :func:`sampled_gap` takes of one entity.
-_MAX_SAMPLES = 1 << 16
+#: Live cells :func:`sampled_gap` holds at once, and its subdivision levels.
+_MAX_CELLS = 1 << 15
+_LEVELS = 18
 
 
-def _sampler(pe: PosedEntity):
-    """``(sample(n) -> (points (m, 3) world, cover), rho)`` for an entity
-    whose points all lie within ``rho`` of a point set that is sampled with
-    every point of it within ``cover`` of a sample: a sphere's centre
-    (``rho = R``), a v-ranged cylinder's axis segment (``rho = r``), a
-    plane's finite rect (``rho = 0``, a grid of it); None for other kinds."""
+def _cells(pe: PosedEntity):
+    """How :func:`sampled_gap` covers an entity: ``(lo, hi, world, half,
+    own, rho)`` — parameter cells ``lo, hi (m, k)``, ``world(c)`` the world
+    points of parameters ``c (m, k)``, ``half(lo, hi)`` the world radius of
+    each cell about its centre's point, ``own(c)`` the distance of a
+    centre to the entity's own material (or None: every cell may hold some),
+    and ``rho``, how far the entity may lie from the covered set: a sphere's
+    centre (``R``), a v-ranged cylinder's axis segment (``r``), a plane's
+    finite rect (0); None for other kinds."""
     e, w = pe.entity, pe.world
     kind = e.surface.kind
     u0, u1, v0, v1 = (float(x) for x in e.rect)
     if kind == "sphere":
-        return (lambda n: (w.translation[None], 0.0)), float(e.surface.radius)
+        return (np.zeros((1, 1)), np.zeros((1, 1)), lambda c: np.repeat(w.translation[None],
+                                                                         len(c), axis=0),
+                lambda lo, hi: np.zeros(len(lo)), None, float(e.surface.radius))
     if kind == "cylinder" and np.isfinite(v0) and np.isfinite(v1):
         axis, origin = w.matrix3[:, 2], w.translation
-
-        def segment(n: int):
-            s = v0 + (np.arange(n) + 0.5) * ((v1 - v0) / n)
-            return origin + np.outer(s, axis), 0.5 * (v1 - v0) / n
-
-        return segment, float(e.surface.radius)
+        t = np.linspace(v0, v1, 9)
+        return (t[:-1, None], t[1:, None], lambda c: origin + np.outer(c[:, 0], axis),
+                lambda lo, hi: 0.5 * (hi - lo)[:, 0], None, float(e.surface.radius))
     if kind == "plane" and np.all(np.isfinite(e.rect)):
         here = PosedEntity(e, type(pe.pose)(), pe.holes)
-        own = (lambda q: point_entity_distance(here, q)) if plane_ok(here) else None
+        own = (lambda c: point_entity_distance(here, e.points(c[:, 0], c[:, 1]))[0]) \
+            if plane_ok(here) else None
+        gu, gv = np.meshgrid(np.linspace(u0, u1, 9), np.linspace(v0, v1, 9), indexing="ij")
+        lo = np.column_stack([gu[:-1, :-1].ravel(), gv[:-1, :-1].ravel()])
+        hi = np.column_stack([gu[1:, 1:].ravel(), gv[1:, 1:].ravel()])
 
-        def grid(n: int):
-            k = max(int(np.sqrt(n)), 1)
-            du, dv = (u1 - u0) / k, (v1 - v0) / k
-            uu, vv = np.meshgrid(u0 + (np.arange(k) + 0.5) * du, v0 + (np.arange(k) + 0.5) * dv)
-            q = e.points(uu.ravel(), vv.ravel())
+        def half(lo, hi):
             # the plane is affine: a cell's half diagonal, measured in the world
-            c = e.points(np.array([u0, u0 + du]), np.array([v0, v0 + dv]))
-            cover = 0.5 * float(np.linalg.norm(c[1] - c[0]))
-            if own is not None:
-                # the samples within the cover of the material, moved to their
-                # nearest material points: every material point has one of
-                # them within twice the cover, and each is a material point
-                d, foot, _ = own(q)
-                q, cover = foot[d <= cover], 2.0 * cover
-            return pe.pose.apply(q) if len(q) else q, cover
+            a, b = e.points(lo[:, 0], lo[:, 1]), e.points(hi[:, 0], hi[:, 1])
+            return 0.5 * np.linalg.norm(b - a, axis=1)
 
-        return grid, 0.0
+        return (lo, hi, lambda c: pe.pose.apply(e.points(c[:, 0], c[:, 1])), half, own, 0.0)
     return None
+
+
+def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each cell halved along every parameter (2**k children)."""
+    k = lo.shape[1]
+    mid = 0.5 * (lo + hi)
+    los, his = [], []
+    for corner in np.ndindex(*(2,) * k):
+        pick = np.array(corner, dtype=bool)
+        los.append(np.where(pick, mid, lo))
+        his.append(np.where(pick, hi, mid))
+    return np.vstack(los), np.vstack(his)
 
 
 def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
     """A certified lower bound on the distance of two entities' materials,
-    aimed at ``target``, by sampling one against the other's closed-form
-    point distance (:func:`point_entity_distance`): the distance to a set is
-    1-Lipschitz, so over a sampled set whose every point is within ``cover``
-    of a sample it is at least the samples' least distance less ``cover``,
-    and the entity lies within ``rho`` of that set (a cylinder of its axis
-    segment, a sphere of its centre; a plane is its own rect). The samples
-    are refined (up to ``_MAX_SAMPLES``) while the bound falls short of
-    ``target`` by no more than the cover. 0 when neither order applies."""
+    aimed at ``target``: one entity covered by cells (:func:`_cells`: a
+    cylinder's axis segment, a sphere's centre, a plane's rect) against the
+    other's closed-form point distance (:func:`point_entity_distance`). The
+    distance to a set is 1-Lipschitz, so over a cell it is at least its
+    value at the cell's centre less the cell's radius, and the entity lies
+    within ``rho`` of the cells: cells proven ``target`` away (or holding no
+    material) drop out, the rest are halved (a Lipschitz branch and bound,
+    which refines only near the closest places). Returns the least bound of
+    the cells left (``target`` when none is), 0 when neither order applies."""
     best = 0.0
-    # a core first (a cheap 1-D sampling), a plane's grid last
+    # a core first (1-D cells), a plane's rect last
     for s, o in sorted(((a, b), (b, a)), key=lambda so: so[0].entity.surface.kind == "plane"):
         if best >= target:
             break
-        sampler = _sampler(s)
-        if sampler is None:
-            continue
+        cells = _cells(s)
         local = PosedEntity(o.entity, type(o.pose)(), o.holes)
-        if point_entity_distance(local, np.zeros((1, 3))) is None:
+        if cells is None or point_entity_distance(local, np.zeros((1, 3))) is None:
             continue
-        sample, rho = sampler
+        lo, hi, world, half, own, rho = cells
         inverse = o.pose.inverse()
-        n = 64
-        while True:
-            p, cover = sample(n)
-            if not len(p):          # no material
-                return max(best, target)
-            d = point_entity_distance(local, inverse.apply(p))[0]
-            least = float(d.min())
-            bound = least - cover - rho
-            best = max(best, bound)
-            if best >= target or least - rho <= target or cover == 0.0 \
-                    or 4 * n > _MAX_SAMPLES:
+        bound = target
+        for level in range(_LEVELS):
+            c = 0.5 * (lo + hi)
+            h = half(lo, hi)
+            if own is not None:
+                keep = own(c) <= h * (1.0 + 1e-9)
+                lo, hi, c, h = lo[keep], hi[keep], c[keep], h[keep]
+            if not len(lo):
                 break
-            n *= 4 if s.entity.surface.kind == "plane" else 8
+            lower = point_entity_distance(local, inverse.apply(world(c)))[0] - rho - h
+            left = lower < target
+            if not left.any():
+                break
+            bound = float(lower[left].min())
+            if level == _LEVELS - 1 or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
+                    or not np.any(h[left] > 0):
+                break
+            lo, hi = _split(lo[left], hi[left])
+            bound = target
+        best = max(best, min(bound, target))
     return best
