@@ -57,10 +57,13 @@ def plot_clearance(run: PlanRun, path, pairs: int = PAIRS) -> None:
         if len(finite):
             top = max(top, min(1.15 * float(np.max(finite)), 20.0 * run.margin))
     ax.axhline(run.margin, color="tab:red", ls="--", lw=1.2, label=f"margin {run.margin:g}")
-    step = float(np.min(np.diff(times))) if len(times) > 1 else 0.0
+    # a colliding step is an instant: shaded half a step either side, at most
+    # 0.5 % of the program (a coarse program's steps say nothing in between)
+    span = float(times[-1] - times[0]) if len(times) > 1 else 1.0
+    step = min(0.5 * float(np.min(np.diff(times))), 0.005 * span) if len(times) > 1 else 0.0
     shaded = False
     for s in run.spans():
-        ax.axvspan(s.first_time - 0.5 * step, s.last_time + 0.5 * step, color="tab:red",
+        ax.axvspan(s.first_time - step, s.last_time + step, color="tab:red",
                    alpha=0.15, lw=0, label=None if shaded else "colliding steps")
         shaded = True
     grey = False
