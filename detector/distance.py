@@ -586,8 +586,9 @@ def _aim(sa, wa: Transform, ra: np.ndarray, la: np.ndarray, ha: np.ndarray,
 
 def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
     """A lower bound on the distance of two posed entities' materials, by
-    branch and bound against ``upper`` (returns ``upper`` when every pair
-    of sub-patches is proven at least that far)."""
+    branch and bound against ``upper``: when every pair of sub-patches is
+    proven at least that far, the least of their bounds (``upper`` or more:
+    a query's interval is as wide as proven, not cut at its aim)."""
     sa, sb = pa.entity.surface, pb.entity.surface
     wa, wb = pa.world, pb.world
     ptol = 1e-9
@@ -597,6 +598,7 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         return upper
     ii, jj = np.meshgrid(np.arange(len(ra)), np.arange(len(rb)), indexing="ij")
     PI, PJ = ii.ravel(), jj.ravel()
+    dropped = np.inf                                  # the least bound of a pair dropped
     for level in range(_LEVELS):
         la, ha = sa.box(ra, wa)
         lb, hb = sb.box(rb, wb)
@@ -615,8 +617,10 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         hopeless = reach < upper - eps
         _aim(sa, wa, ra, la, ha, sb, wb, rb, lb, hb, PI, PJ, L, k[~hopeless], upper - eps)
         keep = L < upper - eps
+        if not keep.all():
+            dropped = min(dropped, float(L[~keep].min()))
         if not keep.any():
-            return upper
+            return max(upper, dropped)
         late = np.zeros(len(L), dtype=bool)
         late[k[hopeless]] = True
         PI, PJ, L, late = PI[keep], PJ[keep], L[keep], late[keep]
@@ -644,7 +648,7 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
         ok = ~oa[ci] & ~ob[cj]
         PI, PJ = ci[ok], cj[ok]
         if not len(PI):
-            return upper
+            return max(upper, dropped)
     return upper                                      # not reached: the last level returns
 
 
@@ -664,26 +668,30 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
 
 def _bound(pairs, target: float, eps: float) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
-    the least branch-and-bound bound over the entity pairs whose hulls come
-    closer than it and whose cores' bound (:func:`core_gap`) does not prove
-    them that far (it is ``target`` when every pair is proven that far)."""
-    lower = target
+    the least bound over the entity pairs — their hulls' gap, their cores'
+    bound (:func:`core_gap`), else branch and bound — stopping at the first
+    pair whose hulls' gap reaches ``target`` (the pairs come nearest
+    first). It is ``target`` or more when every pair is proven that far."""
+    lower = np.inf
     for gap, pa, pb in pairs:
-        if gap >= lower:
+        if gap >= min(lower, target):
+            lower = min(lower, gap)
             break
         # the cores' bound (spheres, cylinders, and planes against them) first
         core = core_gap(pa, pb)
         if core is not None and core[0] - 1e-12 * core[1] >= target:
+            lower = min(lower, core[0] - 1e-12 * core[1])
             continue
-        bound = _lower(pa, pb, target, eps)
+        # a sampled core, sphere centre or plane rect against the other's
+        # closed-form point distance first (cheap, and it holds where the
+        # subdivision falls short: a cylinder in a bore, a flange over a
+        # hole, boxes of sub-patches overlapping across a thin gap), then the
+        # subdivision where it falls short
+        bound = sampled_gap(pa, pb, target)
         if bound < target:
-            # where the subdivision falls short (a cylinder in a bore, a flange
-            # over a hole: boxes of sub-patches overlap across a thin gap), a
-            # sampled core, sphere centre or plane rect against the other's
-            # closed-form point distance
-            bound = max(bound, sampled_gap(pa, pb, target))
+            bound = max(bound, _lower(pa, pb, target, eps))
         lower = min(lower, bound)
-    return lower
+    return lower if np.isfinite(lower) else target
 
 
 def _value(pairs) -> tuple[float, np.ndarray, np.ndarray, tuple[str, str] | None]:

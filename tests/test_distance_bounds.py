@@ -194,3 +194,52 @@ def test_bundled_flange_over_the_bore_is_bounded():
                             PosedEntity(f, flange.pose, flange.holes(f)), 0.9 * exact.upper)
             if g > 0 and len(pe):
                 assert g <= cKDTree(pe).query(_entity_points(flange, f, 120))[0].min() + 1e-12
+
+
+def test_a_hopeless_sampling_order_stops_at_once(monkeypatch):
+    """A bore wall's axis against a disc inside the bore: every axis point
+    lies nearer the disc than the wall's radius, so no bound of that order
+    can pass 0 (its ceiling) and it must stop at its first level instead of
+    refining to the finest cells; the other order (the disc's rect against
+    the wall) still proves the gap, never beyond it."""
+    import sys
+
+    from cadlink.detector.core import PosedEntity
+    from cadlink.entities import cylinder_solid
+
+    ball_distance = sys.modules["cadlink.detector.closed_forms.ball_distance"]
+    plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
+    wall = next(e for e in plate.positives if e.surface.kind == "cylinder")
+    pin = cylinder_solid("/pin", 0.15, 0.02, pose=Transform.from_translation([HOLE[0], HOLE[1], 0]))
+    disc = next(e for e in pin.positives if e.surface.kind == "plane")
+    calls: list[int] = []
+    real = ball_distance.point_entity_distance
+
+    def counted(pe, p, *args, **kwargs):
+        if pe.entity is disc:
+            calls.append(len(p))
+        return real(pe, p, *args, **kwargs)
+
+    monkeypatch.setattr(ball_distance, "point_entity_distance", counted)
+    g = ball_distance.sampled_gap(PosedEntity(wall, plate.pose, plate.holes(wall)),
+                                  PosedEntity(disc, pin.pose, pin.holes(disc)), 0.04)
+    # the probe, the axis's first 8 cells, then the disc's 8 x 8 rect cells
+    assert calls[:3] == [1, 8, 64]
+    assert 0.04 <= g <= 0.05 + 1e-12
+
+
+def test_threshold_bounds_are_as_wide_as_proven():
+    """A threshold query's lower bound is what the search proved, not cut
+    at the threshold (the continuous checker's steps grow with it): at
+    least the threshold for a pair proven beyond it, never above the true
+    distance (the pin's closed form)."""
+    from cadlink.entities import cylinder_solid
+
+    plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
+    pin = cylinder_solid("/pin", 0.15, 0.8,
+                         pose=Transform.from_translation([HOLE[0] + 0.03, HOLE[1], 0.0]))
+    for t in (0.001, 0.01, 0.019):
+        r = distance(plate, pin, DistanceRequest(threshold=t, witness=False))
+        assert not r.colliding and t <= r.lower <= 0.02 + 1e-12
+    # aimed at 0.001, the bound proved more (its first level's cells)
+    assert distance(plate, pin, DistanceRequest(threshold=0.001, witness=False)).lower > 0.002

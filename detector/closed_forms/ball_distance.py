@@ -27,9 +27,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from cadlink.entities import TOL
+
 from ..core import PosedEntity
 from .common import full_sphere, ranged_cylinder, untrimmed
-from .planar_material import plane_ok, plane_pieces
+from .planar_material import closed_material, plane_ok, plane_pieces
 
 __all__ = ["plane_height", "point_entity_distance", "ray_parity", "sampled_gap"]
 
@@ -70,12 +72,12 @@ def _arcs_2d(p: np.ndarray, P) -> tuple[np.ndarray, np.ndarray]:
     return np.linalg.norm(p[:, None, :] - q, axis=2), q
 
 
-def _plane(pe: PosedEntity, p: np.ndarray, band: float):
+def _plane(pe: PosedEntity, p: np.ndarray, band: float, witness: bool):
     e = pe.entity
     F = e.frame
     local = (p - F.translation) @ F.matrix3                   # (u, v, height)
     uv, h = local[:, :2], local[:, 2]
-    inside = pe.material(uv).astype(bool)
+    inside = closed_material(pe, uv, TOL.param)
     P = plane_pieces(pe)
     best = np.zeros(len(p))
     foot = uv.copy()
@@ -96,10 +98,12 @@ def _plane(pe: PosedEntity, p: np.ndarray, band: float):
         k = np.argmin(D, axis=1)
         best[out] = D[np.arange(len(k)), k]
         foot[out] = Q[np.arange(len(k)), k]
+    if not witness:
+        return np.hypot(h, best), None, None
     # the nearest boundary point must be material (the range sides are
     # padded): where it is not, the value is only a lower bound
     exact = np.ones(len(p), dtype=bool)
-    exact[out] = pe.entity.material(foot[out], pe.holes, tol=band).astype(bool)
+    exact[out] = closed_material(pe, foot[out], band)
     x = F.apply(np.column_stack([foot, np.zeros(len(p))]))
     return np.hypot(h, best), x, exact
 
@@ -113,19 +117,22 @@ def plane_height(pe: PosedEntity, p: np.ndarray) -> np.ndarray | None:
     return np.abs((np.asarray(p, float).reshape(-1, 3) - F.translation) @ F.matrix3[:, 2])
 
 
-def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9):
+def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9,
+                          witness: bool = True):
     """Distances ``(m,)`` of points ``p (m, 3)`` to a positive entity's
     material, with the nearest material points ``(m, 3)`` — in the frame of
     ``pe.pose`` (give ``pe`` at the identity pose and points in the solid's
     frame) — and where the value is exact ``(m,)`` (elsewhere a lower bound
     whose point may lie off the material: a trimmed plane's corner within
-    rounding); None when the entity has no closed form here."""
+    rounding); None when the entity has no closed form here. Without
+    ``witness`` only the distances are worked out (the other two are None:
+    a bound needs no points)."""
     e = pe.entity
     kind = e.surface.kind
     p = np.asarray(p, float).reshape(-1, 3)
     F = e.frame
     if kind == "plane":
-        return _plane(pe, p, band) if plane_ok(pe) else None
+        return _plane(pe, p, band, witness) if plane_ok(pe) else None
     x = (p - F.translation) @ F.matrix3                       # entity frame
     ex = np.array([1.0, 0.0, 0.0])
     if kind == "sphere" and full_sphere(pe):
@@ -234,6 +241,9 @@ def ray_parity(pes: list[PosedEntity], p: np.ndarray, direction: np.ndarray, ban
 #: Live cells :func:`sampled_gap` holds at once, and its subdivision levels.
 _MAX_CELLS = 1 << 15
 _LEVELS = 18
+#: The share of its ceiling an order of :func:`sampled_gap` aims at when the
+#: ceiling falls below the target.
+_AIM = 0.98
 
 
 def _cells(pe: PosedEntity):
@@ -259,7 +269,8 @@ def _cells(pe: PosedEntity):
                 lambda lo, hi: 0.5 * (hi - lo)[:, 0], None, float(e.surface.radius))
     if kind == "plane" and np.all(np.isfinite(e.rect)):
         here = PosedEntity(e, type(pe.pose)(), pe.holes)
-        own = (lambda c: point_entity_distance(here, e.points(c[:, 0], c[:, 1]))[0]) \
+        own = (lambda c: point_entity_distance(here, e.points(c[:, 0], c[:, 1]),
+                                                witness=False)[0]) \
             if plane_ok(here) else None
         gu, gv = np.meshgrid(np.linspace(u0, u1, 9), np.linspace(v0, v1, 9), indexing="ij")
         lo = np.column_stack([gu[:-1, :-1].ravel(), gv[:-1, :-1].ravel()])
@@ -295,8 +306,15 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
     value at the cell's centre less the cell's radius, and the entity lies
     within ``rho`` of the cells: cells proven ``target`` away (or holding no
     material) drop out, the rest are halved (a Lipschitz branch and bound,
-    which refines only near the closest places). Returns the least bound of
-    the cells left (``target`` when none is), 0 when neither order applies."""
+    which refines only near the closest places).
+
+    No bound of an order exceeds its least value (less ``rho``) at a
+    covered centre: once that ceiling falls below ``target`` the order aims
+    at :data:`_AIM` of it, and it stops where the ceiling cannot beat the
+    other order (a bore's axis against a disc inside the bore). Returns the
+    least bound of the cells, dropped or left (it may pass ``target``: the
+    caller's certified interval is as wide as proven), 0 when neither order
+    applies."""
     best = 0.0
     # a core first (1-D cells), a plane's rect last
     for s, o in sorted(((a, b), (b, a)), key=lambda so: so[0].entity.surface.kind == "plane"):
@@ -308,24 +326,34 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
             continue
         lo, hi, world, half, own, rho = cells
         inverse = o.pose.inverse()
-        bound = target
+        dropped, ceiling, left_min = np.inf, np.inf, np.inf
         for level in range(_LEVELS):
             c = 0.5 * (lo + hi)
             h = half(lo, hi)
+            covered = np.ones(len(lo), dtype=bool)
             if own is not None:
-                keep = own(c) <= h * (1.0 + 1e-9)
-                lo, hi, c, h = lo[keep], hi[keep], c[keep], h[keep]
+                off = own(c)
+                keep = off <= h * (1.0 + 1e-9)
+                lo, hi, c, h, covered = lo[keep], hi[keep], c[keep], h[keep], off[keep] <= 0.0
             if not len(lo):
+                left_min = np.inf
                 break
-            lower = point_entity_distance(local, inverse.apply(world(c)))[0] - rho - h
-            left = lower < target
-            if not left.any():
+            value = point_entity_distance(local, inverse.apply(world(c)), witness=False)[0] - rho
+            if covered.any():
+                ceiling = min(ceiling, float(value[covered].min()))
+            if ceiling <= best:
+                left_min = -np.inf            # this order cannot help
                 break
-            bound = float(lower[left].min())
-            if level == _LEVELS - 1 or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
+            goal = min(target, _AIM * ceiling)
+            lower = value - h
+            left = lower < goal
+            if (~left).any():
+                dropped = min(dropped, float(lower[~left].min()))
+            left_min = float(lower[left].min()) if left.any() else np.inf
+            if not left.any() or level == _LEVELS - 1 \
+                    or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
                     or not np.any(h[left] > 0):
                 break
             lo, hi = _split(lo[left], hi[left])
-            bound = target
-        best = max(best, min(bound, target))
+        best = max(best, min(dropped, left_min))
     return best

@@ -29,6 +29,7 @@ __all__ = [
     "Pieces",
     "PlaneFrame",
     "circle_curve",
+    "closed_material",
     "has_curve_edges",
     "pieces_meet_annulus",
     "pieces_meet_strip",
@@ -191,7 +192,7 @@ def _holes_at(pe: PosedEntity, uv: np.ndarray, band: float) -> list[tuple[object
     return [(h, np.flatnonzero(near[:, k])) for k, h in enumerate(pe.holes) if near[:, k].any()]
 
 
-def _closed_material(pe: PosedEntity, uv: np.ndarray, band: float) -> np.ndarray:
+def closed_material(pe: PosedEntity, uv: np.ndarray, band: float) -> np.ndarray:
     """Π with a boundary band ``band`` (boundary points are material): the
     entity's :meth:`~entities.Entity.material` with its holes, each hole
     tested only on the points near its box (:func:`_holes_at`)."""
@@ -320,7 +321,7 @@ def _classify(pe: PosedEntity, band: float, curves: list[CutCurve],
     nc = [len(c.cut_pts) for c in curves]
     nm = [len(c.mid_pts) for c in curves]
     mids = np.concatenate([c.mid_pts for c in curves] + [np.zeros((0, 2))])
-    closed = _closed_material(pe, np.concatenate([*(c.cut_pts for c in curves), mids]), band)
+    closed = closed_material(pe, np.concatenate([*(c.cut_pts for c in curves), mids]), band)
     strict = closed[sum(nc):] if clear else strict_material(pe, mids, band)
     closed_c = np.split(closed[:sum(nc)], np.cumsum(nc)[:-1])
     closed_m = np.split(closed[sum(nc):], np.cumsum(nm)[:-1])
