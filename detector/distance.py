@@ -227,20 +227,6 @@ def _project(pe: PosedEntity, p: np.ndarray, st: np.ndarray, iterations: int = 3
     return best_y, best_x, np.sqrt(best_f)
 
 
-def _zoom(f, t0: float, h: float, rounds: int = 5, n: int = 33):
-    """Minimizer of a vectorized ``f(tau (m,)) -> (m,)`` on ``[0, 1]``: the
-    best of ``2 n`` samples over the whole piece and of ``t0``, then ``n``
-    samples around it over ``[t - h, t + h]``, the bracket cut by
-    ``(n - 1) / 2`` each round."""
-    ts = np.append(np.linspace(0.0, 1.0, 2 * n + 1), t0)
-    t = float(ts[int(np.argmin(f(ts)))])
-    for _ in range(rounds):
-        ts = np.clip(np.linspace(t - h, t + h, n), 0.0, 1.0)
-        t = float(ts[int(np.argmin(f(ts)))])
-        h *= 2.0 / (n - 1)
-    return t
-
-
 def _candidates(A: _Samples, B: _Samples) -> list[tuple[float, np.ndarray, np.ndarray, tuple]]:
     """Refined candidate pairs ``(d, xa, xb, what)``, all of material points:
     the nearest sample pairs of each kind (interior or boundary on either
@@ -262,8 +248,12 @@ def _candidates(A: _Samples, B: _Samples) -> list[tuple[float, np.ndarray, np.nd
             curve_a, curve_b = ia[0] >= na, ib[0] >= nb
             if curve_a != curve_b:
                 refined = _curve_surface_many(A, B, [(i, jj) for _, i, jj in top], curve_a)
+            elif not curve_a:
+                refined = _surface_surface_many(A, B, [(i, jj) for _, i, jj in top])
             else:
-                refined = [_refine(A, i, B, jj) for _, i, jj in top]
+                h = 1.0 / _CURVE_SAMPLES
+                refined = [_curve_curve(A.curves[wa[1]], wa[2], B.curves[wb[1]], wb[2], h)
+                           for _, i, jj in top for wa, wb in [(_where(A, i), _where(B, jj))]]
             for (k, i, jj), r in zip(top, refined, strict=True):
                 out.append((float(d[k]), pa[i], pb[jj], ("sample",)))
                 if r is not None:
@@ -272,10 +262,10 @@ def _candidates(A: _Samples, B: _Samples) -> list[tuple[float, np.ndarray, np.nd
 
 
 def _curve_surface_many(A: _Samples, B: _Samples, pairs: list[tuple[int, int]], on_a: bool):
-    """:func:`_refine` of sample pairs ``(i, j)`` that are all a boundary
-    sample of A against an interior one of B (``on_a``) or the reverse, their
-    golden-section zooms vectorized over the pairs (:func:`_zoom_many`): the
-    same results as one :func:`_curve_surface` call each."""
+    """Refined sample pairs ``(i, j)`` that are all a boundary sample of A
+    against an interior one of B (``on_a``) or the reverse: the boundary
+    point zoomed along its curve to the nearest projection onto the other
+    surface, the zooms vectorized over the pairs (:func:`_zoom_many`)."""
     if not pairs:
         return []
     h = 1.0 / _CURVE_SAMPLES
@@ -308,8 +298,10 @@ def _curve_surface_many(A: _Samples, B: _Samples, pairs: list[tuple[int, int]], 
 
 
 def _zoom_many(f, t0: np.ndarray, h: float, rounds: int = 5, n: int = 33) -> np.ndarray:
-    """:func:`_zoom` for ``m`` functions at once: ``f(ts (m, k)) -> (m, k)``,
-    starting points ``t0 (m,)``; the same samples row by row."""
+    """Minimizers on ``[0, 1]`` of ``m`` functions at once (``f(ts (m, k)) ->
+    (m, k)``, starting points ``t0 (m,)``): per row, the best of ``2 n``
+    samples over the whole piece and of ``t0``, then ``n`` samples around it
+    over ``[t - h, t + h]``, the bracket cut by ``(n - 1) / 2`` each round."""
     m = len(t0)
     rows = np.arange(m)
     ts = np.column_stack([np.tile(np.linspace(0.0, 1.0, 2 * n + 1), (m, 1)), t0])
@@ -329,42 +321,22 @@ def _where(S: _Samples, k: int):
     return ("on", int(S.cid[k - n]), float(S.tau[k - n]))
 
 
-def _refine(A: _Samples, i: int, B: _Samples, j: int):
-    wa, wb = _where(A, i), _where(B, j)
+def _surface_surface_many(A: _Samples, B: _Samples, pairs: list[tuple[int, int]]):
+    """Refined interior sample pairs ``(i, j)``: Newton on the closest-point
+    conditions of the two surfaces from all of them at once."""
     pa, pb = A.pe, B.pe
-    h = 1.0 / _CURVE_SAMPLES
-    if wa[0] == "in" and wb[0] == "in":
-        ea, eb = pa.entity, pb.entity
-        # any material pair Newton reaches is a valid candidate (an upper
-        # bound); converged or crawling along a degenerate direction (a pole)
-        y, _, _ = closest_pair(ea.surface, pa.world, ea.rect, eb.surface, pb.world, eb.rect,
-                               np.concatenate([wa[1], wb[1]])[None], iterations=80)
-        if pa.material(y[:, :2])[0] and pb.material(y[:, 2:])[0]:
-            xa = pa.world.apply(ea.surface.points(y[:, 0], y[:, 1]))[0]
-            xb = pb.world.apply(eb.surface.points(y[:, 2], y[:, 3]))[0]
-            return float(np.linalg.norm(xa - xb)), xa, xb, ("surface", "surface")
-        return None
-    if wa[0] == "on" and wb[0] == "in":
-        return _curve_surface(A.curves[wa[1]], wa[2], pb, wb[1], h, False)
-    if wa[0] == "in" and wb[0] == "on":
-        return _curve_surface(B.curves[wb[1]], wb[2], pa, wa[1], h, True)
-    return _curve_curve(A.curves[wa[1]], wa[2], B.curves[wb[1]], wb[2], h)
-
-
-def _curve_surface(curve: EntityBoundary, tau0: float, pe: PosedEntity, st0, h: float,
-                   swap: bool):
-    def f(ts):
-        _, _, d = _project(pe, curve.points(ts), np.tile(st0, (len(ts), 1)))
-        return d
-
-    t = _zoom(f, tau0, h)
-    c = curve.points(np.array([t]))
-    y, x, d = _project(pe, c, np.asarray(st0, float)[None])
-    if not pe.material(y)[0]:
-        return None
-    c, x = c[0], x[0]
-    return (float(d[0]), x, c, ("surface", "curve")) if swap else \
-        (float(d[0]), c, x, ("curve", "surface"))
+    ea, eb = pa.entity, pb.entity
+    seeds = np.array([np.concatenate([A.uv[i], B.uv[j]]) for i, j in pairs], float)
+    # any material pair Newton reaches is a valid candidate (an upper
+    # bound); converged or crawling along a degenerate direction (a pole)
+    y, _, _ = closest_pair(ea.surface, pa.world, ea.rect, eb.surface, pb.world, eb.rect,
+                           seeds, iterations=80)
+    ok = pa.material(y[:, :2]).astype(bool) & pb.material(y[:, 2:]).astype(bool)
+    xa = pa.world.apply(ea.surface.points(y[:, 0], y[:, 1]))
+    xb = pb.world.apply(eb.surface.points(y[:, 2], y[:, 3]))
+    d = np.linalg.norm(xa - xb, axis=1)
+    return [(float(d[k]), xa[k], xb[k], ("surface", "surface")) if ok[k] else None
+            for k in range(len(pairs))]
 
 
 def _curve_curve(ca: EntityBoundary, ta: float, cb: EntityBoundary, tb: float, h: float):
@@ -694,10 +666,21 @@ def _bound(pairs, target: float, eps: float) -> float:
     return lower if np.isfinite(lower) else target
 
 
+def _beyond(pa: PosedEntity, pb: PosedEntity, d: float) -> bool:
+    """Whether two entities are proven at least ``d`` apart by a cheap
+    bound (their cores', or a sampled one that gives up as soon as it
+    cannot reach ``d``): a value search need not look at them."""
+    core = core_gap(pa, pb)
+    if core is not None and core[0] - 1e-12 * core[1] >= d:
+        return True
+    return sampled_gap(pa, pb, d, short=False) >= d
+
+
 def _value(pairs) -> tuple[float, np.ndarray, np.ndarray, tuple[str, str] | None]:
     """The least distance of material sample pairs refined by Newton (an
     upper bound attained by two material points), with its witnesses and
-    entity pair; entity pairs whose hulls are farther are not looked at."""
+    entity pair; entity pairs whose hulls, or cheap bounds (:func:`_beyond`),
+    are farther than the least found so far are not looked at."""
     samples: dict = {}
 
     def sampled(pe: PosedEntity) -> _Samples:
@@ -709,6 +692,8 @@ def _value(pairs) -> tuple[float, np.ndarray, np.ndarray, tuple[str, str] | None
     for gap, pa, pb in pairs:
         if gap >= best[0]:
             break
+        if np.isfinite(best[0]) and _beyond(pa, pb, best[0]):
+            continue
         for d, xa, xb, _ in _candidates(sampled(pa), sampled(pb)):
             if d < best[0]:
                 best = (d, xa, xb, (pa.entity.name, pb.entity.name))

@@ -297,7 +297,7 @@ def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(los), np.vstack(his)
 
 
-def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
+def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = True) -> float:
     """A certified lower bound on the distance of two entities' materials,
     aimed at ``target``: one entity covered by cells (:func:`_cells`: a
     cylinder's axis segment, a sphere's centre, a plane's rect) against the
@@ -311,7 +311,9 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
     No bound of an order exceeds its least value (less ``rho``) at a
     covered centre: once that ceiling falls below ``target`` the order aims
     at :data:`_AIM` of it, and it stops where the ceiling cannot beat the
-    other order (a bore's axis against a disc inside the bore). Returns the
+    other order (a bore's axis against a disc inside the bore) — or, without
+    ``short`` (only whether ``target`` is reached matters), as soon as it
+    falls below ``target``. Returns the
     least bound of the cells, dropped or left (it may pass ``target``: the
     caller's certified interval is as wide as proven), 0 when neither order
     applies."""
@@ -341,7 +343,7 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float) -> float:
             value = point_entity_distance(local, inverse.apply(world(c)), witness=False)[0] - rho
             if covered.any():
                 ceiling = min(ceiling, float(value[covered].min()))
-            if ceiling <= best:
+            if ceiling <= best or (not short and ceiling < target):
                 left_min = -np.inf            # this order cannot help
                 break
             goal = min(target, _AIM * ceiling)
