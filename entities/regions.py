@@ -866,6 +866,57 @@ class _EdgeSet:
         self.l_dx, self.l_dy = dx[line], dy[line]
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
         self.l_ylo, self.l_yhi = self.ylo[line], self.yhi[line]
+        self._simple = _simple_loop(loops, edges)
+
+    def definite(self, p: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """For one loop that is a whole circle or a convex polygon: the
+        points ``(n, 2)`` inside it, and those outside it, by more than
+        ``band`` (a closed form; the others are left to the general test),
+        else None."""
+        if self._simple is None:
+            return None
+        kind, data = self._simple
+        if kind == "circle":
+            c, r = data
+            d = np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]) - r
+            return d < -band, d > band
+        a, n = data                     # edge starts, inward unit normals
+        depth = np.min(np.einsum("mkj,kj->mk", p[:, None, :] - a[None], n), axis=1)
+        return depth > band, depth < -band
+
+
+def _simple_loop(loops: Sequence[Loop], edges: Edges):
+    """``("circle", (centre, radius))`` for one loop of arcs on one circle
+    turning one way, ``("convex", (starts, inward unit normals))`` for one
+    loop of straight edges turning one way, else None: the shapes whose
+    points off a band :meth:`_EdgeSet.definite` classifies in closed form."""
+    if len(loops) != 1 or edges.curve.any() or len(edges.a) < 2:
+        return None
+    bu = edges.bulge
+    if np.all(bu != 0):
+        c, r = edges.center, edges.radius
+        scale = 1e-12 * (1.0 + float(np.abs(c).max()) + float(r.max()))
+        if np.all(np.sign(bu) == np.sign(bu[0])) and np.ptp(r) <= scale \
+                and np.all(np.ptp(c, axis=0) <= scale) \
+                and abs(abs(float(edges.theta.sum())) - 2 * np.pi) <= 1e-9:
+            return "circle", (c[0].copy(), float(r.mean()))
+        return None
+    if np.any(bu != 0) or len(edges.a) < 3:
+        return None
+    d = edges.b - edges.a
+    length = np.hypot(d[:, 0], d[:, 1])
+    if np.any(length <= 0):
+        return None
+    turn = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
+    area = 0.5 * float(np.sum(edges.a[:, 0] * edges.b[:, 1] - edges.b[:, 0] * edges.a[:, 1]))
+    sense = np.sign(area)
+    # one way round and once (the headings sweep 2 pi): convex and simple
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    sweep = np.mod(np.roll(heading, -1) - heading + np.pi, 2 * np.pi) - np.pi
+    if sense == 0 or np.any(turn * sense <= 0) or abs(abs(sweep.sum()) - 2 * np.pi) > 1e-6:
+        return None
+    n = sense * np.column_stack([-d[:, 1], d[:, 0]]) / length[:, None]
+    return "convex", (edges.a.copy(), n)
 
 
 def _as_loops(loops) -> list[Loop]:
@@ -1706,6 +1757,13 @@ class Region:
             # beyond the loops' box padded by tol: outside every loop, off the band
             sel = np.flatnonzero(ok & _in_box(p, es.bbox, tol))
             ok[:] = False
+            # a circle's or convex polygon's points off the band in closed
+            # form (padded for round-off): the general test only for the rest
+            sure = es.definite(p[sel], 2.0 * tol + 1e-12 * (1.0 + np.abs(es.bbox).max())) \
+                if len(sel) else None
+            if sure is not None:
+                ok[sel[sure[0]]] = True
+                sel = sel[~(sure[0] | sure[1])]
             if len(sel):
                 ps = p[sel]
                 on = _near(ps, es, tol)

@@ -806,3 +806,36 @@ def test_contains_validation():
     with pytest.raises(GeometryError) as exc:
         region.contains([(0, np.nan)])
     assert exc.value.parameter == "uv"
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(3, 9), st.floats(0.0, 6.3), st.floats(0.1, 3.0), st.integers(0, 2**31 - 1),
+       st.sampled_from(["closed", "open"]), st.booleans())
+def test_circle_and_convex_loops_classify_as_the_general_test(n, phase, r, seed, boundary,
+                                                              clockwise):
+    """A region of one whole circle or one convex polygon classifies the
+    points off its band in closed form: every point, near the boundary or
+    not, gets what the winding number and the boundary distance say."""
+    from cadlink.entities.primitives import circle_loop
+
+    a = phase + 2 * np.pi * np.arange(n) / n
+    centre = np.array([0.3, -0.2])
+    poly = Loop(np.column_stack([r * np.cos(a), r * np.sin(a)]) + centre)
+    loops = [poly, circle_loop(r, tuple(centre))]
+    if clockwise:
+        loops = [lp.reversed() for lp in loops]
+    rng = np.random.default_rng(seed)
+    tol = 1e-3 * r
+    for lp in loops:
+        edges = lp.edge_arrays()
+        # points at and about the boundary (within a few bands) and anywhere
+        k = rng.integers(0, len(edges.a), 200)
+        t = rng.uniform(0, 1, 200)[:, None]
+        on = edges.a[k] + t * (edges.b[k] - edges.a[k]) if not lp.has_arcs else \
+            centre + r * np.column_stack([np.cos(7 * t[:, 0]), np.sin(7 * t[:, 0])])
+        p = np.vstack([on + rng.normal(0, 3 * tol, on.shape), rng.uniform(-4, 4, (200, 2))])
+        region = Region(loops=[lp])
+        assert region._edge_set().definite(p, 0.0) is not None
+        want = np.where(boundary_distance(p, [lp]) <= tol, boundary == "closed",
+                        winding_number(p, [lp]) % 2 == 1)
+        assert np.array_equal(region.contains(p, boundary, tol), want)
