@@ -69,7 +69,7 @@ from cadlink.entities.convex import (
     PlacedSupport,
     SphereSupport,
 )
-from cadlink.entities.surface import trig_range
+from cadlink.entities.surface import TWO_PI, trig_range
 
 from .boundary_curves import boundary_curves
 from .closed_forms.ball_distance import (
@@ -167,14 +167,40 @@ def _samples(pe: PosedEntity, cache: bool = True) -> _Samples:
 # ---------------------------------------------------------------------------
 # local refinement
 # ---------------------------------------------------------------------------
+def _project_closed(pe: PosedEntity, p: np.ndarray) -> tuple | None:
+    """:func:`_project` in closed form where the surface has one: a plane's
+    foot clipped to the rect, a cylinder's angle (the nearer end of its
+    range outside it) and clipped height — the rect's nearest points, not
+    only a local one. None for other kinds."""
+    e = pe.entity
+    kind = e.surface.kind
+    if kind not in ("plane", "cylinder"):
+        return None
+    u0, u1, v0, v1 = (float(c) for c in e.rect)
+    local = pe.world.inverse().apply(p)
+    if kind == "plane":
+        y = np.column_stack([np.clip(local[:, 0], u0, u1), np.clip(local[:, 1], v0, v1)])
+    else:
+        a = u0 + np.mod(np.arctan2(local[:, 1], local[:, 0]) - u0, TWO_PI)
+        past = a > u1                     # outside a partial range: the nearer end
+        a = np.where(past & (a - u1 > u0 + TWO_PI - a), u0, np.minimum(a, u1))
+        y = np.column_stack([a, np.clip(local[:, 2], v0, v1)])
+    x = pe.world.apply(e.surface.points(y[:, 0], y[:, 1]))
+    return y, x, np.linalg.norm(x - p, axis=1)
+
+
 def _project(pe: PosedEntity, p: np.ndarray, st: np.ndarray, iterations: int = 30):
     """Closest points of the (untrimmed) surface to points ``p (n, 3)`` near
-    parameters ``st (n, 2)``: batched full Newton on ``|x(s, t) - p|² / 2``
-    inside the rect. Returns ``(st, x, d)`` of the best iterates."""
+    parameters ``st (n, 2)``: in closed form for planes and cylinders
+    (:func:`_project_closed`), else batched full Newton on ``|x(s, t) -
+    p|² / 2`` inside the rect. Returns ``(st, x, d)`` of the best iterates."""
+    p = np.asarray(p, float).reshape(-1, 3)
+    closed = _project_closed(pe, p)
+    if closed is not None:
+        return closed
     s = pe.entity.surface
     w = pe.world
     lo, hi = pe.entity.rect[0::2], pe.entity.rect[1::2]
-    p = np.asarray(p, float).reshape(-1, 3)
     y = np.clip(np.asarray(st, float).reshape(-1, 2), lo, hi)
     n = len(y)
     mu = np.full(n, 1e-9)

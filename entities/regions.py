@@ -866,13 +866,16 @@ class _EdgeSet:
         self.l_dx, self.l_dy = dx[line], dy[line]
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
         self.l_ylo, self.l_yhi = self.ylo[line], self.yhi[line]
-        self._simple = _simple_loop(loops, edges)
+        self._loops = loops
+        self._simple: tuple | None | bool = False          # worked out when first asked
 
     def definite(self, p: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray] | None:
         """For one loop that is a whole circle or a convex polygon: the
         points ``(n, 2)`` inside it, and those outside it, by more than
         ``band`` (a closed form; the others are left to the general test),
         else None."""
+        if self._simple is False:
+            self._simple = _simple_loop(self._loops, self.edges)
         if self._simple is None:
             return None
         kind, data = self._simple
