@@ -18,6 +18,11 @@ from cadlink.entities import Surface, Transform
 
 __all__ = ["closest_pair", "closest_points", "intersect"]
 
+#: Consecutive steps of :func:`closest_pair` that lower no row's objective by
+#: more than rounding (and leave none to retry lightly damped), after which
+#: it stops.
+_IDLE = 5
+
 
 def _eval(surface: Surface, world: Transform, u, v):
     ev = surface.evaluate(u, v, 1)
@@ -170,6 +175,7 @@ def closest_pair(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform,
 
     f, grad, H, J, g = state(y)
     eye = np.eye(4)
+    idle = 0
     for _ in range(iterations):
         # the full Hessian where it is positive definite, Gauss-Newton's
         # elsewhere; Marquardt's diagonal damping, so that a degenerate
@@ -185,10 +191,18 @@ def closest_pair(sa: Surface, wa: Transform, rect_a, sb: Surface, wb: Transform,
         y_new = np.clip(y + step, lo, hi)
         f_new, grad_new, H_new, J_new, g_new = state(y_new)
         ok = f_new <= f
+        # progress: some row's objective falls by more than rounding, or a
+        # rejected step is still lightly damped (a smaller one may gain)
+        gained = np.any(ok & (f - f_new > 1e-14 * f + 1e-300) | ~ok & (mu < 1e2))
         y[ok], f[ok], grad[ok], H[ok], J[ok], g[ok] = (y_new[ok], f_new[ok], grad_new[ok],
                                                        H_new[ok], J_new[ok], g_new[ok])
         mu = np.where(ok, np.maximum(mu * 0.1, 1e-12), mu * 10.0)
         if np.all(np.abs(step) <= 1e-15 * (1 + np.abs(y))):
+            break
+        # a run of steps that gain nothing (drifting along a degenerate
+        # direction: parallel planes, coaxial cylinders) ends the search
+        idle = 0 if gained else idle + 1
+        if idle >= _IDLE:
             break
     # stationarity: the gradient is normal to the active bounds, and small
     # relative to |g| |J| elsewhere

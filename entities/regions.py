@@ -867,7 +867,7 @@ class _EdgeSet:
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
         self.l_ylo, self.l_yhi = self.ylo[line], self.yhi[line]
         self._loops = loops
-        self._simple: tuple | None | bool = False          # worked out when first asked
+        self._simple: tuple | bool | None = False          # worked out when first asked
 
     def definite(self, p: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray] | None:
         """For one loop that is a whole circle or a convex polygon: the

@@ -243,3 +243,33 @@ def test_threshold_bounds_are_as_wide_as_proven():
         assert not r.colliding and t <= r.lower <= 0.02 + 1e-12
     # aimed at 0.001, the bound proved more (its first level's cells)
     assert distance(plate, pin, DistanceRequest(threshold=0.001, witness=False)).lower > 0.002
+
+
+@pytest.mark.parametrize("tilt, lift", [(0.0, 0.0), (0.05, 0.01), (0.3, -0.02)])
+def test_two_planes_are_bounded_on_their_boundaries(tilt, lift):
+    """A thin disc in a plate's hole, coplanar or tilted and lifted: two
+    planes' disjoint materials are nearest at a boundary point of one, so
+    their boundary pieces sampled against the other plane bound the pair —
+    the exact gap ``R - r`` when coplanar and centred, at most the dense
+    samples' least distance when tilted, and within a tenth of it."""
+    from cadlink.detector.closed_forms.ball_distance import sampled_gap
+    from cadlink.detector.core import PosedEntity
+    from cadlink.entities import cylinder_solid
+
+    plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
+    top = next(e for e in plate.positives if e.name.endswith("zPlus"))
+    z = top.frame.translation[2]
+    pose = Transform.from_rotvec([tilt, 0.0, 0.0], [HOLE[0] + 0.01, HOLE[1], z + lift])
+    disc_solid = cylinder_solid("/disc", 0.15, 0.001, pose=pose)
+    disc = max((e for e in disc_solid.positives if e.surface.kind == "plane"),
+               key=lambda e: disc_solid.pose.apply(e.frame.translation)[2])
+    pa = PosedEntity(top, plate.pose, plate.holes(top))
+    pb = PosedEntity(disc, disc_solid.pose, disc_solid.holes(disc))
+    truth = float(cKDTree(_entity_points(plate, top, 400)).query(
+        _entity_points(disc_solid, disc, 120))[0].min())
+    if tilt == 0.0 and lift == 0.0:
+        truth = 0.2 - 0.15 - 0.01          # the hole's and the disc's rims, coplanar
+    for aim in (0.5 * truth, 0.9 * truth, 2.0 * truth):
+        g = sampled_gap(pa, pb, aim)
+        assert g <= truth + 1e-12
+        assert g >= min(aim, 0.9 * truth)

@@ -33,7 +33,7 @@ from ..core import PosedEntity
 from .common import full_sphere, ranged_cylinder, untrimmed
 from .planar_material import closed_material, plane_ok, plane_pieces
 
-__all__ = ["plane_height", "point_entity_distance", "ray_parity", "sampled_gap"]
+__all__ = ["closed_planes", "plane_height", "point_entity_distance", "ray_parity", "sampled_gap"]
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -285,6 +285,46 @@ def _cells(pe: PosedEntity):
     return None
 
 
+def _boundary_cells(pe: PosedEntity):
+    """:func:`_cells` of a plane entity's boundary pieces (its loops',
+    holes' and range sides', :func:`plane_pieces`: a superset of its
+    material's boundary), one parameter ``s``: piece ``floor(s)`` at
+    fraction ``s - floor(s)`` (segments first, then arcs by angle)."""
+    e = pe.entity
+    P = plane_pieces(PosedEntity(e, type(pe.pose)(), pe.holes))
+    ns, na = len(P.sa), len(P.ca)
+    if not ns + na:
+        return None
+    seg_len = np.linalg.norm(P.sb - P.sa, axis=1)
+    a0 = np.arctan2(P.ca[:, 1] - P.cc[:, 1], P.ca[:, 0] - P.cc[:, 0])
+    length = np.concatenate([seg_len, np.abs(P.ct) * P.cr])
+
+    def uv(c):
+        k = np.floor(c[:, 0]).astype(np.int64)
+        f = c[:, 0] - k
+        out = np.empty((len(c), 2))
+        seg = k < ns
+        ks = k[seg]
+        out[seg] = P.sa[ks] + f[seg, None] * (P.sb[ks] - P.sa[ks])
+        ka = k[~seg] - ns
+        ang = a0[ka] + f[~seg] * P.ct[ka]
+        out[~seg] = P.cc[ka] + P.cr[ka, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+        return out
+
+    t = np.arange(ns + na)[:, None] + np.linspace(0.0, 1.0, 5)[None]
+    lo, hi = t[:, :-1].reshape(-1, 1), t[:, 1:].reshape(-1, 1)
+
+    def half(lo, hi):
+        # a chord is no longer than its arc
+        return 0.5 * (hi - lo)[:, 0] * length[np.floor(lo[:, 0]).astype(np.int64)]
+
+    def world(c):
+        q = uv(c)
+        return pe.pose.apply(e.points(q[:, 0], q[:, 1]))
+
+    return lo, hi, world, half, None, 0.0
+
+
 def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each cell halved along every parameter (2**k children)."""
     k = lo.shape[1]
@@ -295,6 +335,59 @@ def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         los.append(np.where(pick, mid, lo))
         his.append(np.where(pick, hi, mid))
     return np.vstack(los), np.vstack(his)
+
+
+def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool) -> float:
+    """One order of :func:`sampled_gap`: the cells of one entity against the
+    other's (``o``) closed-form point distance; -inf where the order cannot
+    beat ``best``."""
+    lo, hi, world, half, own, rho = cells
+    local = PosedEntity(o.entity, type(o.pose)(), o.holes)
+    inverse = o.pose.inverse()
+    dropped, ceiling, left_min = np.inf, np.inf, np.inf
+    for level in range(_LEVELS):
+        c = 0.5 * (lo + hi)
+        h = half(lo, hi)
+        covered = np.ones(len(lo), dtype=bool)
+        if own is not None:
+            off = own(c)
+            keep = off <= h * (1.0 + 1e-9)
+            lo, hi, c, h, covered = lo[keep], hi[keep], c[keep], h[keep], off[keep] <= 0.0
+        if not len(lo):
+            left_min = np.inf
+            break
+        value = point_entity_distance(local, inverse.apply(world(c)), witness=False)[0] - rho
+        if covered.any():
+            ceiling = min(ceiling, float(value[covered].min()))
+        if ceiling <= best or (not short and ceiling < target):
+            return -np.inf                    # this order cannot help
+        goal = min(target, _AIM * ceiling)
+        lower = value - h
+        left = lower < goal
+        if (~left).any():
+            dropped = min(dropped, float(lower[~left].min()))
+        left_min = float(lower[left].min()) if left.any() else np.inf
+        if not left.any() or level == _LEVELS - 1 \
+                or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
+                or not np.any(h[left] > 0):
+            break
+        lo, hi = _split(lo[left], hi[left])
+    return min(dropped, left_min)
+
+
+def _closed(pe: PosedEntity) -> bool:
+    """Whether the entity has a closed-form point distance."""
+    local = PosedEntity(pe.entity, type(pe.pose)(), pe.holes)
+    return point_entity_distance(local, np.zeros((1, 3))) is not None
+
+
+def closed_planes(a: PosedEntity, b: PosedEntity) -> bool:
+    """Whether both entities are planes with closed-form point distances:
+    :func:`sampled_gap` bounds them on their boundaries, to a share
+    :data:`_AIM` of the least value it finds there (no subdivision of the
+    pair does better)."""
+    return (a.entity.surface.kind == "plane" and b.entity.surface.kind == "plane"
+            and _closed(a) and _closed(b))
 
 
 def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = True) -> float:
@@ -308,54 +401,33 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = Tru
     material) drop out, the rest are halved (a Lipschitz branch and bound,
     which refines only near the closest places).
 
+    Two planes' disjoint materials (the entities of two solids apart) are
+    nearest at a boundary point of one of them, so for two planes the
+    cells cover only their boundary pieces (:func:`_boundary_cells`), each
+    against the other plane, and the bound is the lesser of the two.
+
     No bound of an order exceeds its least value (less ``rho``) at a
     covered centre: once that ceiling falls below ``target`` the order aims
     at :data:`_AIM` of it, and it stops where the ceiling cannot beat the
     other order (a bore's axis against a disc inside the bore) — or, without
     ``short`` (only whether ``target`` is reached matters), as soon as it
-    falls below ``target``. Returns the
-    least bound of the cells, dropped or left (it may pass ``target``: the
-    caller's certified interval is as wide as proven), 0 when neither order
-    applies."""
+    falls below ``target``. Returns the least bound of the cells, dropped
+    or left (it may pass ``target``: the caller's certified interval is as
+    wide as proven), 0 when no order applies."""
+    if closed_planes(a, b):
+        ca, cb = _boundary_cells(a), _boundary_cells(b)
+        if ca is not None and cb is not None:
+            first = _order_bound(ca, b, target, 0.0, short)
+            if first <= 0.0:
+                return 0.0
+            return max(0.0, min(first, _order_bound(cb, a, target, 0.0, short)))
     best = 0.0
     # a core first (1-D cells), a plane's rect last
     for s, o in sorted(((a, b), (b, a)), key=lambda so: so[0].entity.surface.kind == "plane"):
         if best >= target:
             break
         cells = _cells(s)
-        local = PosedEntity(o.entity, type(o.pose)(), o.holes)
-        if cells is None or point_entity_distance(local, np.zeros((1, 3))) is None:
+        if cells is None or not _closed(o):
             continue
-        lo, hi, world, half, own, rho = cells
-        inverse = o.pose.inverse()
-        dropped, ceiling, left_min = np.inf, np.inf, np.inf
-        for level in range(_LEVELS):
-            c = 0.5 * (lo + hi)
-            h = half(lo, hi)
-            covered = np.ones(len(lo), dtype=bool)
-            if own is not None:
-                off = own(c)
-                keep = off <= h * (1.0 + 1e-9)
-                lo, hi, c, h, covered = lo[keep], hi[keep], c[keep], h[keep], off[keep] <= 0.0
-            if not len(lo):
-                left_min = np.inf
-                break
-            value = point_entity_distance(local, inverse.apply(world(c)), witness=False)[0] - rho
-            if covered.any():
-                ceiling = min(ceiling, float(value[covered].min()))
-            if ceiling <= best or (not short and ceiling < target):
-                left_min = -np.inf            # this order cannot help
-                break
-            goal = min(target, _AIM * ceiling)
-            lower = value - h
-            left = lower < goal
-            if (~left).any():
-                dropped = min(dropped, float(lower[~left].min()))
-            left_min = float(lower[left].min()) if left.any() else np.inf
-            if not left.any() or level == _LEVELS - 1 \
-                    or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
-                    or not np.any(h[left] > 0):
-                break
-            lo, hi = _split(lo[left], hi[left])
-        best = max(best, min(dropped, left_min))
+        best = max(best, _order_bound(cells, o, target, best, short))
     return best

@@ -60,6 +60,9 @@ class Pieces:
     cn : (m, 2) ndarray
         Unit normal of each arc's chord pointing to the arc's side: a point of
         the arc's circle lies on the arc iff ``(x - a) . cn >= 0``.
+    ct : (m,) ndarray
+        Signed sweep of each arc from ``ca`` to ``cb`` about ``cc``
+        (counter-clockwise > 0).
     """
 
     sa: np.ndarray
@@ -69,6 +72,7 @@ class Pieces:
     cc: np.ndarray
     cr: np.ndarray
     cn: np.ndarray
+    ct: np.ndarray
 
     @property
     def vertices(self) -> np.ndarray:
@@ -136,7 +140,7 @@ def _hole_boxes(holes) -> np.ndarray:
 
 def _build_pieces(pe: PosedEntity) -> Pieces:
     """:func:`plane_pieces`, uncached."""
-    sa, sb, ca, cb, cc, cr, cn = [], [], [], [], [], [], []
+    sa, sb, ca, cb, cc, cr, cn, ct = [], [], [], [], [], [], [], []
     for ent in (pe.entity, *pe.holes):
         reg = ent.effective_region
         e = reg.edges
@@ -152,6 +156,7 @@ def _build_pieces(pe: PosedEntity) -> Pieces:
             cc.append(e.center[arc])
             cr.append(e.radius[arc])
             cn.append(e.bow[arc])
+            ct.append(e.theta[arc])
         u0, u1, v0, v1 = ent.rect
         pad = 1e-6 * (1.0 + max(u1 - u0, v1 - v0))
         if reg.u_range is not None:
@@ -170,10 +175,10 @@ def _build_pieces(pe: PosedEntity) -> Pieces:
         return np.concatenate(parts)
 
     return Pieces(cat(sa, 2), cat(sb, 2), cat(ca, 2), cat(cb, 2), cat(cc, 2), cat(cr, 0),
-                   cat(cn, 2))
+                   cat(cn, 2), cat(ct, 0))
 
 
-_NO_PIECES = Pieces(*(np.zeros((0, 2)),) * 5, np.zeros(0), np.zeros((0, 2)))
+_NO_PIECES = Pieces(*(np.zeros((0, 2)),) * 5, np.zeros(0), np.zeros((0, 2)), np.zeros(0))
 
 
 def _holes_at(pe: PosedEntity, uv: np.ndarray, band: float) -> list[tuple[object, np.ndarray]]:
