@@ -73,10 +73,10 @@ from cadlink.entities.surface import TWO_PI, trig_range
 
 from .boundary_curves import boundary_curves
 from .closed_forms.ball_distance import (
-    closed_planes,
     plane_height,
     point_entity_distance,
     ray_parity,
+    sampled_bound,
     sampled_gap,
 )
 from .closed_forms.convex_distance import core_distances
@@ -685,10 +685,10 @@ def _bound(pairs, target: float, eps: float) -> float:
         # closed-form point distance first (cheap, and it holds where the
         # subdivision falls short: a cylinder in a bore, a flange over a
         # hole, boxes of sub-patches overlapping across a thin gap), then the
-        # subdivision where it falls short (not for two planes: their
-        # boundaries' bound is as good as any)
-        bound = sampled_gap(pa, pb, target)
-        if bound < target and not (bound > 0.0 and closed_planes(pa, pb)):
+        # subdivision where it falls short (unless it settled at the pair's
+        # own ceiling: two planes' boundaries, a core's nearest places)
+        bound, settled = sampled_bound(pa, pb, target)
+        if bound < target and not settled:
             bound = max(bound, _lower(pa, pb, target, eps))
         lower = min(lower, bound)
     return lower if np.isfinite(lower) else target

@@ -273,3 +273,37 @@ def test_two_planes_are_bounded_on_their_boundaries(tilt, lift):
         g = sampled_gap(pa, pb, aim)
         assert g <= truth + 1e-12
         assert g >= min(aim, 0.9 * truth)
+
+
+def test_revolution_point_bounds_hold_and_are_tight():
+    """A whole-turn surface of revolution's point distances as bounds (its
+    profile's chords less their certified deviation): never above the
+    surface's dense samples' least distance, within their spacing of it;
+    exact for a straight profile (a cylinder, radial offset and axial
+    excess)."""
+    from cadlink.detector.closed_forms.ball_distance import point_entity_distance
+    from cadlink.detector.core import PosedEntity
+
+    tube = _filleted_tube("/tube")
+    side = next(e for e in tube.positives if e.surface.kind == "revolution")
+    pe = PosedEntity(side, Transform(), ())
+    rng = np.random.default_rng(7)
+    p = rng.uniform(-0.4, 0.4, (300, 3))
+    lb = point_entity_distance(pe, p, witness=False)[0]
+    u0, u1, v0, v1 = side.rect
+    uu, vv = np.meshgrid(np.linspace(u0, u1, 1441), np.linspace(v0, v1, 801))
+    pts = side.points(uu.ravel(), vv.ravel())
+    near = cKDTree(pts).query(p)[0]
+    spacing = max(np.abs(np.diff(pts.reshape(801, 1441, 3), axis=0)).max(),
+                  np.abs(np.diff(pts.reshape(801, 1441, 3), axis=1)).max())
+    assert np.all(lb <= near + 1e-12)
+    assert np.all(lb >= near - spacing)
+    assert point_entity_distance(pe, p) is None         # no witnesses for it
+
+    straight = Entity(Revolution([0.0, 0.5, 1.0], [[0.1, -0.5], [0.1, 0.0], [0.1, 0.5]]),
+                      name="/straight")
+    q = np.column_stack([rng.uniform(-1, 1, (200, 2)), rng.uniform(-1, 1, 200)])
+    rho = np.hypot(q[:, 0], q[:, 1])
+    exact = np.hypot(rho - 0.1, np.maximum(np.abs(q[:, 2]) - 0.5, 0.0))
+    got = point_entity_distance(PosedEntity(straight, Transform(), ()), q, witness=False)[0]
+    assert np.allclose(got, exact, atol=1e-12)

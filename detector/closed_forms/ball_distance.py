@@ -33,7 +33,8 @@ from ..core import PosedEntity
 from .common import full_sphere, ranged_cylinder, untrimmed
 from .planar_material import closed_material, plane_ok, plane_pieces
 
-__all__ = ["closed_planes", "plane_height", "point_entity_distance", "ray_parity", "sampled_gap"]
+__all__ = ["plane_height", "point_entity_distance", "ray_parity", "sampled_bound",
+           "sampled_gap"]
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -117,6 +118,52 @@ def plane_height(pe: PosedEntity, p: np.ndarray) -> np.ndarray | None:
     return np.abs((np.asarray(p, float).reshape(-1, 3) - F.translation) @ F.matrix3[:, 2])
 
 
+#: Chords per cubic piece of a revolution's profile (:func:`_profile_chords`).
+_CHORDS = 32
+_PROFILES: dict = {}    # entity -> its profile's chords and their deviations
+
+
+def _profile_chords(e) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A revolution entity's profile ``(f(v), g(v))`` over its v-range as
+    chords ``a, b (k, 2)`` with, per chord, a bound on how far the curve
+    strays from it: ``h² / 8`` times the largest ``|(f'', g'')|`` over the
+    chord's interval (linear inside a cubic piece: the larger of its two
+    ends), the linear interpolation remainder."""
+    if e in _PROFILES:
+        return _PROFILES[e]
+    _, _, v0, v1 = (float(c) for c in e.rect)
+    knots = np.asarray(e.surface.profile_params, float)
+    cuts = np.unique(np.concatenate([[v0, v1], knots[(knots > v0) & (knots < v1)]]))
+    t = np.linspace(0.0, 1.0, _CHORDS + 1)
+    v = (cuts[:-1, None] + t[None] * np.diff(cuts)[:, None])              # (pieces, n + 1)
+    ev = e.surface.evaluate(np.zeros(v.size), v.ravel(), 2)
+    fg = ev.p[:, [0, 2]].reshape(*v.shape, 2)
+    bend = np.linalg.norm(ev.dvv[:, [0, 2]], axis=1).reshape(v.shape)
+    h = np.diff(v, axis=1)
+    out = (fg[:, :-1].reshape(-1, 2), fg[:, 1:].reshape(-1, 2),
+           (h * h / 8.0 * np.maximum(bend[:, :-1], bend[:, 1:])).ravel())
+    _PROFILES[e] = out
+    return out
+
+
+def _revolution_lower(pe: PosedEntity, p: np.ndarray) -> np.ndarray | None:
+    """Certified lower bounds on the distances of points to a whole-turn,
+    untrimmed surface of revolution: in the meridian half-plane of a point
+    ``(rho, z)`` its nearest circle of the surface is nearest in that
+    plane, so the distance is the plane distance to the profile curve, at
+    least that to its chords less their deviation (:func:`_profile_chords`).
+    None for other entities."""
+    e = pe.entity
+    u0, u1, _, _ = (float(c) for c in e.rect)
+    if e.surface.kind != "revolution" or not untrimmed(pe) or u1 - u0 < 2 * np.pi - 1e-12:
+        return None
+    x = (p - e.frame.translation) @ e.frame.matrix3
+    q = np.column_stack([np.hypot(x[:, 0], x[:, 1]), x[:, 2]])
+    a, b, dev = _profile_chords(e)
+    d, _ = _segments_2d(q, a, b)
+    return np.maximum(np.min(d - dev[None], axis=1), 0.0)
+
+
 def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9,
                           witness: bool = True):
     """Distances ``(m,)`` of points ``p (m, 3)`` to a positive entity's
@@ -126,11 +173,15 @@ def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9,
     whose point may lie off the material: a trimmed plane's corner within
     rounding); None when the entity has no closed form here. Without
     ``witness`` only the distances are worked out (the other two are None:
-    a bound needs no points)."""
+    a bound needs no points), and a whole-turn surface of revolution gets
+    certified lower bounds on them (:func:`_revolution_lower`)."""
     e = pe.entity
     kind = e.surface.kind
     p = np.asarray(p, float).reshape(-1, 3)
     F = e.frame
+    if kind == "revolution" and not witness:
+        d = _revolution_lower(pe, p)
+        return None if d is None else (d, None, None)
     if kind == "plane":
         return _plane(pe, p, band, witness) if plane_ok(pe) else None
     x = (p - F.translation) @ F.matrix3                       # entity frame
@@ -337,10 +388,11 @@ def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(los), np.vstack(his)
 
 
-def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool) -> float:
-    """One order of :func:`sampled_gap`: the cells of one entity against the
-    other's (``o``) closed-form point distance; -inf where the order cannot
-    beat ``best``."""
+def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool
+                 ) -> tuple[float, bool]:
+    """One order of :func:`sampled_bound`: the cells of one entity against
+    the other's (``o``) closed-form point distance, and whether it settled
+    at its ceiling's aim; -inf where the order cannot beat ``best``."""
     lo, hi, world, half, own, rho = cells
     local = PosedEntity(o.entity, type(o.pose)(), o.holes)
     inverse = o.pose.inverse()
@@ -360,37 +412,35 @@ def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool)
         if covered.any():
             ceiling = min(ceiling, float(value[covered].min()))
         if ceiling <= best or (not short and ceiling < target):
-            return -np.inf                    # this order cannot help
+            return -np.inf, False             # this order cannot help
         goal = min(target, _AIM * ceiling)
         lower = value - h
         left = lower < goal
         if (~left).any():
             dropped = min(dropped, float(lower[~left].min()))
         left_min = float(lower[left].min()) if left.any() else np.inf
-        if not left.any() or level == _LEVELS - 1 \
-                or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
+        if not left.any():
+            return min(dropped, left_min), goal < target
+        if level == _LEVELS - 1 or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
                 or not np.any(h[left] > 0):
             break
         lo, hi = _split(lo[left], hi[left])
-    return min(dropped, left_min)
+    return min(dropped, left_min), False
 
 
 def _closed(pe: PosedEntity) -> bool:
-    """Whether the entity has a closed-form point distance."""
+    """Whether the entity has a closed-form point distance (or bound)."""
     local = PosedEntity(pe.entity, type(pe.pose)(), pe.holes)
-    return point_entity_distance(local, np.zeros((1, 3))) is not None
-
-
-def closed_planes(a: PosedEntity, b: PosedEntity) -> bool:
-    """Whether both entities are planes with closed-form point distances:
-    :func:`sampled_gap` bounds them on their boundaries, to a share
-    :data:`_AIM` of the least value it finds there (no subdivision of the
-    pair does better)."""
-    return (a.entity.surface.kind == "plane" and b.entity.surface.kind == "plane"
-            and _closed(a) and _closed(b))
+    return point_entity_distance(local, np.zeros((1, 3)), witness=False) is not None
 
 
 def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = True) -> float:
+    """:func:`sampled_bound`'s bound alone."""
+    return sampled_bound(a, b, target, short)[0]
+
+
+def sampled_bound(a: PosedEntity, b: PosedEntity, target: float, short: bool = True
+                  ) -> tuple[float, bool]:
     """A certified lower bound on the distance of two entities' materials,
     aimed at ``target``: one entity covered by cells (:func:`_cells`: a
     cylinder's axis segment, a sphere's centre, a plane's rect) against the
@@ -413,15 +463,20 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = Tru
     ``short`` (only whether ``target`` is reached matters), as soon as it
     falls below ``target``. Returns the least bound of the cells, dropped
     or left (it may pass ``target``: the caller's certified interval is as
-    wide as proven), 0 when no order applies."""
-    if closed_planes(a, b):
+    wide as proven), 0 when no order applies; and whether it settled short
+    of ``target`` at its ceiling's aim (a pair's distance seldom lies much
+    above its ceiling: no subdivision needs to try after it)."""
+    if a.entity.surface.kind == "plane" and b.entity.surface.kind == "plane" \
+            and _closed(a) and _closed(b):
         ca, cb = _boundary_cells(a), _boundary_cells(b)
         if ca is not None and cb is not None:
-            first = _order_bound(ca, b, target, 0.0, short)
+            first, _ = _order_bound(ca, b, target, 0.0, short)
             if first <= 0.0:
-                return 0.0
-            return max(0.0, min(first, _order_bound(cb, a, target, 0.0, short)))
-    best = 0.0
+                return 0.0, False
+            second, _ = _order_bound(cb, a, target, 0.0, short)
+            bound = max(0.0, min(first, second))
+            return bound, bound > 0.0
+    best, settled = 0.0, False
     # a core first (1-D cells), a plane's rect last
     for s, o in sorted(((a, b), (b, a)), key=lambda so: so[0].entity.surface.kind == "plane"):
         if best >= target:
@@ -429,5 +484,7 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = Tru
         cells = _cells(s)
         if cells is None or not _closed(o):
             continue
-        best = max(best, _order_bound(cells, o, target, best, short))
-    return best
+        bound, done = _order_bound(cells, o, target, best, short)
+        if bound > best:
+            best, settled = bound, done
+    return best, settled
