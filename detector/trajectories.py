@@ -516,14 +516,43 @@ class _PairMotion:
         # a ball narrower than half the time grid is no progress: a stall
         return np.where(free > 0.5 * self.h * self.rate, free / self.rate, -1.0)
 
+    def value(self, i: float, level: float) -> tuple[bool, float]:
+        """Whether the pair is within ``level`` (> 0) at grid index ``i``,
+        and its distance there (the witnesses' value: 0 when colliding)."""
+        self.samples += 1
+        pa, pb = self.poses(np.array([i]))
+        r = distances(self.sa, self.sb, pa, pb,
+                      DistanceRequest(threshold=level, **self.tolerance))[0]
+        return bool(r.colliding or r.upper <= level), 0.0 if r.colliding else float(r.upper)
+
     def bisect(self, g0: float, hit: float, level: float) -> float:
         """Where the bounds stall before a proven hit at grid index ``hit``
         (certified up to ``g0``): the first contact bracketed by verdicts
-        alone, bisecting the grid between ``g0`` and the hit down to one
-        grid step; the stretch from ``g0`` to the last free verdict goes to
-        :attr:`uncertified` (a contact there is not excluded)."""
+        alone, down to one grid step — by bisection for a contact; for a
+        margin, by regula falsi (Illinois) on the distance's values, which
+        are smooth across the margin and cross it at a slope (a few
+        queries instead of one per halving); the stretch from ``g0`` to the
+        last free verdict goes to :attr:`uncertified` (a contact there is
+        not excluded)."""
         a = float(np.floor((g0 - self.t0) / self.h + 1e-9))
         b = float(np.ceil(hit - 1e-9))
+        if level > 0 and b - a > 1:
+            fa = self.value(a, level)[1] - level
+            fb = self.value(b, level)[1] - level
+            kept = 0                            # the end kept last: -1 a, +1 b
+            while b - a > 1:
+                m = float(np.floor(0.5 * (a + b)))
+                if fa > 0 >= fb and fa > fb:
+                    m = float(np.clip(np.round(a + fa / (fa - fb) * (b - a)), a + 1, b - 1))
+                within, d = self.value(m, level)
+                if within:
+                    b, fb = m, d - level
+                    fa = 0.5 * fa if kept == -1 else fa
+                    kept = -1
+                else:
+                    a, fa = m, d - level
+                    fb = 0.5 * fb if kept == 1 else fb
+                    kept = 1
         while b - a > 1:
             m = float(np.floor(0.5 * (a + b)))
             if self.bounds(np.array([m]), level, 0.0)[1][0]:

@@ -265,3 +265,22 @@ def test_covered_gaps_against_brute_force():
         assert np.all(inside | in_gap | np.isin(t, [0.0, 1.0]) |
                       np.any([np.isclose(t, e, atol=1e-3) for g in gaps for e in g], axis=0)
                       if gaps else inside | (t == 0))
+
+
+def test_rotating_bar_comes_within_the_margin_to_1e6():
+    """The bar turning onto the post with a margin M: within M first when
+    its leading face is M from the post, φ - θ = asin((b + rp + M) / D),
+    then the contact (the stalled end of each search is closed on the
+    distance's values for the margin, on verdicts for the contact)."""
+    L, b, rp, D, phi, M = 1.2, 0.05, 0.04, 0.8, 60.0, 0.005
+    bar = box_solid("bar", [L, 2 * b, 2 * b])
+    post = cylinder_solid("post", rp, 1.0, pose=Transform.from_translation(
+        [D * math.cos(math.radians(phi)), D * math.sin(math.radians(phi)), 0.0]))
+    kin = Kinematics([Joint("turn", "revolute", None, "bar", Transform(),
+                            Transform.from_translation([-L / 2, 0.0, 0.0]), "Z")])
+    seg = _certify({"bar": bar, "post": post}, kin, [0.0], [90.0], margin=M)
+    t_near = (phi - math.degrees(math.asin((b + rp + M) / D))) / 90.0
+    t_hit = (phi - math.degrees(math.asin((b + rp) / D))) / 90.0
+    assert seg.status == "colliding" and seg.near_pairs == [("bar", "post")]
+    assert t_near <= seg.first_near <= t_near + 1e-6
+    assert t_hit <= seg.first_collision <= t_hit + 1e-6

@@ -30,6 +30,7 @@ import numpy as np
 from cadlink.entities import TOL
 
 from ..core import PosedEntity
+from ..subdivision import split
 from .common import full_sphere, ranged_cylinder, untrimmed
 from .planar_material import closed_material, plane_ok, plane_pieces
 
@@ -377,15 +378,12 @@ def _boundary_cells(pe: PosedEntity):
 
 
 def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each cell halved along every parameter (2**k children)."""
-    k = lo.shape[1]
+    """Each cell halved along every parameter (1 or 2 of them)."""
+    if lo.shape[1] == 2:
+        r = split(np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]]))
+        return r[:, [0, 2]], r[:, [1, 3]]
     mid = 0.5 * (lo + hi)
-    los, his = [], []
-    for corner in np.ndindex(*(2,) * k):
-        pick = np.array(corner, dtype=bool)
-        los.append(np.where(pick, mid, lo))
-        his.append(np.where(pick, hi, mid))
-    return np.vstack(los), np.vstack(his)
+    return np.vstack([lo, mid]), np.vstack([mid, hi])
 
 
 def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool
@@ -421,17 +419,23 @@ def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool
         left_min = float(lower[left].min()) if left.any() else np.inf
         if not left.any():
             return min(dropped, left_min), goal < target
-        if level == _LEVELS - 1 or (2 ** lo.shape[1]) * int(left.sum()) > _MAX_CELLS \
+        if level == _LEVELS - 1 or 2 ** lo.shape[1] * int(left.sum()) > _MAX_CELLS \
                 or not np.any(h[left] > 0):
             break
         lo, hi = _split(lo[left], hi[left])
     return min(dropped, left_min), False
 
 
+_CLOSED: dict = {}      # (entity, holes) -> whether it has a point distance
+
+
 def _closed(pe: PosedEntity) -> bool:
     """Whether the entity has a closed-form point distance (or bound)."""
-    local = PosedEntity(pe.entity, type(pe.pose)(), pe.holes)
-    return point_entity_distance(local, np.zeros((1, 3)), witness=False) is not None
+    key = (pe.entity, pe.holes)
+    if key not in _CLOSED:
+        local = PosedEntity(pe.entity, type(pe.pose)(), pe.holes)
+        _CLOSED[key] = point_entity_distance(local, np.zeros((1, 3)), witness=False) is not None
+    return _CLOSED[key]
 
 
 def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = True) -> float:
