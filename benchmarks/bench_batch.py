@@ -61,7 +61,11 @@ from cadlink.trajectory import load_trajectory
 CLUSTER = """
 import importlib
 import sys
+import dask
 from dask.distributed import Client, LocalCluster
+# a cluster for cadlink runs without the workers' statistical profiler (it samples
+# the task thread's stack every 10 ms: about a tenth of cadlink's Python-heavy work)
+dask.config.set({"distributed.worker.profile.enabled": False})
 cluster = LocalCluster(n_workers=int(sys.argv[1]), threads_per_worker=1, processes=True,
                        dashboard_address=None, silence_logs=40)
 # a running cluster has imported cadlink (at its first batch): so have these workers

@@ -591,6 +591,7 @@ def _run_dask(state: _Chunks, workers: int, chunk: int | None, scheduler: str | 
     a worker from their results, which stay on the cluster (its priority
     puts it before further chunks)."""
     try:
+        import dask
         from dask.distributed import Client, LocalCluster
         from dask.distributed import as_completed as dask_completed
     except ImportError:
@@ -598,8 +599,11 @@ def _run_dask(state: _Chunks, workers: int, chunk: int | None, scheduler: str | 
                            "pip install 'cadlink[dask]'") from None
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+        # the workers' statistical profiler samples the task thread's stack every 10 ms:
+        # about a tenth of cadlink's (Python-heavy) work; nobody reads it here
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
     client = Client(scheduler if scheduler is not None else cluster)
     try:
         if scheduler is not None:
