@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -307,3 +309,32 @@ def test_revolution_point_bounds_hold_and_are_tight():
     exact = np.hypot(rho - 0.1, np.maximum(np.abs(q[:, 2]) - 0.5, 0.0))
     got = point_entity_distance(PosedEntity(straight, Transform(), ()), q, witness=False)[0]
     assert np.allclose(got, exact, atol=1e-12)
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_face_pairs_of_two_boxes_apart_are_bounded(seed):
+    """Two boxes at random rigid poses, apart: every pair of their faces
+    (planes with range sides, disjoint) is bounded by its boundary pieces
+    at most the least distance of the faces' dense samples, and, aimed
+    beyond it, within its sampling of it."""
+    from cadlink.detector.closed_forms.ball_distance import sampled_gap
+    from cadlink.detector.core import PosedEntity
+    from cadlink.entities import box_solid
+
+    rng = np.random.default_rng(seed)
+    a = box_solid("/a", rng.uniform(0.1, 0.5, 3),
+                  pose=Transform.from_rotvec(Rotation.random(random_state=rng).as_rotvec()))
+    b = box_solid("/b", rng.uniform(0.1, 0.5, 3),
+                  pose=Transform.from_rotvec(Rotation.random(random_state=rng).as_rotvec(),
+                                             rng.normal(size=3) * 0.2 + [0.8, 0.0, 0.0]))
+    if distance(a, b).colliding:
+        return
+    for e in a.positives:
+        pa = _entity_points(a, e, 40)
+        for f in b.positives:
+            near = float(cKDTree(pa).query(_entity_points(b, f, 40))[0].min())
+            g = sampled_gap(PosedEntity(e, a.pose, a.holes(e)),
+                            PosedEntity(f, b.pose, b.holes(f)), 2.0 * near)
+            assert 0.0 < g <= near + 1e-12
+            assert g >= 0.98 * near - 0.02          # the samples' spacing (1/40 of 0.5) apart
