@@ -80,7 +80,7 @@ from .closed_forms.ball_distance import (
     sampled_gap,
 )
 from .closed_forms.convex_distance import core_distances
-from .closed_forms.cores import core_gap
+from .closed_forms.cores import core_bound
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
@@ -668,7 +668,7 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
 def _bound(pairs, target: float, eps: float) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
     the least bound over the entity pairs — their hulls' gap, their cores'
-    bound (:func:`core_gap`), else branch and bound — stopping at the first
+    bound (:func:`core_bound`), else branch and bound — stopping at the first
     pair whose hulls' gap reaches ``target`` (the pairs come nearest
     first). It is ``target`` or more when every pair is proven that far."""
     lower = np.inf
@@ -677,9 +677,9 @@ def _bound(pairs, target: float, eps: float) -> float:
             lower = min(lower, gap)
             break
         # the cores' bound (spheres, cylinders, and planes against them) first
-        core = core_gap(pa, pb)
-        if core is not None and core[0] - 1e-12 * core[1] >= target:
-            lower = min(lower, core[0] - 1e-12 * core[1])
+        core = core_bound(pa, pb)
+        if core is not None and core >= target:
+            lower = min(lower, core)
             continue
         # a sampled core, sphere centre or plane rect against the other's
         # closed-form point distance first (cheap, and it holds where the
@@ -698,8 +698,8 @@ def _beyond(pa: PosedEntity, pb: PosedEntity, d: float) -> bool:
     """Whether two entities are proven at least ``d`` apart by a cheap
     bound (their cores', or a sampled one that gives up as soon as it
     cannot reach ``d``): a value search need not look at them."""
-    core = core_gap(pa, pb)
-    if core is not None and core[0] - 1e-12 * core[1] >= d:
+    core = core_bound(pa, pb)
+    if core is not None and core >= d:
         return True
     return sampled_gap(pa, pb, d, short=False) >= d
 

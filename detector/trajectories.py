@@ -439,6 +439,12 @@ def covered_gaps(lo: float, hi: float, centres: np.ndarray, radii: np.ndarray
     return [(float(s), float(min(e, hi))) for s, e in zip(starts[ok], ends[ok], strict=True)]
 
 
+def _within(r, level: float) -> bool:
+    """Whether a distance query's result proves the pair within ``level``
+    (colliding, or its witnesses at most ``level`` apart)."""
+    return bool(r.colliding or r.upper <= level)
+
+
 class _PairMotion:
     """One pair of solids along one segment of joint space, on a time grid
     of ``2**levels`` steps: certified lower bounds at many grid times in one
@@ -503,7 +509,7 @@ class _PairMotion:
             if len(ask):
                 exact = distances(self.sa, self.sb, [pa[k] for k in ask], [pb[k] for k in ask],
                                   DistanceRequest(threshold=level, **self.tolerance))
-                hit[ask] = [r.colliding or r.upper <= level for r in exact]
+                hit[ask] = [_within(r, level) for r in exact]
                 lower[ask] = np.maximum(lower[ask], [r.lower for r in exact])
         return lower, hit
 
@@ -523,7 +529,7 @@ class _PairMotion:
         pa, pb = self.poses(np.array([i]))
         r = distances(self.sa, self.sb, pa, pb,
                       DistanceRequest(threshold=level, **self.tolerance))[0]
-        return bool(r.colliding or r.upper <= level), 0.0 if r.colliding else float(r.upper)
+        return _within(r, level), 0.0 if r.colliding else float(r.upper)
 
     def bisect(self, g0: float, hit: float, level: float) -> float:
         """Where the bounds stall before a proven hit at grid index ``hit``

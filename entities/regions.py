@@ -87,6 +87,7 @@ curve edges ``"loops:curveEdges"`` (the item count), ``"loops:curvePoints"``
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
@@ -867,15 +868,17 @@ class _EdgeSet:
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
         self.l_ylo, self.l_yhi = self.ylo[line], self.yhi[line]
         self._loops = loops
-        self._simple: tuple | bool | None = False          # worked out when first asked
+
+    @functools.cached_property
+    def _simple(self) -> tuple | None:
+        """The loops' shape, when :meth:`definite` has a closed form for it."""
+        return _simple_loop(self._loops, self.edges)
 
     def definite(self, p: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray] | None:
         """For one loop that is a whole circle or a convex polygon: the
         points ``(n, 2)`` inside it, and those outside it, by more than
         ``band`` (a closed form; the others are left to the general test),
         else None."""
-        if self._simple is False:
-            self._simple = _simple_loop(self._loops, self.edges)
         if self._simple is None:
             return None
         kind, data = self._simple

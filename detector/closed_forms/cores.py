@@ -37,7 +37,7 @@ from ..core import Context, EntityPairResult, PosedEntity
 from ..subdivision import paired_extent, split
 from .common import free
 
-__all__ = ["core_clearance", "core_distance", "core_gap", "cores_apart",
+__all__ = ["core_bound", "core_clearance", "core_distance", "core_gap", "cores_apart",
            "plane_rect_distance"]
 
 #: Subdivision levels and live sub-rects before the test gives up.
@@ -184,6 +184,13 @@ def core_gap(a: PosedEntity, b: PosedEntity) -> tuple[float, float] | None:
     scale = max(float(np.abs(np.concatenate([ca[0], cb[0]])).max()), abs(ca[2]),
                 abs(ca[3]), abs(cb[2]), abs(cb[3]), 1.0)
     return core_distance(ca, cb) - ca[4] - cb[4], scale
+
+
+def core_bound(a: PosedEntity, b: PosedEntity) -> float | None:
+    """:func:`core_gap` less its rounding: a certified lower bound on the
+    entities' distance, or None."""
+    g = core_gap(a, b)
+    return None if g is None else g[0] - 1e-12 * g[1]
 
 
 def cores_apart(a: PosedEntity, b: PosedEntity, ctx: Context) -> EntityPairResult | None:
