@@ -650,6 +650,13 @@ class Loop:
         return bool(np.any(self._bulges != 0))
 
     @property
+    def crossing_rows(self) -> tuple[tuple[float, float, float, float], np.ndarray, np.ndarray]:
+        """The loops' box, edge rows and arc rows of the containment test
+        (:meth:`contains`), as float tables a compiled kernel can run the
+        same test on (see ``_EdgeSet.rows``; cached)."""
+        return self._edge_set().rows
+
+    @property
     def curves(self) -> tuple[NurbsCurve | None, ...]:
         """One item per edge: the 2-D :class:`~entities.nurbs.NurbsCurve` of a
         curve edge (from ``points[i]`` to ``points[i+1]``), None for a line or arc."""
@@ -868,6 +875,27 @@ class _EdgeSet:
         self.l_inv = 1.0 / (self.l_dx * self.l_dx + self.l_dy * self.l_dy)
         self.l_ylo, self.l_yhi = self.ylo[line], self.yhi[line]
         self._loops = loops
+
+    @functools.cached_property
+    def rows(self) -> tuple[tuple[float, float, float, float], np.ndarray, np.ndarray]:
+        """The loops' box and the arrays of the crossing test as two float
+        tables, for a compiled kernel to run the same arithmetic: per edge
+        (chord) ``ax, ay, bx, by, dxs, dys, dx, dy, 1 / |d|², straight``
+        (:func:`_k_chords`, :func:`_k_line_dist2`; ``1 / |d|²`` is 0 for a
+        point edge), per arc ``a_ax, a_ay, a_bx, a_by, a_dx, a_dy, a_ccw,
+        a_tie, a_sgn, a_q, a_cx, a_cy, a_r, a_f1, a_f2``
+        (:func:`_k_segments`, :func:`_k_arc_dist`)."""
+        dx, dy = self.bx - self.ax, self.by - self.ay
+        dd = dx * dx + dy * dy
+        inv = np.divide(1.0, dd, out=np.zeros(self.m), where=dd > 0)
+        straight = ~self.is_arc & ~self.edges.curve
+        chords = np.column_stack([self.ax, self.ay, self.bx, self.by, self.dxs, self.dys,
+                                  dx, dy, inv, straight]).astype(float).reshape(-1, 10)
+        arcs = np.column_stack([self.a_ax, self.a_ay, self.a_bx, self.a_by, self.a_dx,
+                                self.a_dy, self.a_ccw, self.a_tie, self.a_sgn, self.a_q,
+                                self.a_cx, self.a_cy, self.a_r, self.a_f1, self.a_f2]
+                               ).astype(float).reshape(-1, 15)
+        return self.bbox, chords, arcs
 
     @functools.cached_property
     def _simple(self) -> tuple | None:
@@ -1668,6 +1696,13 @@ class Region:
         (the loops' own arrays, gathered once and cached). Curve edges are
         flagged chords there (:attr:`Edges.curve`): see :attr:`curves`."""
         return self._edge_set().edges
+
+    @property
+    def crossing_rows(self) -> tuple[tuple[float, float, float, float], np.ndarray, np.ndarray]:
+        """The loops' box, edge rows and arc rows of the containment test
+        (:meth:`contains`), as float tables a compiled kernel can run the
+        same test on (see ``_EdgeSet.rows``; cached)."""
+        return self._edge_set().rows
 
     @property
     def curves(self) -> tuple[NurbsCurve | None, ...]:

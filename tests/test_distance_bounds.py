@@ -198,35 +198,28 @@ def test_bundled_flange_over_the_bore_is_bounded():
                 assert g <= cKDTree(pe).query(_entity_points(flange, f, 120))[0].min() + 1e-12
 
 
-def test_a_hopeless_sampling_order_stops_at_once(monkeypatch):
+def test_a_hopeless_sampling_order_stops_at_once():
     """A bore wall's axis against a disc inside the bore: every axis point
     lies nearer the disc than the wall's radius, so no bound of that order
     can pass 0 (its ceiling) and it must stop at its first level instead of
     refining to the finest cells; the other order (the disc's rect against
     the wall) still proves the gap, never beyond it."""
-    import sys
-
+    from cadlink.detector.closed_forms.ball_distance import sampled_gap
+    from cadlink.detector.closed_forms.point_bounds import order_bound
     from cadlink.detector.core import PosedEntity
     from cadlink.entities import cylinder_solid
 
-    ball_distance = sys.modules["cadlink.detector.closed_forms.ball_distance"]
     plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
     wall = next(e for e in plate.positives if e.surface.kind == "cylinder")
     pin = cylinder_solid("/pin", 0.15, 0.02, pose=Transform.from_translation([HOLE[0], HOLE[1], 0]))
     disc = next(e for e in pin.positives if e.surface.kind == "plane")
-    calls: list[int] = []
-    real = ball_distance.point_entity_distance
-
-    def counted(pe, p, *args, **kwargs):
-        if pe.entity is disc:
-            calls.append(len(p))
-        return real(pe, p, *args, **kwargs)
-
-    monkeypatch.setattr(ball_distance, "point_entity_distance", counted)
-    g = ball_distance.sampled_gap(PosedEntity(wall, plate.pose, plate.holes(wall)),
-                                  PosedEntity(disc, pin.pose, pin.holes(disc)), 0.04)
-    # the probe, the axis's first 8 cells, then the disc's 8 x 8 rect cells
-    assert calls[:3] == [1, 8, 64]
+    pw = PosedEntity(wall, plate.pose, plate.holes(wall))
+    pd = PosedEntity(disc, pin.pose, pin.holes(disc))
+    bound, settled, levels = order_bound(pw, pd, 0.04, 0.0, True)
+    assert (bound, settled, levels) == (-np.inf, False, 1)
+    # the disc's rect against the wall refines until it proves the gap
+    assert order_bound(pd, pw, 0.04, 0.0, True)[2] > 1
+    g = sampled_gap(pw, pd, 0.04)
     assert 0.04 <= g <= 0.05 + 1e-12
 
 
@@ -338,3 +331,40 @@ def test_face_pairs_of_two_boxes_apart_are_bounded(seed):
                             PosedEntity(f, b.pose, b.holes(f)), 2.0 * near)
             assert 0.0 < g <= near + 1e-12
             assert g >= 0.98 * near - 0.02          # the samples' spacing (1/40 of 0.5) apart
+
+
+@settings(max_examples=6, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_compiled_point_distances_match_the_closed_forms(seed):
+    """The compiled point distances of the sampled bounds (planes trimmed
+    by lines and arcs with their holes, cylinders, tori, spheres) equal the
+    numpy closed forms with witnesses, points near and far, on the planes
+    and across their holes' and outlines' edges."""
+    from cadlink import load_scene, sample_path
+    from cadlink.detector.closed_forms.ball_distance import point_entity_distance
+    from cadlink.detector.core import PosedEntity
+    from cadlink.entities import sphere_solid
+
+    rng = np.random.default_rng(seed)
+    shoe = next(s.solid for s in load_scene(sample_path("robot_cell.usda")).solids
+                if s.path == "/World/DieSet/LowerShoe")
+    solids = [shoe, plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2), (-0.5, 0.2, 0.1)]),
+              torus_solid("/torus", 0.4, 0.1), sphere_solid("/ball", 0.3)]
+    checked = 0
+    for s in solids:
+        for e in s.positives:
+            pe = PosedEntity(e, Transform(), s.holes(e))
+            got = point_entity_distance(pe, np.zeros((1, 3)), witness=False)
+            if got is None or e.surface.kind == "revolution":
+                continue
+            u0, u1, v0, v1 = (np.clip(x, -2.0, 2.0) for x in e.rect)
+            uv = np.column_stack([rng.uniform(u0 - 0.1, u1 + 0.1, 400),
+                                  rng.uniform(v0 - 0.1, v1 + 0.1, 400)])
+            w = rng.normal(size=(400, 3)) * rng.choice([1e-4, 0.05, 0.5], size=(400, 1))
+            w[:100] = 0.0                                   # on the surface itself
+            p = e.points(uv[:, 0], uv[:, 1]) + w
+            exact = point_entity_distance(pe, p)[0]
+            lower = point_entity_distance(pe, p, witness=False)[0]
+            np.testing.assert_allclose(lower, exact, rtol=0, atol=1e-12)
+            checked += 1
+    assert checked >= 10

@@ -30,9 +30,9 @@ import numpy as np
 from cadlink.entities import TOL
 
 from ..core import PosedEntity
-from ..subdivision import split
 from .common import full_sphere, ranged_cylinder, untrimmed
 from .planar_material import closed_material, plane_ok, plane_pieces
+from .point_bounds import lower_distances, order_bound, source_of, target_of
 
 __all__ = ["plane_height", "point_entity_distance", "ray_parity", "sampled_bound",
            "sampled_gap"]
@@ -74,7 +74,7 @@ def _arcs_2d(p: np.ndarray, P) -> tuple[np.ndarray, np.ndarray]:
     return np.linalg.norm(p[:, None, :] - q, axis=2), q
 
 
-def _plane(pe: PosedEntity, p: np.ndarray, band: float, witness: bool):
+def _plane(pe: PosedEntity, p: np.ndarray, band: float):
     e = pe.entity
     F = e.frame
     local = (p - F.translation) @ F.matrix3                   # (u, v, height)
@@ -100,8 +100,6 @@ def _plane(pe: PosedEntity, p: np.ndarray, band: float, witness: bool):
         k = np.argmin(D, axis=1)
         best[out] = D[np.arange(len(k)), k]
         foot[out] = Q[np.arange(len(k)), k]
-    if not witness:
-        return np.hypot(h, best), None, None
     # the nearest boundary point must be material (the range sides are
     # padded): where it is not, the value is only a lower bound
     exact = np.ones(len(p), dtype=bool)
@@ -119,52 +117,6 @@ def plane_height(pe: PosedEntity, p: np.ndarray) -> np.ndarray | None:
     return np.abs((np.asarray(p, float).reshape(-1, 3) - F.translation) @ F.matrix3[:, 2])
 
 
-#: Chords per cubic piece of a revolution's profile (:func:`_profile_chords`).
-_CHORDS = 32
-_PROFILES: dict = {}    # entity -> its profile's chords and their deviations
-
-
-def _profile_chords(e) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A revolution entity's profile ``(f(v), g(v))`` over its v-range as
-    chords ``a, b (k, 2)`` with, per chord, a bound on how far the curve
-    strays from it: ``h² / 8`` times the largest ``|(f'', g'')|`` over the
-    chord's interval (linear inside a cubic piece: the larger of its two
-    ends), the linear interpolation remainder."""
-    if e in _PROFILES:
-        return _PROFILES[e]
-    _, _, v0, v1 = (float(c) for c in e.rect)
-    knots = np.asarray(e.surface.profile_params, float)
-    cuts = np.unique(np.concatenate([[v0, v1], knots[(knots > v0) & (knots < v1)]]))
-    t = np.linspace(0.0, 1.0, _CHORDS + 1)
-    v = (cuts[:-1, None] + t[None] * np.diff(cuts)[:, None])              # (pieces, n + 1)
-    ev = e.surface.evaluate(np.zeros(v.size), v.ravel(), 2)
-    fg = ev.p[:, [0, 2]].reshape(*v.shape, 2)
-    bend = np.linalg.norm(ev.dvv[:, [0, 2]], axis=1).reshape(v.shape)
-    h = np.diff(v, axis=1)
-    out = (fg[:, :-1].reshape(-1, 2), fg[:, 1:].reshape(-1, 2),
-           (h * h / 8.0 * np.maximum(bend[:, :-1], bend[:, 1:])).ravel())
-    _PROFILES[e] = out
-    return out
-
-
-def _revolution_lower(pe: PosedEntity, p: np.ndarray) -> np.ndarray | None:
-    """Certified lower bounds on the distances of points to a whole-turn,
-    untrimmed surface of revolution: in the meridian half-plane of a point
-    ``(rho, z)`` its nearest circle of the surface is nearest in that
-    plane, so the distance is the plane distance to the profile curve, at
-    least that to its chords less their deviation (:func:`_profile_chords`).
-    None for other entities."""
-    e = pe.entity
-    u0, u1, _, _ = (float(c) for c in e.rect)
-    if e.surface.kind != "revolution" or not untrimmed(pe) or u1 - u0 < 2 * np.pi - 1e-12:
-        return None
-    x = (p - e.frame.translation) @ e.frame.matrix3
-    q = np.column_stack([np.hypot(x[:, 0], x[:, 1]), x[:, 2]])
-    a, b, dev = _profile_chords(e)
-    d, _ = _segments_2d(q, a, b)
-    return np.maximum(np.min(d - dev[None], axis=1), 0.0)
-
-
 def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9,
                           witness: bool = True):
     """Distances ``(m,)`` of points ``p (m, 3)`` to a positive entity's
@@ -175,16 +127,17 @@ def point_entity_distance(pe: PosedEntity, p: np.ndarray, band: float = 1e-9,
     rounding); None when the entity has no closed form here. Without
     ``witness`` only the distances are worked out (the other two are None:
     a bound needs no points), and a whole-turn surface of revolution gets
-    certified lower bounds on them (:func:`_revolution_lower`)."""
+    certified lower bounds on them
+    (:func:`detector.closed_forms.point_bounds.lower_distances`, compiled)."""
     e = pe.entity
     kind = e.surface.kind
     p = np.asarray(p, float).reshape(-1, 3)
     F = e.frame
-    if kind == "revolution" and not witness:
-        d = _revolution_lower(pe, p)
+    if not witness:
+        d = lower_distances(pe, p)
         return None if d is None else (d, None, None)
     if kind == "plane":
-        return _plane(pe, p, band, witness) if plane_ok(pe) else None
+        return _plane(pe, p, band) if plane_ok(pe) else None
     x = (p - F.translation) @ F.matrix3                       # entity frame
     ex = np.array([1.0, 0.0, 0.0])
     if kind == "sphere" and full_sphere(pe):
@@ -290,152 +243,9 @@ def ray_parity(pes: list[PosedEntity], p: np.ndarray, direction: np.ndarray, ban
     return count % 2 == 1, ok
 
 
-#: Live cells :func:`sampled_gap` holds at once, and its subdivision levels.
-_MAX_CELLS = 1 << 15
-_LEVELS = 18
-#: The share of its ceiling an order of :func:`sampled_gap` aims at when the
-#: ceiling falls below the target.
-_AIM = 0.98
-
-
-def _cells(pe: PosedEntity):
-    """How :func:`sampled_gap` covers an entity: ``(lo, hi, world, half,
-    own, rho)`` — parameter cells ``lo, hi (m, k)``, ``world(c)`` the world
-    points of parameters ``c (m, k)``, ``half(lo, hi)`` the world radius of
-    each cell about its centre's point, ``own(c)`` the distance of a
-    centre to the entity's own material (or None: every cell may hold some),
-    and ``rho``, how far the entity may lie from the covered set: a sphere's
-    centre (``R``), a v-ranged cylinder's axis segment (``r``), a plane's
-    finite rect (0); None for other kinds."""
-    e, w = pe.entity, pe.world
-    kind = e.surface.kind
-    u0, u1, v0, v1 = (float(x) for x in e.rect)
-    if kind == "sphere":
-        return (np.zeros((1, 1)), np.zeros((1, 1)), lambda c: np.repeat(w.translation[None],
-                                                                         len(c), axis=0),
-                lambda lo, hi: np.zeros(len(lo)), None, float(e.surface.radius))
-    if kind == "cylinder" and np.isfinite(v0) and np.isfinite(v1):
-        axis, origin = w.matrix3[:, 2], w.translation
-        t = np.linspace(v0, v1, 9)
-        return (t[:-1, None], t[1:, None], lambda c: origin + np.outer(c[:, 0], axis),
-                lambda lo, hi: 0.5 * (hi - lo)[:, 0], None, float(e.surface.radius))
-    if kind == "plane" and np.all(np.isfinite(e.rect)):
-        here = PosedEntity(e, type(pe.pose)(), pe.holes)
-        own = (lambda c: point_entity_distance(here, e.points(c[:, 0], c[:, 1]),
-                                                witness=False)[0]) \
-            if plane_ok(here) else None
-        gu, gv = np.meshgrid(np.linspace(u0, u1, 9), np.linspace(v0, v1, 9), indexing="ij")
-        lo = np.column_stack([gu[:-1, :-1].ravel(), gv[:-1, :-1].ravel()])
-        hi = np.column_stack([gu[1:, 1:].ravel(), gv[1:, 1:].ravel()])
-
-        def half(lo, hi):
-            # the plane is affine: a cell's half diagonal, measured in the world
-            a, b = e.points(lo[:, 0], lo[:, 1]), e.points(hi[:, 0], hi[:, 1])
-            return 0.5 * np.linalg.norm(b - a, axis=1)
-
-        return (lo, hi, lambda c: pe.pose.apply(e.points(c[:, 0], c[:, 1])), half, own, 0.0)
-    return None
-
-
-def _boundary_cells(pe: PosedEntity):
-    """:func:`_cells` of a plane entity's boundary pieces (its loops',
-    holes' and range sides', :func:`plane_pieces`: a superset of its
-    material's boundary), one parameter ``s``: piece ``floor(s)`` at
-    fraction ``s - floor(s)`` (segments first, then arcs by angle)."""
-    e = pe.entity
-    P = plane_pieces(PosedEntity(e, type(pe.pose)(), pe.holes))
-    ns, na = len(P.sa), len(P.ca)
-    if not ns + na:
-        return None
-    seg_len = np.linalg.norm(P.sb - P.sa, axis=1)
-    a0 = np.arctan2(P.ca[:, 1] - P.cc[:, 1], P.ca[:, 0] - P.cc[:, 0])
-    length = np.concatenate([seg_len, np.abs(P.ct) * P.cr])
-
-    def uv(c):
-        k = np.floor(c[:, 0]).astype(np.int64)
-        f = c[:, 0] - k
-        out = np.empty((len(c), 2))
-        seg = k < ns
-        ks = k[seg]
-        out[seg] = P.sa[ks] + f[seg, None] * (P.sb[ks] - P.sa[ks])
-        ka = k[~seg] - ns
-        ang = a0[ka] + f[~seg] * P.ct[ka]
-        out[~seg] = P.cc[ka] + P.cr[ka, None] * np.column_stack([np.cos(ang), np.sin(ang)])
-        return out
-
-    t = np.arange(ns + na)[:, None] + np.linspace(0.0, 1.0, 5)[None]
-    lo, hi = t[:, :-1].reshape(-1, 1), t[:, 1:].reshape(-1, 1)
-
-    def half(lo, hi):
-        # a chord is no longer than its arc
-        return 0.5 * (hi - lo)[:, 0] * length[np.floor(lo[:, 0]).astype(np.int64)]
-
-    def world(c):
-        q = uv(c)
-        return pe.pose.apply(e.points(q[:, 0], q[:, 1]))
-
-    return lo, hi, world, half, None, 0.0
-
-
-def _split(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each cell halved along every parameter (1 or 2 of them)."""
-    if lo.shape[1] == 2:
-        r = split(np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]]))
-        return r[:, [0, 2]], r[:, [1, 3]]
-    mid = 0.5 * (lo + hi)
-    return np.vstack([lo, mid]), np.vstack([mid, hi])
-
-
-def _order_bound(cells, o: PosedEntity, target: float, best: float, short: bool
-                 ) -> tuple[float, bool]:
-    """One order of :func:`sampled_bound`: the cells of one entity against
-    the other's (``o``) closed-form point distance, and whether it settled
-    at its ceiling's aim; -inf where the order cannot beat ``best``."""
-    lo, hi, world, half, own, rho = cells
-    local = PosedEntity(o.entity, type(o.pose)(), o.holes)
-    inverse = o.pose.inverse()
-    dropped, ceiling, left_min = np.inf, np.inf, np.inf
-    for level in range(_LEVELS):
-        c = 0.5 * (lo + hi)
-        h = half(lo, hi)
-        covered = np.ones(len(lo), dtype=bool)
-        if own is not None:
-            off = own(c)
-            keep = off <= h * (1.0 + 1e-9)
-            lo, hi, c, h, covered = lo[keep], hi[keep], c[keep], h[keep], off[keep] <= 0.0
-        if not len(lo):
-            left_min = np.inf
-            break
-        value = point_entity_distance(local, inverse.apply(world(c)), witness=False)[0] - rho
-        if covered.any():
-            ceiling = min(ceiling, float(value[covered].min()))
-        if ceiling <= best or (not short and ceiling < target):
-            return -np.inf, False             # this order cannot help
-        goal = min(target, _AIM * ceiling)
-        lower = value - h
-        left = lower < goal
-        if (~left).any():
-            dropped = min(dropped, float(lower[~left].min()))
-        left_min = float(lower[left].min()) if left.any() else np.inf
-        if not left.any():
-            return min(dropped, left_min), goal < target
-        if level == _LEVELS - 1 or 2 ** lo.shape[1] * int(left.sum()) > _MAX_CELLS \
-                or not np.any(h[left] > 0):
-            break
-        lo, hi = _split(lo[left], hi[left])
-    return min(dropped, left_min), False
-
-
-_CLOSED: dict = {}      # (entity, holes) -> whether it has a point distance
-
-
-def _closed(pe: PosedEntity) -> bool:
-    """Whether the entity has a closed-form point distance (or bound)."""
-    key = (pe.entity, pe.holes)
-    if key not in _CLOSED:
-        local = PosedEntity(pe.entity, type(pe.pose)(), pe.holes)
-        _CLOSED[key] = point_entity_distance(local, np.zeros((1, 3)), witness=False) is not None
-    return _CLOSED[key]
+#: The share of its ceiling an order of :func:`sampled_bound` aims at when
+#: the ceiling falls below the target.
+AIM = 0.98
 
 
 def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = True) -> float:
@@ -446,23 +256,24 @@ def sampled_gap(a: PosedEntity, b: PosedEntity, target: float, short: bool = Tru
 def sampled_bound(a: PosedEntity, b: PosedEntity, target: float, short: bool = True
                   ) -> tuple[float, bool]:
     """A certified lower bound on the distance of two entities' materials,
-    aimed at ``target``: one entity covered by cells (:func:`_cells`: a
-    cylinder's axis segment, a sphere's centre, a plane's rect) against the
-    other's closed-form point distance (:func:`point_entity_distance`). The
-    distance to a set is 1-Lipschitz, so over a cell it is at least its
-    value at the cell's centre less the cell's radius, and the entity lies
-    within ``rho`` of the cells: cells proven ``target`` away (or holding no
-    material) drop out, the rest are halved (a Lipschitz branch and bound,
-    which refines only near the closest places).
+    aimed at ``target``: one entity covered by cells (a cylinder's axis
+    segment, a sphere's centre, a plane's rect: :func:`point_bounds.source_of`)
+    against the other's closed-form point distance
+    (:func:`point_bounds.target_of`). The distance to a set is 1-Lipschitz,
+    so over a cell it is at least its value at the cell's centre less the
+    cell's radius, and the entity lies within ``rho`` of the cells: cells
+    proven ``target`` away (or holding no material) drop out, the rest are
+    halved (a Lipschitz branch and bound, which refines only near the
+    closest places; compiled, :func:`point_bounds.order_bound`).
 
     Two planes' disjoint materials (the entities of two solids apart) are
     nearest at a boundary point of one of them, so for two planes the
-    cells cover only their boundary pieces (:func:`_boundary_cells`), each
-    against the other plane, and the bound is the lesser of the two.
+    cells cover only their boundary pieces, each against the other plane,
+    and the bound is the lesser of the two.
 
     No bound of an order exceeds its least value (less ``rho``) at a
     covered centre: once that ceiling falls below ``target`` the order aims
-    at :data:`_AIM` of it, and it stops where the ceiling cannot beat the
+    at :data:`AIM` of it, and it stops where the ceiling cannot beat the
     other order (a bore's axis against a disc inside the bore) — or, without
     ``short`` (only whether ``target`` is reached matters), as soon as it
     falls below ``target``. Returns the least bound of the cells, dropped
@@ -471,24 +282,22 @@ def sampled_bound(a: PosedEntity, b: PosedEntity, target: float, short: bool = T
     of ``target`` at its ceiling's aim (a pair's distance seldom lies much
     above its ceiling: no subdivision needs to try after it)."""
     if a.entity.surface.kind == "plane" and b.entity.surface.kind == "plane" \
-            and _closed(a) and _closed(b):
-        ca, cb = _boundary_cells(a), _boundary_cells(b)
-        if ca is not None and cb is not None:
-            first, _ = _order_bound(ca, b, target, 0.0, short)
-            if first <= 0.0:
-                return 0.0, False
-            second, _ = _order_bound(cb, a, target, 0.0, short)
-            bound = max(0.0, min(first, second))
-            return bound, bound > 0.0
+            and target_of(a) is not None and target_of(b) is not None \
+            and source_of(a, True) is not None and source_of(b, True) is not None:
+        first = order_bound(a, b, target, 0.0, short, True, AIM)[0]
+        if first <= 0.0:
+            return 0.0, False
+        second = order_bound(b, a, target, 0.0, short, True, AIM)[0]
+        bound = max(0.0, min(first, second))
+        return bound, bound > 0.0
     best, settled = 0.0, False
     # a core first (1-D cells), a plane's rect last
     for s, o in sorted(((a, b), (b, a)), key=lambda so: so[0].entity.surface.kind == "plane"):
         if best >= target:
             break
-        cells = _cells(s)
-        if cells is None or not _closed(o):
+        if source_of(s) is None or target_of(o) is None:
             continue
-        bound, done = _order_bound(cells, o, target, best, short)
+        bound, done, _ = order_bound(s, o, target, best, short, aim=AIM)
         if bound > best:
             best, settled = bound, done
     return best, settled
