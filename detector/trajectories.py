@@ -531,6 +531,15 @@ class _PairMotion:
                       DistanceRequest(threshold=level, **self.tolerance))[0]
         return _within(r, level), 0.0 if r.colliding else float(r.upper)
 
+    def colliding(self, i: float) -> bool:
+        """Whether the pair collides at grid index ``i`` (the verdict alone:
+        a bound asked for 0 costs the hulls' gap once the pair is free)."""
+        self.samples += 1
+        pa, pb = self.poses(np.array([i]))
+        return distances(self.sa, self.sb, pa, pb,
+                         DistanceRequest(threshold=0.0, witness=False, **self.tolerance)
+                         )[0].colliding
+
     def bisect(self, g0: float, hit: float, level: float) -> float:
         """Where the bounds stall before a proven hit at grid index ``hit``
         (certified up to ``g0``): the first contact bracketed by verdicts
@@ -561,7 +570,7 @@ class _PairMotion:
                     kept = 1
         while b - a > 1:
             m = float(np.floor(0.5 * (a + b)))
-            if self.bounds(np.array([m]), level, 0.0)[1][0]:
+            if self.colliding(m):
                 b = m
             else:
                 a = m
