@@ -665,30 +665,38 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
     return sorted(pairs, key=lambda x: x[0])
 
 
-def _bound(pairs, target: float, eps: float) -> float:
+def _bound(pairs, target: float, eps: float, subdivide: bool = True,
+           cheap: dict | None = None) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
     the least bound over the entity pairs — their hulls' gap, their cores'
     bound (:func:`core_bound`), else branch and bound — stopping at the first
     pair whose hulls' gap reaches ``target`` (the pairs come nearest
-    first). It is ``target`` or more when every pair is proven that far."""
+    first). It is ``target`` or more when every pair is proven that far.
+    Without ``subdivide`` only the cheap bounds (cores, sampled) are taken
+    (still certified, and often as good); ``cheap`` keeps them per entity
+    pair for a second call on the same pairs and target."""
     lower = np.inf
+    cheap = {} if cheap is None else cheap
     for gap, pa, pb in pairs:
         if gap >= min(lower, target):
             lower = min(lower, gap)
             break
-        # the cores' bound (spheres, cylinders, and planes against them) first
-        core = core_bound(pa, pb)
-        if core is not None and core >= target:
-            lower = min(lower, core)
-            continue
-        # a sampled core, sphere centre or plane rect against the other's
-        # closed-form point distance first (cheap, and it holds where the
-        # subdivision falls short: a cylinder in a bore, a flange over a
-        # hole, boxes of sub-patches overlapping across a thin gap), then the
-        # subdivision where it falls short (unless it settled at the pair's
-        # own ceiling: two planes' boundaries, a core's nearest places)
-        bound, settled = sampled_bound(pa, pb, target)
-        if bound < target and not settled:
+        key = (id(pa), id(pb), target)
+        if key not in cheap:
+            # the cores' bound (spheres, cylinders, and planes against them)
+            # first; else a sampled core, sphere centre or plane rect against
+            # the other's closed-form point distance (cheap, and it holds
+            # where the subdivision falls short: a cylinder in a bore, a
+            # flange over a hole, boxes of sub-patches overlapping across a
+            # thin gap)
+            core = core_bound(pa, pb)
+            cheap[key] = (core, True) if core is not None and core >= target else \
+                sampled_bound(pa, pb, target)
+        bound, settled = cheap[key]
+        # then the subdivision where it falls short (unless it settled at
+        # the pair's own ceiling: two planes' boundaries, a core's nearest
+        # places)
+        if bound < target and not settled and subdivide:
             bound = max(bound, _lower(pa, pb, target, eps))
         lower = min(lower, bound)
     return lower if np.isfinite(lower) else target
@@ -745,7 +753,8 @@ def entity_distance(pa: PosedEntity, pb: PosedEntity, target: float | None = Non
     return float(min(lower, upper)), float(upper), best[1], best[2]
 
 
-def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) -> DistanceResult:
+def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
+                  subdivide: bool = True, cheap: dict | None = None) -> DistanceResult:
     """The distance query of two posed solids that do not collide (the
     caller decided it; :func:`detector.queries.distance` is the public
     query), answered as the request asks (see the module docs):
@@ -756,7 +765,9 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
       the threshold only when the value does not already fall below it;
     - a threshold without witnesses: the cheapest certified lower bound
       reaching the threshold — the hulls' gap, GJK for two convex solids,
-      then branch and bound aimed at it.
+      then branch and bound aimed at it (without ``subdivide``: the cheap
+      bounds alone, kept in ``cheap`` with the entity pairs for a second
+      call at the same poses, :func:`_bound`).
 
     Two convex primitives, and a ball against a solid of closed-form
     entities, are answered by closed forms (or GJK on exact cores) first
@@ -783,7 +794,10 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
         res.lower, res.upper = max(res.lower, convex[0]), convex[1]
     if not request.witness:
         if res.lower < t:
-            res.lower = max(res.lower, _bound(_entity_pairs(a, b), t, 0.0))
+            cheap = {} if cheap is None else cheap
+            if "pairs" not in cheap:
+                cheap["pairs"] = _entity_pairs(a, b)
+            res.lower = max(res.lower, _bound(cheap["pairs"], t, 0.0, subdivide, cheap))
         res.certified = res.decided
         return res
     pairs = _entity_pairs(a, b)

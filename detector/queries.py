@@ -31,7 +31,7 @@ from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
 from .distance import batch_distances, free_distance
-from .solids import context_for, decide
+from .solids import containment, context_for, decide
 
 __all__ = ["broad_phase", "check_poses", "check_scene", "check_solids", "decide_pairs",
            "distance", "distances", "pair_distance", "unfiltered_pairs"]
@@ -79,10 +79,22 @@ def _general_distance(a: Solid, b: Solid, ctx: Context,
                       request: DistanceRequest) -> DistanceResult:
     if not request.witness and a.world_hull().gap(b.world_hull()) >= request.threshold:
         return free_distance(a, b, ctx, request)
+    cheap: dict = {}
+    if not request.witness and not any(m is not None for m in (*a.meshes, *b.meshes)):
+        # the cheap bounds first (they hold whether or not the solids
+        # collide): surfaces proven farther apart than twice the tolerance
+        # leave only containment to decide, not the exact verdict
+        res = free_distance(a, b, ctx, request, subdivide=False, cheap=cheap)
+        if res.lower > 2.0 * ctx.pair(a, b).tol.geometric:
+            hit = containment(a, b, ctx)
+            if hit.colliding:
+                return DistanceResult.contact(hit, request.threshold)
+            return res if res.lower >= request.threshold else \
+                free_distance(a, b, ctx, request, cheap=cheap)
     hit = decide(a, b, ctx, first_only=True)
     if hit.colliding:
         return DistanceResult.contact(hit, request.threshold)
-    return free_distance(a, b, ctx, request)
+    return free_distance(a, b, ctx, request, cheap=cheap)
 
 
 def _pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,7 @@ from .meshes import mesh_shells, mesh_verdict, tree_box, triangle_name
 from .pairs import entity_pair
 from .rays import point_in_solid
 
-__all__ = ["context_for", "decide"]
+__all__ = ["containment", "context_for", "decide"]
 
 
 def context_for(solids: Iterable[Solid], request: CollisionRequest | None = None) -> Context:
@@ -184,6 +184,13 @@ def _record(res: CollisionResult, names: list[tuple[str, str]], points: np.ndarr
     res.entities.extend(names)
     res.points = np.vstack([res.points, np.asarray(points, float).reshape(-1, 3)])
     res.polylines.extend(polylines)
+
+
+def containment(a: Solid, b: Solid, ctx: Context) -> CollisionResult:
+    """The verdict of two posed solids whose surfaces are proven apart
+    (a certified distance bound above twice the tolerance): colliding only
+    when a shell of one lies inside the other."""
+    return _containment(a, b, ctx.pair(a, b), CollisionResult(a.name, b.name, False))
 
 
 def _containment(a: Solid, b: Solid, ctx: Context, res: CollisionResult) -> CollisionResult:

@@ -368,3 +368,51 @@ def test_compiled_point_distances_match_the_closed_forms(seed):
             np.testing.assert_allclose(lower, exact, rtol=0, atol=1e-12)
             checked += 1
     assert checked >= 10
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_a_trimmed_torus_is_bounded_by_its_core_circle(seed):
+    """A fillet (a quarter of a torus's tube, no closed form of its own)
+    against a ball: every torus point lies within the minor radius of the
+    core circle, so the circle's cells against the ball's closed form bound
+    the pair — never above the fillet's sampled distance, and up to the aim
+    of the whole torus's distance (the order's ceiling)."""
+    from cadlink.detector.closed_forms.ball_distance import sampled_gap
+    from cadlink.detector.core import PosedEntity
+    from cadlink.entities import Entity, Torus, sphere_solid
+
+    rng = np.random.default_rng(seed)
+    R, r, rb = 0.4, 0.1, 0.15
+    fillet = Entity(Torus(R, r), Region(u_range=(0.0, 0.5 * np.pi)), name="/fillet")
+    pose = Transform(Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3) * 0.2)
+    c = pose.apply(np.array([R, 0.0, 0.0]))
+    direction = rng.normal(size=3)
+    c = c + direction / np.linalg.norm(direction) * rng.uniform(r + rb + 0.01, r + rb + 0.4)
+    ball = sphere_solid("/ball", rb, pose=Transform.from_translation(c))
+    # the whole torus's distance (closed form) and the fillet's (dense samples)
+    x = pose.inverse().apply(c)
+    q = R * np.array([*x[:2], 0.0]) / np.hypot(*x[:2])
+    whole = np.linalg.norm(x - q) - r - rb
+    uu, vv = np.meshgrid(np.linspace(0.0, 0.5 * np.pi, 200), np.linspace(0.0, 2 * np.pi, 800))
+    pts = pose.apply(fillet.points(uu.ravel(), vv.ravel()))
+    part = np.linalg.norm(pts - c, axis=1).min() - rb
+    for aim in (0.5 * whole, 2.0 * whole):
+        g = sampled_gap(PosedEntity(fillet, pose, ()),
+                        PosedEntity(ball.positives[0], ball.pose, ()), aim)
+        assert g <= max(part, 0.0) + 1e-12          # 0 where the ball meets the tube
+        if whole > 0:
+            assert g >= min(aim, 0.98 * whole) - 1e-12
+
+
+def test_threshold_bounds_of_a_solid_inside_another_are_contact():
+    """A torus wholly inside a drilled plate's material: their surfaces are
+    far apart (the cheap bounds prove it), yet the solids collide, so a
+    threshold query without witnesses answers contact; lifted clear of the
+    plate the same query proves the threshold."""
+    plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
+    for z, inside in ((0.0, True), (0.2, False)):
+        ring = torus_solid("/ring", 0.1, 0.02, pose=Transform.from_translation([-0.6, 0.2, z]))
+        r = distance(plate, ring, DistanceRequest(threshold=0.01, witness=False))
+        assert r.colliding is inside
+        assert (r.lower == 0.0) if inside else (0.01 <= r.lower <= 0.08 + 1e-12)

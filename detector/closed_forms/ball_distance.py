@@ -257,7 +257,8 @@ def sampled_bound(a: PosedEntity, b: PosedEntity, target: float, short: bool = T
                   ) -> tuple[float, bool]:
     """A certified lower bound on the distance of two entities' materials,
     aimed at ``target``: one entity covered by cells (a cylinder's axis
-    segment, a sphere's centre, a plane's rect: :func:`point_bounds.source_of`)
+    segment, a sphere's centre, a torus's core circle, a plane's rect:
+    :func:`point_bounds.source_of`)
     against the other's closed-form point distance
     (:func:`point_bounds.target_of`). The distance to a set is 1-Lipschitz,
     so over a cell it is at least its value at the cell's centre less the

@@ -223,7 +223,8 @@ def _piece_rows(pe: PosedEntity) -> tuple[np.ndarray, int] | None:
 def source_of(pe: PosedEntity, boundary: bool = False) -> Source | None:
     """How the entity is covered by cells (built once per entity and
     holes): a sphere by its centre (any sphere: its points lie ``R`` from
-    it), a v-ranged cylinder by its axis segment (``r``), a plane by its
+    it), a torus by its core circle (any torus: ``r``), a v-ranged cylinder
+    by its axis segment (``r``), a plane by its
     finite rect (its own material dropping the cells without any) — or,
     with ``boundary``, a plane by its boundary pieces, 4 cells each. None
     for other entities."""
@@ -245,6 +246,17 @@ def source_of(pe: PosedEntity, boundary: bool = False) -> Source | None:
         rows = np.zeros((1, 13))
         rows[0, 1:4] = F.translation
         out = Source(rows, np.zeros((1, 1)), np.zeros((1, 1)), float(e.surface.radius), None)
+    elif kind == "torus":
+        rows = np.zeros((1, 13))
+        R = float(e.surface.major_radius)
+        rows[0, 0] = 1.0
+        rows[0, 1:4] = F.translation
+        rows[0, 4:7] = R * F.matrix3[:, 0]
+        rows[0, 7:10] = R * F.matrix3[:, 1]
+        rows[0, 11] = 2.0 * np.pi
+        rows[0, 12] = 2.0 * np.pi * R
+        t = np.linspace(0.0, 1.0, 9)
+        out = Source(rows, t[:-1, None], t[1:, None], float(e.surface.minor_radius), None)
     elif kind == "cylinder" and np.isfinite(v0) and np.isfinite(v1):
         rows = np.zeros((1, 13))
         z = F.matrix3[:, 2]
