@@ -484,7 +484,9 @@ class _PairMotion:
                ) -> tuple[np.ndarray, np.ndarray]:
         """Certified lower bounds at grid indices ``i`` (aimed at covering
         ``spacing`` seconds either side beyond ``level``) and whether each is
-        proven within ``level`` (colliding, or a distance ``<= level``)."""
+        proven within ``level`` (colliding, or a distance ``<= level``) — up
+        to the earliest one proven within: the samples after it are not
+        asked for exact distances (the advancement stops at the first)."""
         self.samples += len(i)
         pa, pb = self.poses(i)
         target = level + self.rate * spacing * 1.05 + 2.0 * self.tol
@@ -505,12 +507,17 @@ class _PairMotion:
                                               **self.tolerance))
             lower[ask] = np.maximum(lower[ask], [r.lower for r in again])
         if level > 0:
-            ask = np.flatnonzero(~hit & (lower <= level))
-            if len(ask):
-                exact = distances(self.sa, self.sb, [pa[k] for k in ask], [pb[k] for k in ask],
-                                  DistanceRequest(threshold=level, **self.tolerance))
-                hit[ask] = [_within(r, level) for r in exact]
-                lower[ask] = np.maximum(lower[ask], [r.lower for r in exact])
+            # the exact queries in time order, up to the first sample within
+            # the level: what comes after the first hit does not matter
+            order = np.argsort(i, kind="stable")
+            first = i[order[np.argmax(hit[order])]] if hit.any() else np.inf
+            for k in order[~hit[order] & (lower[order] <= level) & (i[order] < first)]:
+                r = distances(self.sa, self.sb, [pa[k]], [pb[k]],
+                              DistanceRequest(threshold=level, **self.tolerance))[0]
+                lower[k] = max(lower[k], r.lower)
+                if _within(r, level):
+                    hit[k] = True
+                    break
         return lower, hit
 
     def radii(self, lower: np.ndarray, level: float) -> np.ndarray:
