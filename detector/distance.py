@@ -84,6 +84,7 @@ from .closed_forms.cores import core_bound
 from .core import Context, DistanceRequest, DistanceResult, PosedEntity
 from .curve_surface import EntityBoundary
 from .gjk import BOX, CONE, CYLINDER, POINT, SEGMENT, clearance, gjk_batch
+from .hull_gaps import entity_gaps
 from .meshes import mesh_distance, mesh_shells, mesh_triangle_entity, tree_box, triangle_name
 from .newton import closest_pair
 from .rays import point_in_solid
@@ -656,13 +657,14 @@ def _lower(pa: PosedEntity, pb: PosedEntity, upper: float, eps: float) -> float:
 # ---------------------------------------------------------------------------
 def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEntity]]:
     """Every pair of the posed solids' positive entities with the gap of
-    their hulls (a certified lower bound), nearest first."""
-    ents_a = [(PosedEntity(e, a.pose, a.holes(e)), h)
-              for e, h in zip(a.positives, a.entity_hulls(), strict=True)]
-    ents_b = [(PosedEntity(e, b.pose, b.holes(e)), h)
-              for e, h in zip(b.positives, b.entity_hulls(), strict=True)]
-    pairs = [(h1.gap(h2), p1, p2) for p1, h1 in ents_a for p2, h2 in ents_b]
-    return sorted(pairs, key=lambda x: x[0])
+    their hulls (a certified lower bound, :func:`detector.hull_gaps.entity_gaps`),
+    nearest first."""
+    ents_a = [PosedEntity(e, a.pose, a.holes(e)) for e in a.positives]
+    ents_b = [PosedEntity(e, b.pose, b.holes(e)) for e in b.positives]
+    gaps = entity_gaps(a, b)
+    order = np.argsort(gaps, axis=None, kind="stable")
+    nb = len(ents_b)
+    return [(float(gaps.flat[k]), ents_a[k // nb], ents_b[k % nb]) for k in order]
 
 
 def _bound(pairs, target: float, eps: float, subdivide: bool = True,

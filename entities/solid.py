@@ -274,6 +274,28 @@ class Solid:
             self._at_pose["entities"] = tuple(e.hull.posed(self.pose) for e in self.positives)
         return self._at_pose["entities"]
 
+    def entity_hull_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          np.ndarray]:
+        """:meth:`entity_hulls` stacked, for batched gaps: directions ``(k,
+        3)`` and offsets ``(k,)`` of every hull, the first row of each hull
+        ``(n + 1,)``, vertices ``(m, 3)`` and the first vertex of each hull
+        ``(n + 1,)`` (the same arithmetic as :meth:`Hull.posed`; once per
+        posed copy, the solid-frame stack once per solid)."""
+        if "entity_arrays" not in self._at_pose:
+            if "hull_stack" not in self._cache:
+                hulls = [e.hull for e in self.positives]
+                first = [np.cumsum([0] + [len(getattr(h, k)) for h in hulls])
+                         for k in ("directions", "vertices")]
+                self._cache["hull_stack"] = (
+                    np.concatenate([h.directions for h in hulls] + [np.zeros((0, 3))]),
+                    np.concatenate([h.offsets for h in hulls] + [np.zeros(0)]), first[0],
+                    np.concatenate([h.vertices for h in hulls] + [np.zeros((0, 3))]), first[1])
+            D, h, ds, V, vs = self._cache["hull_stack"]
+            R, t = self.pose.matrix3, self.pose.translation
+            Dw = D @ R.T
+            self._at_pose["entity_arrays"] = (Dw, h + Dw @ t, ds, V @ R.T + t, vs)
+        return self._at_pose["entity_arrays"]
+
     def bounds(self, pose: Transform | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World axis-aligned box ``(lo, hi)`` of the positive entities."""
         pose = self.pose if pose is None else pose

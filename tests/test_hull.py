@@ -113,3 +113,22 @@ def test_paired_extent_is_the_diagonal_of_extent(kind):
     k = np.arange(n)
     np.testing.assert_array_equal(lo, elo[k, k])
     np.testing.assert_array_equal(hi, ehi[k, k])
+
+
+def test_compiled_entity_gaps_are_the_hulls_gaps():
+    """The distance queries' batched entity-pair gaps (one compiled kernel
+    over the solids' stacked hulls) are :meth:`PosedHull.gap` of each pair,
+    for the bundled cell's solids at random poses (to rounding)."""
+    from cadlink import load_scene, sample_path
+    from cadlink.detector.hull_gaps import entity_gaps
+
+    solids = [s.solid for s in load_scene(sample_path("robot_cell.usda")).solids]
+    rng = np.random.default_rng(7)
+    for a in solids[::2]:
+        for b in solids:
+            moved = b.posed(Transform(Rotation.random(random_state=rng).as_matrix(),
+                                      rng.normal(size=3) * 0.3))
+            got = entity_gaps(a, moved)
+            want = np.array([[h.gap(k) for k in moved.entity_hulls()] for h in a.entity_hulls()])
+            assert got.shape == want.shape
+            np.testing.assert_allclose(got, want.reshape(got.shape), rtol=0, atol=1e-12)
