@@ -41,11 +41,13 @@ comes within two tolerances. In the branch and bound, entity pairs whose
 cores' bound already proves them far enough are skipped, and where the
 subdivision falls short of the bound it aims at (sub-patch boxes overlapping
 across a thin gap: a flange over a bore) the pair's bound is raised by
-sampling one entity — a cylinder's axis, a sphere's centre, a plane's rect —
-against the other's closed-form point distance
-(:func:`detector.closed_forms.ball_distance.sampled_gap`: the distance to a
-set is 1-Lipschitz, so the samples' least distance less their cover bounds
-it).
+sampling one entity — a cylinder's axis, a sphere's centre, a torus's core
+circle, a plane's rect — against the other's closed-form point distance
+(:func:`detector.closed_forms.ball_distance.sampled_gap`, compiled: the
+distance to a set is 1-Lipschitz, so the samples' least distance less their
+cover bounds it); that sampled bound comes first, before the subdivision.
+The entity pairs are ordered by their hulls' gaps, all of them from one
+compiled kernel (:func:`detector.hull_gaps.entity_gaps`).
 
 Two convex solids (native primitives) also get GJK's certified bounds on
 their exact support mappings (:func:`detector.gjk.clearance`),

@@ -56,6 +56,13 @@ LEVELS = 18
 CHORDS = 32
 
 
+def _contiguous(table, names: tuple[str, ...]) -> None:
+    """The named arrays of a frozen table as C-contiguous floats: one array
+    layout for the kernels (one compiled signature)."""
+    for name in names:
+        object.__setattr__(table, name, np.ascontiguousarray(getattr(table, name), float))
+
+
 @dataclass(frozen=True)
 class Target:
     """An entity's closed-form point distance, as tables (pose-free).
@@ -81,9 +88,7 @@ class Target:
     rev: np.ndarray
 
     def __post_init__(self):
-        # one array layout for the kernels (one compiled signature)
-        for name in ("frame", "fp", "seg", "arc", "reg", "ch", "ra", "rev"):
-            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), float))
+        _contiguous(self, ("frame", "fp", "seg", "arc", "reg", "ch", "ra", "rev"))
 
 
 @dataclass(frozen=True)
@@ -106,9 +111,7 @@ class Source:
     own: Target | None
 
     def __post_init__(self):
-        # one array layout for the kernels (one compiled signature)
-        for name in ("rows", "lo", "hi"):
-            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), float))
+        _contiguous(self, ("rows", "lo", "hi"))
 
 
 def _empty(width: int) -> np.ndarray:
@@ -479,8 +482,7 @@ def _bound_kernel(rows, lo, hi, own, oseg, oarc, oreg, och, ora,
             if covered:
                 ceiling = min(ceiling, val[i])
         if not keep.any():
-            left_min = math.inf
-            return min(dropped, left_min), False, level + 1
+            return dropped, False, level + 1             # no cell holds material
         if ceiling <= best or (not short and ceiling < target):
             return -math.inf, False, level + 1        # this order cannot help
         goal = min(target, aim * ceiling)
@@ -561,13 +563,13 @@ def order_bound(s: PosedEntity, o: PosedEntity, target: float, best: float, shor
                 boundary: bool = False, aim: float = 0.98) -> tuple[float, bool, int]:
     """One order of a sampled bound: the cells of ``s`` (:func:`source_of`,
     its boundary pieces with ``boundary``) against ``o``'s point distance
-    (:func:`target_of`), in the world at their poses. Cells proven
-    ``target`` away (or holding no material) drop out, the rest are halved;
-    once the order's ceiling (its least value at a covered centre) falls
-    below ``target`` it aims at ``aim`` of it. Returns the least bound of the
-    cells (-inf where the ceiling cannot beat ``best``, or without ``short``
-    falls below ``target``), whether it settled at its ceiling's aim, and
-    the levels it ran."""
+    (:func:`target_of`; both must exist), in the world at their poses.
+    Cells proven ``target`` away (or holding no material) drop out, the
+    rest are halved; once the order's ceiling (its least value at a covered
+    centre) falls below ``target`` it aims at ``aim`` of it. Returns the
+    least bound of the cells (-inf where the ceiling cannot beat ``best``,
+    or without ``short`` falls below ``target``), whether it settled at its
+    ceiling's aim, and the levels it ran."""
     src, tgt = source_of(s, boundary), target_of(o)
     Ms, Mo, F = s.pose.matrix3, o.pose.matrix3, tgt.frame[:, :3]
     # the source's solid frame -> the target's entity frame
