@@ -349,6 +349,16 @@ def _in_region(u, v, reg, r, ch, ra, tol):
     return (w & 1) == 1
 
 
+def _segment(u, v, rows, i):
+    """The distance of ``(u, v)`` to the segment of row ``i`` (its first
+    four columns: the ends)."""
+    dx, dy = rows[i, 2] - rows[i, 0], rows[i, 3] - rows[i, 1]
+    dd = dx * dx + dy * dy
+    t = ((u - rows[i, 0]) * dx + (v - rows[i, 1]) * dy) / (dd if dd > 0.0 else 1.0)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(u - rows[i, 0] - t * dx, v - rows[i, 1] - t * dy)
+
+
 def _plane_lower(u, v, h, seg, arc, reg, ch, ra, tol):
     """A plane entity's distance from the point ``(u, v, h)`` of its frame:
     ``|h|`` over its material (closed, with the holes' bands), else the
@@ -363,11 +373,7 @@ def _plane_lower(u, v, h, seg, arc, reg, ch, ra, tol):
         return abs(h)
     best = math.inf
     for i in range(seg.shape[0]):
-        dx, dy = seg[i, 2] - seg[i, 0], seg[i, 3] - seg[i, 1]
-        dd = dx * dx + dy * dy
-        t = ((u - seg[i, 0]) * dx + (v - seg[i, 1]) * dy) / (dd if dd > 0.0 else 1.0)
-        t = min(max(t, 0.0), 1.0)
-        best = min(best, math.hypot(u - seg[i, 0] - t * dx, v - seg[i, 1] - t * dy))
+        best = min(best, _segment(u, v, seg, i))
     for j in range(arc.shape[0]):
         gx, gy = u - arc[j, 4], v - arc[j, 5]
         n = math.hypot(gx, gy)
@@ -392,12 +398,7 @@ def _distance(kind, x, y, z, fp, seg, arc, reg, ch, ra, rev, tol):
         q0, q1 = math.hypot(x, y), z
         best = math.inf
         for i in range(rev.shape[0]):
-            dx, dy = rev[i, 2] - rev[i, 0], rev[i, 3] - rev[i, 1]
-            dd = dx * dx + dy * dy
-            t = ((q0 - rev[i, 0]) * dx + (q1 - rev[i, 1]) * dy) / (dd if dd > 0.0 else 1.0)
-            t = min(max(t, 0.0), 1.0)
-            best = min(best, math.hypot(q0 - rev[i, 0] - t * dx, q1 - rev[i, 1] - t * dy)
-                       - rev[i, 4])
+            best = min(best, _segment(q0, q1, rev, i) - rev[i, 4])
         return max(best, 0.0)
     if kind == SPHERE:
         n = math.sqrt(x * x + y * y + z * z)
@@ -530,6 +531,7 @@ def _bound_kernel(rows, lo, hi, own, oseg, oarc, oreg, och, ora,
 if numba is not None:
     _jit = numba.njit(cache=True, nogil=True)
     _in_region = _jit(_in_region)
+    _segment = _jit(_segment)
     _plane_lower = _jit(_plane_lower)
     _distance = _jit(_distance)
     _distances_kernel = _jit(_distances_kernel)
