@@ -31,6 +31,7 @@ __all__ = [
     "circle_curve",
     "closed_material",
     "has_curve_edges",
+    "per_entity",
     "pieces_meet_annulus",
     "pieces_meet_strip",
     "planar_verdict",
@@ -100,7 +101,7 @@ def plane_pieces(pe: PosedEntity) -> Pieces:
     """The boundary pieces of a plane entity and of its holes (lines and arcs;
     NURBS curve edges raise: :func:`plane_ok` declines those entities), built
     once per entity and holes (they are in its (u, v) plane, pose-free)."""
-    return _cached(_PIECES, pe, _read_only_pieces)
+    return per_entity(_PIECES, pe, _read_only_pieces)
 
 
 def _read_only_pieces(pe: PosedEntity) -> Pieces:
@@ -110,9 +111,11 @@ def _read_only_pieces(pe: PosedEntity) -> Pieces:
     return P
 
 
-def _cached(cache: weakref.WeakKeyDictionary, pe: PosedEntity, build: Callable):
+def per_entity(cache: weakref.WeakKeyDictionary, pe: PosedEntity, build: Callable):
     """``build(pe)``, once per entity and holes (``cache`` keyed by the entity,
-    then by the holes' ids, checked against weak references of the holes)."""
+    then by the holes' ids, checked against weak references of the holes):
+    pose-free data of an entity, shared by every posed copy, dropped with
+    the entity."""
     per = cache.get(pe.entity)
     if per is None:
         per = cache[pe.entity] = {}
@@ -187,7 +190,7 @@ def _holes_at(pe: PosedEntity, uv: np.ndarray, band: float) -> list[tuple[object
     hole's ``contains`` (open or closed boundary, band ``band``) can put in
     it. The others are outside it for either test, so a hole is only asked
     about its own points (the classification is pointwise)."""
-    boxes = _cached(_HOLE_BOXES, pe, lambda q: _hole_boxes(q.holes))
+    boxes = per_entity(_HOLE_BOXES, pe, lambda q: _hole_boxes(q.holes))
     if not len(boxes):
         return []
     pad = 2.0 * band + 1e-12 * (1.0 + np.abs(uv).max())

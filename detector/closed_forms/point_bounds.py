@@ -29,6 +29,7 @@ Without numba the same functions run as plain Python (slowly).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +38,7 @@ from cadlink.entities import TOL
 
 from ..core import PosedEntity
 from .common import full_sphere, ranged_cylinder, untrimmed
-from .planar_material import plane_ok, plane_pieces
+from .planar_material import per_entity, plane_ok, plane_pieces
 
 try:
     import numba
@@ -165,15 +166,19 @@ def _plane_target(pe: PosedEntity) -> Target | None:
                   np.array(regs, float), np.concatenate(chs), np.concatenate(ras), _empty(5))
 
 
-_TARGETS: dict = {}     # (entity, holes) -> Target or None
+#: Per entity and holes (:func:`per_entity`): its Target, its Sources.
+_TARGETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_SOURCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_BOUNDARY_SOURCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def target_of(pe: PosedEntity) -> Target | None:
     """The entity's closed-form point distance (built once per entity and
     holes), or None when it has none (NURBS, cones, trimmed spheres ...)."""
-    key = (pe.entity, pe.holes)
-    if key in _TARGETS:
-        return _TARGETS[key]
+    return per_entity(_TARGETS, pe, _target)
+
+
+def _target(pe: PosedEntity) -> Target | None:
     e = pe.entity
     kind = e.surface.kind
     out = None
@@ -193,11 +198,7 @@ def target_of(pe: PosedEntity) -> Target | None:
                                          float(e.surface.minor_radius)]), **base)
     elif kind == "cylinder" and ranged_cylinder(pe):
         out = Target(CYLINDER, fp=np.array([float(e.surface.radius), v0, v1]), **base)
-    _TARGETS[key] = out
     return out
-
-
-_SOURCES: dict = {}     # (entity, holes, boundary) -> Source or None
 
 
 def _piece_rows(pe: PosedEntity) -> tuple[np.ndarray, int] | None:
@@ -227,25 +228,30 @@ def source_of(pe: PosedEntity, boundary: bool = False) -> Source | None:
     """How the entity is covered by cells (built once per entity and
     holes): a sphere by its centre (any sphere: its points lie ``R`` from
     it), a torus by its core circle (any torus: ``r``), a v-ranged cylinder
-    by its axis segment (``r``), a plane by its
-    finite rect (its own material dropping the cells without any) — or,
-    with ``boundary``, a plane by its boundary pieces, 4 cells each. None
-    for other entities."""
-    key = (pe.entity, pe.holes, boundary)
-    if key in _SOURCES:
-        return _SOURCES[key]
+    by its axis segment (``r``), a plane by its finite rect (its own
+    material dropping the cells without any) — or, with ``boundary``, a
+    plane by its boundary pieces, 4 cells each. None for other entities."""
+    if boundary:
+        return per_entity(_BOUNDARY_SOURCES, pe, _boundary_source)
+    return per_entity(_SOURCES, pe, _source)
+
+
+def _boundary_source(pe: PosedEntity) -> Source | None:
+    got = _piece_rows(pe) if pe.entity.surface.kind == "plane" else None
+    if got is None:
+        return None
+    rows, k = got
+    t = np.arange(k)[:, None] + np.linspace(0.0, 1.0, 5)[None]
+    return Source(rows, t[:, :-1].reshape(-1, 1), t[:, 1:].reshape(-1, 1), 0.0, None)
+
+
+def _source(pe: PosedEntity) -> Source | None:
     e = pe.entity
     kind = e.surface.kind
     F = e.frame
     u0, u1, v0, v1 = (float(x) for x in e.rect)
     out = None
-    if boundary:
-        got = _piece_rows(pe) if kind == "plane" else None
-        if got is not None:
-            rows, k = got
-            t = np.arange(k)[:, None] + np.linspace(0.0, 1.0, 5)[None]
-            out = Source(rows, t[:, :-1].reshape(-1, 1), t[:, 1:].reshape(-1, 1), 0.0, None)
-    elif kind == "sphere":
+    if kind == "sphere":
         rows = np.zeros((1, 13))
         rows[0, 1:4] = F.translation
         out = Source(rows, np.zeros((1, 1)), np.zeros((1, 1)), float(e.surface.radius), None)
@@ -279,7 +285,6 @@ def source_of(pe: PosedEntity, boundary: bool = False) -> Source | None:
         hi = np.column_stack([gu[1:, 1:].ravel(), gv[1:, 1:].ravel()])
         here = PosedEntity(e, type(pe.pose)(), pe.holes)
         out = Source(rows, lo, hi, 0.0, target_of(here) if plane_ok(here) else None)
-    _SOURCES[key] = out
     return out
 
 
