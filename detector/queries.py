@@ -77,7 +77,10 @@ def pair_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest) ->
 
 def _general_distance(a: Solid, b: Solid, ctx: Context,
                       request: DistanceRequest) -> DistanceResult:
-    if not request.witness and a.world_hull().gap(b.world_hull()) >= request.threshold:
+    tol = ctx.pair(a, b).tol.geometric
+    gap = a.world_hull().gap(b.world_hull())
+    if not request.witness and gap >= request.threshold and gap > tol:
+        # the hulls apart beyond the tolerance: free, their gap a bound
         return free_distance(a, b, ctx, request)
     cheap: dict = {}
     if not request.witness and not any(m is not None for m in (*a.meshes, *b.meshes)):
@@ -85,7 +88,7 @@ def _general_distance(a: Solid, b: Solid, ctx: Context,
         # collide): surfaces proven farther apart than twice the tolerance
         # leave only containment to decide, not the exact verdict
         res = free_distance(a, b, ctx, request, subdivide=False, cheap=cheap)
-        if res.lower > 2.0 * ctx.pair(a, b).tol.geometric:
+        if res.lower > 2.0 * tol:
             hit = containment(a, b, ctx)
             if hit.colliding:
                 return DistanceResult.contact(hit, request.threshold)

@@ -416,3 +416,18 @@ def test_threshold_bounds_of_a_solid_inside_another_are_contact():
         r = distance(plate, ring, DistanceRequest(threshold=0.01, witness=False))
         assert r.colliding is inside
         assert (r.lower == 0.0) if inside else (0.01 <= r.lower <= 0.08 + 1e-12)
+
+
+@pytest.mark.parametrize("threshold", [0.0, 1e-9, 0.01])
+def test_a_verdict_only_threshold_query_reports_contact(threshold):
+    """A threshold of 0 asks for the verdict alone (the continuous check's
+    contact bisection): a ring crossing a drilled plate's top, or wholly
+    inside its material, is contact at every threshold, even where the
+    hulls' gap (0) trivially reaches the threshold; 1e-7 clear of the top,
+    it is free with its bound."""
+    plate = plate_with_holes("/plate", holes=[(HOLE[0], HOLE[1], 0.2)])
+    for z, inside in ((0.1, True), (0.0, True), (0.12 + 1e-7, False)):
+        ring = torus_solid("/ring", 0.1, 0.02, pose=Transform.from_translation([-0.6, 0.2, z]))
+        r = distance(plate, ring, DistanceRequest(threshold=threshold, witness=False))
+        assert r.colliding is inside
+        assert r.lower == 0.0 if inside else 0.0 <= r.lower <= 1e-7 + 1e-12
