@@ -58,7 +58,7 @@ surfaces; the Newton-refined ones are exact.)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -92,7 +92,7 @@ from .newton import closest_pair
 from .rays import point_in_solid
 from .subdivision import paired_extent, split
 
-__all__ = ["ConvexBatch", "ball_distances", "batch_distances", "convex_distances",
+__all__ = ["BoundWork", "ConvexBatch", "ball_distances", "batch_distances", "convex_distances",
            "entity_distance", "free_distance", "primitive_of"]
 
 _GRID = 12              # interior samples per direction and entity
@@ -669,6 +669,16 @@ def _entity_pairs(a: Solid, b: Solid) -> list[tuple[float, PosedEntity, PosedEnt
     return [(float(gaps.flat[k]), ents_a[k // nb], ents_b[k % nb]) for k in order]
 
 
+@dataclass
+class BoundWork:
+    """What the passes of one threshold query at one pose share
+    (:func:`free_distance`): the entity pairs, nearest first, and the cheap
+    bound of each pair tried, by ``(pair index, target)``."""
+
+    pairs: list | None = None
+    cheap: dict = field(default_factory=dict)
+
+
 def _bound(pairs, target: float, eps: float, subdivide: bool = True,
            cheap: dict | None = None) -> float:
     """A certified lower bound on the solids' distance, aimed at ``target``:
@@ -677,15 +687,15 @@ def _bound(pairs, target: float, eps: float, subdivide: bool = True,
     pair whose hulls' gap reaches ``target`` (the pairs come nearest
     first). It is ``target`` or more when every pair is proven that far.
     Without ``subdivide`` only the cheap bounds (cores, sampled) are taken
-    (still certified, and often as good); ``cheap`` keeps them per entity
-    pair for a second call on the same pairs and target."""
+    (still certified, and often as good); ``cheap`` keeps them, by pair
+    index and target, for a second call on the same pairs."""
     lower = np.inf
     cheap = {} if cheap is None else cheap
-    for gap, pa, pb in pairs:
+    for k, (gap, pa, pb) in enumerate(pairs):
         if gap >= min(lower, target):
             lower = min(lower, gap)
             break
-        key = (id(pa), id(pb), target)
+        key = (k, target)
         if key not in cheap:
             # the cores' bound (spheres, cylinders, and planes against them)
             # first; else a sampled core, sphere centre or plane rect against
@@ -758,7 +768,7 @@ def entity_distance(pa: PosedEntity, pb: PosedEntity, target: float | None = Non
 
 
 def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
-                  subdivide: bool = True, cheap: dict | None = None) -> DistanceResult:
+                  subdivide: bool = True, work: BoundWork | None = None) -> DistanceResult:
     """The distance query of two posed solids that do not collide (the
     caller decided it; :func:`detector.queries.distance` is the public
     query), answered as the request asks (see the module docs):
@@ -770,8 +780,8 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
     - a threshold without witnesses: the cheapest certified lower bound
       reaching the threshold — the hulls' gap, GJK for two convex solids,
       then branch and bound aimed at it (without ``subdivide``: the cheap
-      bounds alone, kept in ``cheap`` with the entity pairs for a second
-      call at the same poses, :func:`_bound`).
+      bounds alone, kept in ``work`` with the entity pairs for a second
+      call at the same poses, :class:`BoundWork`).
 
     Two convex primitives, and a ball against a solid of closed-form
     entities, are answered by closed forms (or GJK on exact cores) first
@@ -798,10 +808,10 @@ def free_distance(a: Solid, b: Solid, ctx: Context, request: DistanceRequest,
         res.lower, res.upper = max(res.lower, convex[0]), convex[1]
     if not request.witness:
         if res.lower < t:
-            cheap = {} if cheap is None else cheap
-            if "pairs" not in cheap:
-                cheap["pairs"] = _entity_pairs(a, b)
-            res.lower = max(res.lower, _bound(cheap["pairs"], t, 0.0, subdivide, cheap))
+            work = BoundWork() if work is None else work
+            if work.pairs is None:
+                work.pairs = _entity_pairs(a, b)
+            res.lower = max(res.lower, _bound(work.pairs, t, 0.0, subdivide, work.cheap))
         res.certified = res.decided
         return res
     pairs = _entity_pairs(a, b)

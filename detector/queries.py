@@ -30,7 +30,7 @@ from cadlink.entities import GeometryError, Solid, Transform
 from cadlink.entities.hull import world_boxes
 
 from .core import CollisionRequest, CollisionResult, Context, DistanceRequest, DistanceResult
-from .distance import batch_distances, free_distance
+from .distance import BoundWork, batch_distances, free_distance
 from .solids import containment, context_for, decide
 
 __all__ = ["broad_phase", "check_poses", "check_scene", "check_solids", "decide_pairs",
@@ -82,22 +82,22 @@ def _general_distance(a: Solid, b: Solid, ctx: Context,
     if not request.witness and gap >= request.threshold and gap > tol:
         # the hulls apart beyond the tolerance: free, their gap a bound
         return free_distance(a, b, ctx, request)
-    cheap: dict = {}
+    work = BoundWork()
     if not request.witness and not any(m is not None for m in (*a.meshes, *b.meshes)):
         # the cheap bounds first (they hold whether or not the solids
         # collide): surfaces proven farther apart than twice the tolerance
         # leave only containment to decide, not the exact verdict
-        res = free_distance(a, b, ctx, request, subdivide=False, cheap=cheap)
+        res = free_distance(a, b, ctx, request, subdivide=False, work=work)
         if res.lower > 2.0 * tol:
             hit = containment(a, b, ctx)
             if hit.colliding:
                 return DistanceResult.contact(hit, request.threshold)
             return res if res.lower >= request.threshold else \
-                free_distance(a, b, ctx, request, cheap=cheap)
+                free_distance(a, b, ctx, request, work=work)
     hit = decide(a, b, ctx, first_only=True)
     if hit.colliding:
         return DistanceResult.contact(hit, request.threshold)
-    return free_distance(a, b, ctx, request, cheap=cheap)
+    return free_distance(a, b, ctx, request, work=work)
 
 
 def _pose_arrays(poses) -> tuple[np.ndarray, np.ndarray]:
